@@ -1,0 +1,64 @@
+cmake_minimum_required(VERSION 3.20)
+project(deformray LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+# Every dependency is a Debian package; tools/setup.sh installs them all.
+macro(require_package name debian)
+  find_package(${name} ${ARGN} QUIET)
+  if(NOT ${name}_FOUND)
+    message(FATAL_ERROR "${name} not found: install the Debian package ${debian} (tools/setup.sh does)")
+  endif()
+endmacro()
+require_package(glm libglm-dev CONFIG)
+require_package(OpenMesh libopenmesh-dev CONFIG)
+require_package(TBB libtbb-dev CONFIG)
+require_package(CLI11 libcli11-dev CONFIG)
+find_package(PkgConfig QUIET)
+if(NOT PkgConfig_FOUND)
+  message(FATAL_ERROR "pkg-config not found: install the Debian package pkg-config")
+endif()
+# OpenImageIO's own CMake config in Debian 12 requires OpenCV headers; its pkg-config works.
+pkg_check_modules(OIIO QUIET IMPORTED_TARGET OpenImageIO)
+if(NOT OIIO_FOUND)
+  message(FATAL_ERROR "OpenImageIO not found: install the Debian package libopenimageio-dev")
+endif()
+pkg_check_modules(TOMLPP QUIET IMPORTED_TARGET tomlplusplus)
+if(NOT TOMLPP_FOUND)
+  message(FATAL_ERROR "toml++ not found: install the Debian package libtomlplusplus-dev")
+endif()
+
+set(DR_WARNINGS -Wall -Wextra)
+
+add_library(deformray_core
+  src/geom/mesh.cpp
+  src/bvh/build.cpp
+  src/bvh/metrics.cpp
+  src/bvh/mesh_bvh.cpp
+  src/io/mesh_io.cpp
+  src/io/rays_file.cpp
+)
+target_include_directories(deformray_core PUBLIC src)
+target_compile_options(deformray_core PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray_core PUBLIC glm::glm TBB::tbb OpenMeshCore)
+
+add_executable(deformray
+  src/app/main.cpp
+  src/app/tree_flags.cpp
+  src/app/cmd_raycast.cpp
+  src/app/cmd_rays.cpp
+  src/app/cmd_info.cpp
+)
+target_compile_options(deformray PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray PRIVATE deformray_core CLI11::CLI11)
+
+include(CTest)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

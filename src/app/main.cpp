@@ -1,0 +1,42 @@
+// deformray's command line. Exit status: 0 success, 1 an internal failure, 2 bad input (a flag,
+// a file or its contents); one line on stderr says what and where.
+#include <cstdio>
+#include <map>
+
+#include "app/commands.h"
+#include "geom/mesh.h"
+
+int main(int argc, char** argv) {
+    CLI::App app{"deformray: ray tracing of deforming triangle meshes with refit AABB trees"};
+    app.require_subcommand(1);
+    std::map<CLI::App*, dr::app::Action> actions;
+    auto add = [&](dr::app::Action (*reg)(CLI::App&)) {
+        const size_t before = app.get_subcommands({}).size();
+        dr::app::Action action = reg(app);
+        actions[app.get_subcommands({})[before]] = std::move(action);
+    };
+    add(dr::app::add_raycast);
+    add(dr::app::add_rays);
+    add(dr::app::add_info);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::CallForHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::CallForAllHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::ParseError& e) {
+        std::fprintf(stderr, "deformray: %s (see deformray --help)\n", e.what());
+        return 2;
+    }
+    try {
+        for (auto& [cmd, action] : actions)
+            if (cmd->parsed()) return action();
+        return 2;
+    } catch (const dr::InputError& e) {
+        std::fprintf(stderr, "deformray: %s\n", e.what());
+        return 2;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "deformray: internal error: %s\n", e.what());
+        return 1;
+    }
+}

@@ -1,0 +1,33 @@
+#pragma once
+// Top-down builders. They see primitive boxes and centroids only, never a mesh or the tree's
+// users, and return a Bvh whose node boxes are the exact unions of the primitive boxes.
+#include <span>
+#include <string>
+
+#include "bvh/bvh.h"
+
+namespace dr {
+
+enum class SplitStrategy {
+    midpoint,  // the longest axis of the centroid bounds, cut at its middle
+    sah,       // binned surface area heuristic: minimise a1*n1 + a2*n2 over the bin planes
+};
+
+struct BuildOptions {
+    SplitStrategy strategy = SplitStrategy::sah;
+    // Bins per axis for SAH; bins - 1 candidate planes per axis (10 bins = the seed's 9 planes).
+    int sah_bins = 16;
+    // A node with at most this many primitives becomes a leaf.
+    int leaf_size = 4;
+};
+
+// Throws InputError for a bad option (names the option); never for bad geometry.
+void check_build_options(const BuildOptions& options);
+SplitStrategy parse_split_strategy(const std::string& name);  // "midpoint" | "sah"
+const char* to_string(SplitStrategy s);
+
+// Builds over prim_boxes[i], i = 0..n-1; centroids are the box centres. Deterministic: the same
+// boxes give the same tree for any thread count.
+Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options = {});
+
+}  // namespace dr

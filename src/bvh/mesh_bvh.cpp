@@ -1,0 +1,14 @@
+#include "bvh/mesh_bvh.h"
+
+#include <tbb/parallel_for.h>
+
+namespace dr {
+
+std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh) {
+    std::vector<Aabb> boxes(mesh.triangle_count());
+    tbb::parallel_for(size_t(0), boxes.size(),
+                      [&](size_t i) { boxes[i] = mesh.triangle_bounds(uint32_t(i)); });
+    return boxes;
+}
+
+}  // namespace dr

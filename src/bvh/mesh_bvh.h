@@ -1,0 +1,58 @@
+#pragma once
+// A mesh's triangles as the primitives of a tree: build, refit and trace over current positions.
+#include <vector>
+
+#include "bvh/build.h"
+#include "bvh/refit.h"
+#include "bvh/traverse.h"
+#include "geom/mesh.h"
+#include "geom/triangle.h"
+
+namespace dr {
+
+// Canonical boxes of every triangle at its current positions, computed in parallel.
+std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh);
+
+inline Bvh build_bvh(const TriangleMesh& mesh, const BuildOptions& options = {}) {
+    return build_bvh(triangle_boxes(mesh), options);
+}
+
+inline Aabb mesh_prims_bounds(const TriangleMesh& mesh, std::span<const uint32_t> prims) {
+    Aabb box;
+    for (uint32_t p : prims) box.grow(mesh.triangle_bounds(p));
+    return box;
+}
+
+inline void refit(Bvh& bvh, const TriangleMesh& mesh) {
+    refit(bvh, [&](std::span<const uint32_t> prims) { return mesh_prims_bounds(mesh, prims); });
+}
+
+// A mesh's triangles as the primitives of a tree built over them.
+inline Hit trace_closest(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ray,
+                         TraceCounters& counters) {
+    const ShearedRay sr(ray);
+    Hit best;
+    best.t = ray.tmax;
+    closest_hit(bvh, ray, best, [&](uint32_t p, Hit& h) {
+        const glm::uvec3 t = mesh.indices[p];
+        TriangleHit th;
+        if (intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z], h.t, th) &&
+            closer(th.t, p, h))
+            h = {th.t, p, th.u, th.v};
+    }, counters);
+    if (!best.found()) best.t = std::numeric_limits<float>::infinity();
+    return best;
+}
+
+inline bool trace_any(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ray,
+                      TraceCounters& counters) {
+    const ShearedRay sr(ray);
+    return any_hit(bvh, ray, [&](uint32_t p) {
+        const glm::uvec3 t = mesh.indices[p];
+        TriangleHit th;
+        return intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z],
+                                  ray.tmax, th);
+    }, counters);
+}
+
+}  // namespace dr

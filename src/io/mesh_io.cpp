@@ -1,0 +1,102 @@
+#include "io/mesh_io.h"
+
+#include <OpenMesh/Core/IO/IOManager.hh>
+#include <OpenMesh/Core/IO/MeshIO.hh>
+#include <OpenMesh/Core/IO/importer/ImporterT.hh>
+#include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>
+#include <OpenMesh/Core/System/omstream.hh>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+
+namespace dr {
+
+namespace {
+
+using PolyMesh = OpenMesh::PolyMesh_ArrayKernelT<>;
+
+// OpenMesh's importer builds a half-edge mesh and drops faces it cannot link (non-manifold ones),
+// which would renumber the triangles after them. This importer also records every face exactly
+// as the reader delivers it, and refuses faces whose indices are out of range before OpenMesh
+// sees them.
+class FaceRecorder : public OpenMesh::IO::ImporterT<PolyMesh> {
+public:
+    explicit FaceRecorder(PolyMesh& mesh) : ImporterT(mesh) {}
+
+    OpenMesh::FaceHandle add_face(const VHandles& face) override {
+        const size_t n = n_vertices();
+        for (const auto& vh : face)
+            if (!vh.is_valid() || size_t(vh.idx()) >= n) {
+                if (bad_index < 0) bad_index = vh.idx(), bad_face = long(polygon_start.size());
+                return OpenMesh::FaceHandle();
+            }
+        polygon_start.push_back(uint32_t(corners.size()));
+        for (const auto& vh : face) corners.push_back(uint32_t(vh.idx()));
+        return face.size() >= 3 ? ImporterT::add_face(face) : OpenMesh::FaceHandle();
+    }
+
+    std::vector<uint32_t> polygon_start, corners;
+    long bad_index = -1, bad_face = -1;
+};
+
+void silence_openmesh() {
+    static const bool once = [] {
+        omerr().disable();
+        omlog().disable();
+        omout().disable();
+        return true;
+    }();
+    (void)once;
+}
+
+void check_readable(const std::string& path) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::file_status st = fs::status(path, ec);
+    if (!fs::exists(st)) throw InputError(path + ": no such file");
+    if (fs::is_directory(st)) throw InputError(path + ": is a directory, not a mesh file");
+    std::ifstream probe(path, std::ios::binary);
+    if (!probe) throw InputError(path + ": cannot be opened for reading");
+    if (probe.peek() == std::ifstream::traits_type::eof()) throw InputError(path + ": is empty");
+    std::string ext = fs::path(path).extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    if (ext != ".ply" && ext != ".obj" && ext != ".off" && ext != ".stl")
+        throw InputError(path + ": unsupported mesh format '" + ext +
+                         "' (expected .ply, .obj, .off or .stl)");
+}
+
+}  // namespace
+
+TriangleMesh load_mesh(const std::string& path) {
+    check_readable(path);
+    silence_openmesh();
+    PolyMesh poly;
+    FaceRecorder recorder(poly);
+    OpenMesh::IO::Options options;
+    if (!OpenMesh::IO::IOManager().read(path, recorder, options))
+        throw InputError(path + ": not a readable mesh of its format");
+    if (recorder.bad_index >= 0)
+        throw InputError(path + ": face " + std::to_string(recorder.bad_face) +
+                         " refers to vertex " + std::to_string(recorder.bad_index) +
+                         ", out of range (the file has " + std::to_string(poly.n_vertices()) +
+                         " vertices)");
+    TriangleMesh mesh;
+    mesh.rest.reserve(poly.n_vertices());
+    for (const auto& vh : poly.vertices()) {
+        const auto& p = poly.point(vh);
+        mesh.rest.emplace_back(p[0], p[1], p[2]);
+    }
+    const auto& start = recorder.polygon_start;
+    const auto& corners = recorder.corners;
+    for (size_t f = 0; f < start.size(); ++f) {
+        const size_t b = start[f], e = f + 1 < start.size() ? start[f + 1] : corners.size();
+        for (size_t k = b + 1; k + 1 < e; ++k)
+            mesh.indices.emplace_back(corners[b], corners[k], corners[k + 1]);
+    }
+    check_mesh(mesh, path);
+    mesh.current = mesh.rest;
+    return mesh;
+}
+
+}  // namespace dr

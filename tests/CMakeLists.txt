@@ -1,0 +1,13 @@
+require_package(Catch2 catch2 CONFIG)
+include(Catch)
+
+add_executable(deformray_tests
+  main.cpp
+)
+target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray_tests PRIVATE deformray_core Catch2::Catch2)
+target_compile_definitions(deformray_tests PRIVATE
+  DEFORMRAY_BIN="$<TARGET_FILE:deformray>"
+  DEFORMRAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(deformray_tests deformray)
+catch_discover_tests(deformray_tests)
