@@ -35,6 +35,11 @@ if(NOT TOMLPP_FOUND)
 endif()
 
 set(DR_WARNINGS -Wall -Wextra)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 reports -Wrestrict inside libstdc++ for `"literal" + std::string` at -O2 and above, a
+  # known false positive (GCC bug 105329) that names no line of ours.
+  list(APPEND DR_WARNINGS -Wno-restrict)
+endif()
 
 add_library(deformray_core
   src/geom/mesh.cpp
@@ -43,10 +48,25 @@ add_library(deformray_core
   src/bvh/mesh_bvh.cpp
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
+  src/io/sequence.cpp
+  src/io/image_io.cpp
+  src/io/frame_pattern.cpp
+  src/io/stats.cpp
+  src/policy/policy.cpp
+  src/scene/scene.cpp
+  src/scene/frame_update.cpp
+  src/render/render.cpp
 )
 target_include_directories(deformray_core PUBLIC src)
 target_compile_options(deformray_core PRIVATE ${DR_WARNINGS})
-target_link_libraries(deformray_core PUBLIC glm::glm TBB::tbb OpenMeshCore)
+target_link_libraries(deformray_core PUBLIC deformray_anim glm::glm TBB::tbb OpenMeshCore
+  PkgConfig::OIIO PkgConfig::TOMLPP)
+
+# Deformers know geometry only (glm), not trees or scenes.
+add_library(deformray_anim anim/deformer.cpp)
+target_include_directories(deformray_anim PUBLIC . )
+target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray_anim PUBLIC glm::glm TBB::tbb)
 
 add_executable(deformray
   src/app/main.cpp
@@ -54,6 +74,7 @@ add_executable(deformray
   src/app/cmd_raycast.cpp
   src/app/cmd_rays.cpp
   src/app/cmd_info.cpp
+  src/app/cmd_render.cpp
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray PRIVATE deformray_core CLI11::CLI11)

@@ -61,14 +61,14 @@ int run_raycast(const RaycastArgs& a) {
     }
     if (!a.quiet) {
         const double n = double(std::max<size_t>(rays.size(), 1));
-        std::fprintf(stderr,
-                     "%zu triangles, %zu rays: build %.2f ms (%s, leaf %d)%s, trace %.2f ms "
-                     "(%.3f Mrays/s, 1 thread), %.1f box and %.1f triangle tests per ray\n",
-                     mesh.triangle_count(), rays.size(), build_ms, to_string(options.strategy),
-                     options.leaf_size,
-                     a.build_on.empty() ? "" : (", refit " + std::to_string(refit_ms) + " ms").c_str(),
-                     trace_ms, rays.size() / (trace_ms * 1e3), total.box_tests / n,
-                     total.tri_tests / n);
+        std::fprintf(
+            stderr,
+            "%zu triangles, %zu rays: build %.2f ms (%s, leaf %d)%s, trace %.2f ms "
+            "(%.3f Mrays/s, 1 thread), %.1f box and %.1f triangle tests per ray\n",
+            mesh.triangle_count(), rays.size(), build_ms, to_string(options.strategy),
+            options.leaf_size,
+            a.build_on.empty() ? "" : (", refit " + std::to_string(refit_ms) + " ms").c_str(),
+            trace_ms, rays.size() / (trace_ms * 1e3), total.box_tests / n, total.tri_tests / n);
     }
     return 0;
 }

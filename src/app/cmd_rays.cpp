@@ -27,7 +27,8 @@ int run_rays(const RaysArgs& a) {
     std::uniform_real_distribution<float> u01(0.f, 1.f);
     std::FILE* f = std::fopen(a.out.c_str(), "w");
     if (!f) throw InputError(a.out + ": cannot be opened for writing");
-    std::fprintf(f, "# %u rays at %s (seed %u): ox oy oz dx dy dz\n", a.count, a.mesh.c_str(), a.seed);
+    std::fprintf(f, "# %u rays at %s (seed %u): ox oy oz dx dy dz\n", a.count, a.mesh.c_str(),
+                 a.seed);
     for (uint32_t i = 0; i < a.count; ++i) {
         const float z = 2.f * u01(rng) - 1.f, phi = 2.f * std::numbers::pi_v<float> * u01(rng);
         const float s = std::sqrt(std::max(0.f, 1.f - z * z));
@@ -47,7 +48,8 @@ Action add_rays(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand("rays", "write a file of random rays aimed at a mesh");
     cmd->add_option("MESH", args->mesh, "mesh file")->required();
     cmd->add_option("-o,--output", args->out, "rays file to write")->required();
-    cmd->add_option("-n,--count", args->count, "number of rays")->capture_default_str()
+    cmd->add_option("-n,--count", args->count, "number of rays")
+        ->capture_default_str()
         ->check(CLI::Range(1u, 100000000u));
     cmd->add_option("--seed", args->seed, "random seed")->capture_default_str();
     return [args] { return run_rays(*args); };

@@ -21,5 +21,6 @@ struct TreeFlags {
 Action add_raycast(CLI::App& app);
 Action add_rays(CLI::App& app);
 Action add_info(CLI::App& app);
+Action add_render(CLI::App& app);
 
 }  // namespace dr::app

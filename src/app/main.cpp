@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
         dr::app::Action action = reg(app);
         actions[app.get_subcommands({})[before]] = std::move(action);
     };
+    add(dr::app::add_render);
     add(dr::app::add_raycast);
     add(dr::app::add_rays);
     add(dr::app::add_info);

@@ -7,7 +7,8 @@ void TreeFlags::add_to(CLI::App& cmd) {
     cmd.add_option("--builder", builder, "tree builder: midpoint or sah")->capture_default_str();
     cmd.add_option("--leaf-size", options.leaf_size, "most triangles per leaf (1-255)")
         ->capture_default_str();
-    cmd.add_option("--bins", options.sah_bins, "SAH bins per axis (2-256; 10 = the seed's 9 planes)")
+    cmd.add_option("--bins", options.sah_bins,
+                   "SAH bins per axis (2-256; 10 = the seed's 9 planes)")
         ->capture_default_str();
 }
 

@@ -43,7 +43,7 @@ struct Split {
 };
 
 class Builder {
-public:
+  public:
     Builder(std::span<const Aabb> boxes, const BuildOptions& opt) : boxes_(boxes), opt_(opt) {
         const uint32_t n = uint32_t(boxes.size());
         centroids_.resize(n);
@@ -64,7 +64,7 @@ public:
         return compact();
     }
 
-private:
+  private:
     RangeBounds bounds_of(uint32_t begin, uint32_t end) const {
         auto serial = [&](uint32_t b, uint32_t e) {
             RangeBounds r;
@@ -131,9 +131,8 @@ private:
             const Split s = best_sah_split(begin, end, centroid_box);
             if (s.axis < 0) return median_split(begin, end, axis);
             const BinMap map(centroid_box, s.axis, opt_.sah_bins);
-            cut = std::partition(first, last, [&](uint32_t p) {
-                return map.bin(centroids_[p][s.axis]) <= s.bin;
-            });
+            cut = std::partition(
+                first, last, [&](uint32_t p) { return map.bin(centroids_[p][s.axis]) <= s.bin; });
         }
         // Rounding can leave a side empty (a plane at the very edge of the centroid bounds):
         // fall back to the object median so that each side gets at least one primitive.
@@ -271,7 +270,9 @@ SplitStrategy parse_split_strategy(const std::string& name) {
     throw InputError("builder '" + name + "': expected midpoint or sah");
 }
 
-const char* to_string(SplitStrategy s) { return s == SplitStrategy::sah ? "sah" : "midpoint"; }
+const char* to_string(SplitStrategy s) {
+    return s == SplitStrategy::sah ? "sah" : "midpoint";
+}
 
 Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {
     check_build_options(options);

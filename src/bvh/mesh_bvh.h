@@ -24,7 +24,8 @@ inline Aabb mesh_prims_bounds(const TriangleMesh& mesh, std::span<const uint32_t
 }
 
 inline void refit(Bvh& bvh, const TriangleMesh& mesh) {
-    refit(bvh, [&](std::span<const uint32_t> prims) { return mesh_prims_bounds(mesh, prims); });
+    refit_with_leaf_bounds(
+        bvh, [&](std::span<const uint32_t> prims) { return mesh_prims_bounds(mesh, prims); });
 }
 
 // A mesh's triangles as the primitives of a tree built over them.
@@ -33,13 +34,17 @@ inline Hit trace_closest(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ra
     const ShearedRay sr(ray);
     Hit best;
     best.t = ray.tmax;
-    closest_hit(bvh, ray, best, [&](uint32_t p, Hit& h) {
-        const glm::uvec3 t = mesh.indices[p];
-        TriangleHit th;
-        if (intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z], h.t, th) &&
-            closer(th.t, p, h))
-            h = {th.t, p, th.u, th.v};
-    }, counters);
+    closest_hit(
+        bvh, ray, best,
+        [&](uint32_t p, Hit& h) {
+            const glm::uvec3 t = mesh.indices[p];
+            TriangleHit th;
+            if (intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z], h.t,
+                                   th) &&
+                closer(th.t, p, h))
+                h = {th.t, p, th.u, th.v};
+        },
+        counters);
     if (!best.found()) best.t = std::numeric_limits<float>::infinity();
     return best;
 }
@@ -47,12 +52,15 @@ inline Hit trace_closest(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ra
 inline bool trace_any(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ray,
                       TraceCounters& counters) {
     const ShearedRay sr(ray);
-    return any_hit(bvh, ray, [&](uint32_t p) {
-        const glm::uvec3 t = mesh.indices[p];
-        TriangleHit th;
-        return intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z],
-                                  ray.tmax, th);
-    }, counters);
+    return any_hit(
+        bvh, ray,
+        [&](uint32_t p) {
+            const glm::uvec3 t = mesh.indices[p];
+            TriangleHit th;
+            return intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z],
+                                      ray.tmax, th);
+        },
+        counters);
 }
 
 }  // namespace dr

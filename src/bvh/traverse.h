@@ -29,6 +29,11 @@ struct BoxRay {
 // values, so that a ray parallel to an axis with its origin exactly on a face (0 * inf = NaN)
 // leaves that axis unconstrained: the comparisons below ignore NaN. The exit distance is widened
 // by 2*gamma(3) (pbrt) so that rounding never culls a box the ray actually touches.
+inline constexpr float kGamma3 = 3.f * 0x1p-24f / (1.f - 3.f * 0x1p-24f);
+inline float widen(float t) {
+    return t * (1.f + 2.f * kGamma3);
+}
+
 inline bool slab_test(const Node& n, const BoxRay& r, float tmax, float& entry) {
     float t0 = r.tmin, t1 = tmax;
     for (int a = 0; a < 3; ++a) {
@@ -39,9 +44,8 @@ inline bool slab_test(const Node& n, const BoxRay& r, float tmax, float& entry) 
         t0 = tn > t0 ? tn : t0;
         t1 = tf < t1 ? tf : t1;
     }
-    constexpr float kGamma3 = 3.f * 0x1p-24f / (1.f - 3.f * 0x1p-24f);
     entry = t0;
-    return t0 <= t1 * (1.f + 2.f * kGamma3);
+    return t0 <= widen(t1);
 }
 
 struct StackEntry {
@@ -49,9 +53,10 @@ struct StackEntry {
     float entry;
 };
 
-// intersect(prim, best) tests one primitive and updates `best` (a Hit) when it is closer.
-template <class Intersect>
-void closest_hit(const Bvh& bvh, const Ray& ray, Hit& best, Intersect&& intersect,
+// intersect(prim, best) tests one primitive and updates `best` when it is closer. HitT is any
+// type with a float `t`: the best distance so far, which culls subtrees.
+template <class HitT, class Intersect>
+void closest_hit(const Bvh& bvh, const Ray& ray, HitT& best, Intersect&& intersect,
                  TraceCounters& counters) {
     if (bvh.empty()) return;
     const BoxRay br(ray);
@@ -90,7 +95,7 @@ void closest_hit(const Bvh& bvh, const Ray& ray, Hit& best, Intersect&& intersec
         for (;;) {
             if (top == 0) return;
             const StackEntry e = stack[--top];
-            if (e.entry <= best.t) {
+            if (e.entry <= widen(best.t)) {
                 current = e.node;
                 break;
             }

@@ -10,7 +10,8 @@ namespace dr {
 
 Aabb TriangleMesh::bounds() const {
     Aabb box;
-    for (const glm::uvec3& t : indices) box.grow(triangle_box(current[t.x], current[t.y], current[t.z]));
+    for (const glm::uvec3& t : indices)
+        box.grow(triangle_box(current[t.x], current[t.y], current[t.z]));
     return box;
 }
 
@@ -124,7 +125,8 @@ TriangleMesh make_triangle_soup(uint32_t count, float size, uint32_t seed) {
     f.reserve(count);
     for (uint32_t i = 0; i < count; ++i) {
         const glm::vec3 c(unit(rng), unit(rng), unit(rng));
-        for (int k = 0; k < 3; ++k) v.push_back(c + glm::vec3(offset(rng), offset(rng), offset(rng)));
+        for (int k = 0; k < 3; ++k)
+            v.push_back(c + glm::vec3(offset(rng), offset(rng), offset(rng)));
         f.push_back({3 * i, 3 * i + 1, 3 * i + 2});
     }
     return from_rest(std::move(v), std::move(f));

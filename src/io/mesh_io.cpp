@@ -21,7 +21,7 @@ using PolyMesh = OpenMesh::PolyMesh_ArrayKernelT<>;
 // as the reader delivers it, and refuses faces whose indices are out of range before OpenMesh
 // sees them.
 class FaceRecorder : public OpenMesh::IO::ImporterT<PolyMesh> {
-public:
+  public:
     explicit FaceRecorder(PolyMesh& mesh) : ImporterT(mesh) {}
 
     OpenMesh::FaceHandle add_face(const VHandles& face) override {

@@ -56,9 +56,11 @@ std::vector<Ray> load_rays(const std::string& path) {
         r.dir = {v[3], v[4], v[5]};
         if (v.size() == 7) r.tmax = v[6];
         for (int k = 0; k < 6; ++k)
-            if (!std::isfinite(v[k])) throw InputError(where + ": origin and direction must be finite");
+            if (!std::isfinite(v[k]))
+                throw InputError(where + ": origin and direction must be finite");
         if (r.dir == glm::vec3(0)) throw InputError(where + ": the direction is zero");
-        if (std::isnan(r.tmax) || r.tmax <= 0.f) throw InputError(where + ": tmax must be greater than 0");
+        if (std::isnan(r.tmax) || r.tmax <= 0.f)
+            throw InputError(where + ": tmax must be greater than 0");
         rays.push_back(r);
     }
     if (in.bad()) throw InputError(path + ": read error");

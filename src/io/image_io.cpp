@@ -1,0 +1,95 @@
+#include "io/image_io.h"
+
+#include <OpenImageIO/imageio.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+#include "geom/mesh.h"
+
+namespace dr {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string lower_extension(const std::string& path) {
+    std::string ext = fs::path(path).extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    return ext;
+}
+
+bool keeps_float(const std::string& path) {
+    const std::string ext = lower_extension(path);
+    return ext == ".exr" || ext == ".hdr";
+}
+
+uint8_t to_srgb8(float linear) {
+    const float c = std::clamp(linear, 0.f, 1.f);
+    const float s = c <= 0.0031308f ? 12.92f * c : 1.055f * std::pow(c, 1.f / 2.4f) - 0.055f;
+    return uint8_t(std::lround(s * 255.f));
+}
+
+fs::path temp_beside(const fs::path& target) {
+    // Keeps the extension last, because OpenImageIO chooses the format from it.
+    return target.parent_path() / ("." + target.stem().string() + ".partial-" +
+                                   std::to_string(::getpid()) + target.extension().string());
+}
+
+void write_file(const Image& img, const std::string& file, const std::string& shown) {
+    auto out = OIIO::ImageOutput::create(file);
+    if (!out) throw InputError(shown + ": OpenImageIO cannot write this format");
+    const bool as_float = keeps_float(file);
+    OIIO::ImageSpec spec(img.width, img.height, 3,
+                         as_float ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::UINT8);
+    if (!as_float) spec.attribute("oiio:ColorSpace", "sRGB");
+    if (!out->open(file, spec)) throw InputError(shown + ": cannot write: " + out->geterror());
+    bool ok;
+    if (as_float) {
+        ok = out->write_image(OIIO::TypeDesc::FLOAT, img.rgb.data());
+    } else {
+        std::vector<uint8_t> bytes(img.rgb.size());
+        std::transform(img.rgb.begin(), img.rgb.end(), bytes.begin(), to_srgb8);
+        ok = out->write_image(OIIO::TypeDesc::UINT8, bytes.data());
+    }
+    const bool closed = out->close();
+    if (!ok || !closed) throw InputError(shown + ": write failed: " + out->geterror());
+}
+
+}  // namespace
+
+void check_image_format(const std::string& path) {
+    auto out = OIIO::ImageOutput::create(path);
+    if (!out)
+        throw InputError(path + ": OpenImageIO cannot write '" + lower_extension(path) +
+                         "' files (use .png, .exr, .bmp, .jpg or .tif)");
+}
+
+void write_image(const Image& img, const std::string& path) {
+    const fs::path target(path);
+    const fs::path temp = temp_beside(target);
+    try {
+        write_file(img, temp.string(), path);
+        std::error_code ec;
+        fs::rename(temp, target, ec);
+        if (ec)
+            throw InputError(path + ": cannot move the finished frame into place: " + ec.message());
+    } catch (...) {
+        std::error_code ignore;
+        fs::remove(temp, ignore);
+        throw;
+    }
+}
+
+bool image_complete(const std::string& path, int width, int height) {
+    auto in = OIIO::ImageInput::open(path);
+    if (!in) return false;
+    const OIIO::ImageSpec& spec = in->spec();
+    const bool ok = spec.width == width && spec.height == height;
+    in->close();
+    return ok;
+}
+
+}  // namespace dr

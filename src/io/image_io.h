@@ -1,0 +1,20 @@
+#pragma once
+#include <string>
+
+#include "render/render.h"
+
+namespace dr {
+
+// Writes through OpenImageIO, which picks the format from the extension (.png .exr .bmp .jpg
+// .tif ...). EXR and HDR keep linear floats; other formats get 8-bit sRGB. The image goes to a
+// temporary file beside `path` and is renamed into place, so `path` is never half-written.
+// Throws InputError naming the path.
+void write_image(const Image& image, const std::string& path);
+
+// True when `path` holds a complete image of the given size (what --resume trusts).
+bool image_complete(const std::string& path, int width, int height);
+
+// Throws InputError unless OpenImageIO can write files with this path's extension.
+void check_image_format(const std::string& path);
+
+}  // namespace dr

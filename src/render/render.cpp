@@ -1,0 +1,138 @@
+#include "render/render.h"
+
+#include <tbb/blocked_range2d.h>
+#include <tbb/combinable.h>
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+
+#include "scene/trace.h"
+
+namespace dr {
+
+namespace {
+
+constexpr int kTile = 16;
+
+// A 32-bit integer hash (lowbias32, by Chris Wellons) folded over the inputs.
+uint32_t hash(uint32_t x) {
+    x ^= x >> 16;
+    x *= 0x7feb352du;
+    x ^= x >> 15;
+    x *= 0x846ca68bu;
+    x ^= x >> 16;
+    return x;
+}
+
+float unit_float(uint32_t h) {
+    return float(h >> 8) * 0x1p-24f;
+}
+
+struct ShadingPoint {
+    glm::vec3 position, normal;
+};
+
+ShadingPoint shading_point(const Scene& scene, const Ray& ray, const SceneHit& hit) {
+    const Instance& inst = scene.instances[hit.inst];
+    const MeshObject& obj = scene.meshes[inst.mesh];
+    glm::vec3 n;
+    if (obj.smooth) {
+        const glm::uvec3 t = obj.mesh.indices[hit.prim];
+        n = (1.f - hit.u - hit.v) * obj.normals[t.x] + hit.u * obj.normals[t.y] +
+            hit.v * obj.normals[t.z];
+    } else {
+        n = obj.normals[hit.prim];
+    }
+    n = glm::normalize(inst.normal_to_world * n);
+    // Two-sided: shade the side the ray sees.
+    if (glm::dot(n, ray.dir) > 0.f) n = -n;
+    return {ray.origin + hit.t * ray.dir, n};
+}
+
+glm::vec3 shade(const Scene& scene, const Ray& ray, const SceneHit& hit, RenderCounters& c) {
+    const ShadingPoint sp = shading_point(scene, ray, hit);
+    const MeshObject& obj = scene.meshes[scene.instances[hit.inst].mesh];
+    // Offsetting along the normal keeps a shadow ray from hitting its own triangle.
+    const glm::vec3 origin = sp.position + sp.normal * (1e-4f * scene.scale);
+    glm::vec3 light_sum = scene.ambient;
+    for (const Light& light : scene.lights) {
+        glm::vec3 to_light = light.direction;
+        float dist = std::numeric_limits<float>::infinity();
+        float falloff = 1.f;
+        if (light.type == Light::Type::point) {
+            to_light = light.position - origin;
+            dist = glm::length(to_light);
+            if (dist <= 0.f) continue;
+            to_light /= dist;
+            falloff = light.intensity / (dist * dist);
+        }
+        const float cos_theta = glm::dot(sp.normal, to_light);
+        if (cos_theta <= 0.f) continue;  // the light is behind the surface
+        Ray shadow;
+        shadow.origin = origin;
+        shadow.dir = to_light;
+        shadow.tmax = dist;
+        ++c.shadow_rays;
+        if (occluded(scene, shadow, c.shadow)) continue;
+        light_sum += light.color * (cos_theta * falloff);
+    }
+    return obj.color * light_sum;
+}
+
+glm::vec3 trace_pixel(const Scene& scene, const Camera& cam, const RenderSettings& s, uint32_t x,
+                      uint32_t y, RenderCounters& c) {
+    glm::vec3 sum(0);
+    const uint32_t n = uint32_t(s.samples);
+    for (uint32_t k = 0; k < n; ++k) {
+        const glm::vec2 o = n == 1 ? glm::vec2(0.5f) : sample_offset(x, y, s.frame, k, n);
+        const Ray ray = cam.ray(float(x) + o.x, float(y) + o.y);
+        ++c.primary_rays;
+        const SceneHit hit = trace_scene(scene, ray, c.primary);
+        sum += hit.found() ? shade(scene, ray, hit, c) : scene.background;
+    }
+    return sum / float(n);
+}
+
+}  // namespace
+
+RenderCounters& RenderCounters::operator+=(const RenderCounters& o) {
+    primary_rays += o.primary_rays;
+    shadow_rays += o.shadow_rays;
+    primary += o.primary;
+    shadow += o.shadow;
+    return *this;
+}
+
+glm::vec2 sample_offset(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint32_t n) {
+    const uint32_t cols = uint32_t(std::ceil(std::sqrt(double(n))));
+    const uint32_t rows = (n + cols - 1) / cols;
+    const uint32_t h = hash(hash(hash(hash(x) ^ y) ^ frame) ^ k);
+    const float jx = unit_float(h), jy = unit_float(hash(h));
+    return {(float(k % cols) + jx) / float(cols), (float(k / cols) + jy) / float(rows)};
+}
+
+Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& counters) {
+    Image img;
+    img.width = s.width;
+    img.height = s.height;
+    img.rgb.assign(size_t(s.width) * s.height * 3, 0.f);
+    const Camera cam(scene.camera, s.width, s.height);
+    tbb::combinable<RenderCounters> per_thread;
+    tbb::parallel_for(tbb::blocked_range2d<int>(0, s.height, kTile, 0, s.width, kTile),
+                      [&](const tbb::blocked_range2d<int>& tile) {
+                          RenderCounters& c = per_thread.local();
+                          for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
+                              for (int x = tile.cols().begin(); x < tile.cols().end(); ++x) {
+                                  const glm::vec3 v =
+                                      trace_pixel(scene, cam, s, uint32_t(x), uint32_t(y), c);
+                                  float* out = &img.rgb[(size_t(y) * s.width + x) * 3];
+                                  out[0] = v.x;
+                                  out[1] = v.y;
+                                  out[2] = v.z;
+                              }
+                      });
+    per_thread.combine_each([&](const RenderCounters& c) { counters += c; });
+    return img;
+}
+
+}  // namespace dr

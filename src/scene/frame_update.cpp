@@ -1,0 +1,114 @@
+#include "scene/frame_update.h"
+
+#include "base/stopwatch.h"
+#include "bvh/mesh_bvh.h"
+
+namespace dr {
+
+namespace {
+
+struct TreeStep {
+    bool built = false;
+    double ms = 0;
+};
+
+// Chooses refit or rebuild for one tree. `refit_tree` and `build_tree` do the work; metrics are
+// taken after the refit because volume:G and sah:G judge the refit tree.
+template <class Refit, class Build>
+TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, int64_t frame,
+                   const RebuildPolicy& policy, Refit&& refit_tree, Build&& build_tree) {
+    TreeStep step;
+    Stopwatch clock;
+    auto build = [&] {
+        build_tree();
+        at_build = compute_metrics(bvh);
+        built_frame = frame;
+        step.built = true;
+    };
+    TreeHistory h;
+    h.frames_since_build = uint32_t(frame - built_frame);
+    if (built_frame < 0 || frame < built_frame || policy.rebuild_before_refit(h)) {
+        build();
+    } else {
+        refit_tree();
+        if (policy.measures_tree()) {
+            const TreeMetrics m = compute_metrics(bvh);
+            h.volume_ratio = at_build.total_volume > 0 ? m.total_volume / at_build.total_volume : 1;
+            h.sah_ratio = at_build.sah_cost > 0 ? m.sah_cost / at_build.sah_cost : 1;
+            if (policy.rebuild_after_refit(h)) build();
+        }
+    }
+    step.ms = clock.ms();
+    return step;
+}
+
+void count(TreeFrameStats& s, const TreeStep& step) {
+    (step.built ? s.rebuilds : s.refits) += 1;
+    (step.built ? s.build_ms : s.refit_ms) += step.ms;
+}
+
+void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const BuildOptions& build,
+                TreeFrameStats& stats, TreeMetrics& at_build, int64_t& built_frame) {
+    auto world_boxes = [&] {
+        std::vector<Aabb> boxes(scene.instances.size());
+        for (uint32_t i = 0; i < boxes.size(); ++i) boxes[i] = instance_world_box(scene, i);
+        return boxes;
+    };
+    const TreeStep step = step_tree(
+        scene.top, at_build, built_frame, frame, policy,
+        [&] {
+            refit_with_leaf_bounds(scene.top, [&](std::span<const uint32_t> ids) {
+                Aabb box;
+                for (uint32_t i : ids) box.grow(instance_world_box(scene, i));
+                return box;
+            });
+        },
+        [&] { scene.top = build_bvh(world_boxes(), build); });
+    count(stats, step);
+}
+
+}  // namespace
+
+Aabb instance_world_box(const Scene& scene, uint32_t instance) {
+    const Instance& inst = scene.instances[instance];
+    const Aabb local = scene.meshes[inst.mesh].bvh.bounds();
+    Aabb world;
+    for (int c = 0; c < 8; ++c) {
+        const glm::vec3 p((c & 1) ? local.max.x : local.min.x, (c & 2) ? local.max.y : local.min.y,
+                          (c & 4) ? local.max.z : local.min.z);
+        world.grow(glm::vec3(inst.to_world * glm::vec4(p, 1.f)));
+    }
+    return world.canonical();
+}
+
+TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
+                            const BuildOptions& build) {
+    TreeFrameStats stats;
+    double sah_at_build = 0, volume_at_build = 0;
+    for (MeshObject& obj : scene.meshes) {
+        const bool first = obj.built_frame < 0;
+        if (!obj.animated() && !first) continue;
+        Stopwatch deform_clock;
+        if (obj.animated())
+            anim::deform(obj.mesh.rest, obj.rest_info, obj.deformers, t, obj.mesh.current);
+        update_normals(obj);
+        stats.deform_ms += deform_clock.ms();
+        const TreeStep step = step_tree(
+            obj.bvh, obj.metrics_at_build, obj.built_frame, frame, policy,
+            [&] { refit(obj.bvh, obj.mesh); }, [&] { obj.bvh = build_bvh(obj.mesh, build); });
+        count(stats, step);
+        if (!obj.animated()) continue;
+        const TreeMetrics m = compute_metrics(obj.bvh);
+        stats.sah_cost += m.sah_cost;
+        stats.volume += m.total_volume;
+        sah_at_build += obj.metrics_at_build.sah_cost;
+        volume_at_build += obj.metrics_at_build.total_volume;
+    }
+    if (sah_at_build > 0) stats.sah_ratio = stats.sah_cost / sah_at_build;
+    if (volume_at_build > 0) stats.volume_ratio = stats.volume / volume_at_build;
+    update_top(scene, frame, policy, build, stats, scene.top_metrics_at_build,
+               scene.top_built_frame);
+    return stats;
+}
+
+}  // namespace dr

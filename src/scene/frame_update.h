@@ -1,0 +1,26 @@
+#pragma once
+// One step of the animation loop before rendering: deform every animated mesh to time t, then let
+// the policy choose refit or rebuild for each mesh tree and for the tree over instances.
+#include <cstdint>
+
+#include "bvh/build.h"
+#include "policy/policy.h"
+#include "scene/scene.h"
+
+namespace dr {
+
+struct TreeFrameStats {
+    uint32_t rebuilds = 0, refits = 0;  // over all trees of the scene this frame
+    double deform_ms = 0, build_ms = 0, refit_ms = 0;
+    // Summed over the animated meshes' trees, after this frame's update, and their ratio to the
+    // same sums right after each tree's last build.
+    double sah_cost = 0, volume = 0, sah_ratio = 1, volume_ratio = 1;
+};
+
+TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
+                            const BuildOptions& build);
+
+// The world box of each instance: its mesh tree's root box through its transform.
+Aabb instance_world_box(const Scene& scene, uint32_t instance);
+
+}  // namespace dr

@@ -1,0 +1,61 @@
+#include "scene/scene.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace dr {
+
+void set_transform(Instance& inst, const glm::mat4& to_world) {
+    inst.to_world = to_world;
+    inst.to_object = glm::inverse(to_world);
+    inst.normal_to_world = glm::transpose(glm::mat3(inst.to_object));
+}
+
+void prepare_mesh_object(MeshObject& obj) {
+    const TriangleMesh& m = obj.mesh;
+    obj.rest_info = anim::measure_rest(m.rest);
+    if (!obj.smooth) {
+        obj.normals.resize(m.triangle_count());
+        return;
+    }
+    VertexFaces& vf = obj.vertex_faces;
+    vf.start.assign(m.vertex_count() + 1, 0);
+    for (const glm::uvec3& t : m.indices)
+        for (int k = 0; k < 3; ++k) ++vf.start[t[k] + 1];
+    for (size_t v = 0; v < m.vertex_count(); ++v) vf.start[v + 1] += vf.start[v];
+    vf.faces.resize(vf.start.back());
+    std::vector<uint32_t> fill(vf.start.begin(), vf.start.end() - 1);
+    for (uint32_t f = 0; f < m.triangle_count(); ++f)
+        for (int k = 0; k < 3; ++k) vf.faces[fill[m.indices[f][k]]++] = f;
+    obj.normals.resize(m.vertex_count());
+}
+
+static glm::vec3 face_cross(const TriangleMesh& m, uint32_t f) {
+    const glm::uvec3 t = m.indices[f];
+    return glm::cross(m.current[t.y] - m.current[t.x], m.current[t.z] - m.current[t.x]);
+}
+
+static glm::vec3 safe_normalize(glm::vec3 n) {
+    const float len = glm::length(n);
+    return len > 0.f ? n / len : glm::vec3(0, 1, 0);
+}
+
+void update_normals(MeshObject& obj) {
+    const TriangleMesh& m = obj.mesh;
+    const size_t n = obj.normals.size();
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, n, 2048), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t i = r.begin(); i < r.end(); ++i) {
+                if (!obj.smooth) {
+                    obj.normals[i] = safe_normalize(face_cross(m, uint32_t(i)));
+                    continue;
+                }
+                glm::vec3 sum(0);
+                for (uint32_t k = obj.vertex_faces.start[i]; k < obj.vertex_faces.start[i + 1]; ++k)
+                    sum += face_cross(m, obj.vertex_faces.faces[k]);
+                obj.normals[i] = safe_normalize(sum);
+            }
+        });
+}
+
+}  // namespace dr

@@ -1,0 +1,76 @@
+#pragma once
+// A scene: meshes in their rest pose with their deformers and trees, instances that place them
+// (sharing one bottom-level tree per mesh: the seed's InstanceObject), lights, a camera, and a
+// top-level tree over the instances' world boxes.
+#include <glm/glm.hpp>
+#include <string>
+#include <vector>
+
+#include "anim/deformer.h"
+#include "bvh/bvh.h"
+#include "bvh/metrics.h"
+#include "geom/mesh.h"
+#include "scene/camera.h"
+
+namespace dr {
+
+struct Light {
+    enum class Type { direct, point };
+    Type type = Type::direct;
+    glm::vec3 direction{0, 1, 0};  // direct: unit vector towards the light
+    glm::vec3 position{0};         // point
+    glm::vec3 color{1};
+    float intensity = 1.f;  // point: radiant intensity, falling off with distance squared
+};
+
+// For smooth normals: the faces around each vertex, as compressed rows.
+struct VertexFaces {
+    std::vector<uint32_t> start;  // size vertex_count + 1
+    std::vector<uint32_t> faces;
+};
+
+struct MeshObject {
+    std::string name;
+    TriangleMesh mesh;
+    anim::DeformerList deformers;
+    anim::RestInfo rest_info{};
+    glm::vec3 color{0.8f};
+    bool smooth = true;
+    VertexFaces vertex_faces;
+    std::vector<glm::vec3> normals;  // per vertex (smooth) or per triangle (faceted)
+    Bvh bvh;
+    TreeMetrics metrics_at_build;
+    int64_t built_frame = -1;
+
+    bool animated() const { return !deformers.empty(); }
+};
+
+struct Instance {
+    uint32_t mesh = 0;
+    glm::mat4 to_world{1};
+    glm::mat4 to_object{1};
+    glm::mat3 normal_to_world{1};  // inverse transpose of to_world's upper 3x3
+};
+
+struct Scene {
+    std::vector<MeshObject> meshes;
+    std::vector<Instance> instances;
+    std::vector<Light> lights;
+    CameraSpec camera;
+    glm::vec3 ambient{0.1f};
+    glm::vec3 background{0.05f, 0.07f, 0.1f};
+    Bvh top;  // primitives are instance ids
+    TreeMetrics top_metrics_at_build;
+    int64_t top_built_frame = -1;
+    float scale = 1.f;  // the scene's diagonal: sets the shadow-ray offset
+};
+
+// Fills in an instance's derived matrices from to_world.
+void set_transform(Instance& inst, const glm::mat4& to_world);
+// Builds vertex_faces and sizes normals; call once a mesh object is loaded.
+void prepare_mesh_object(MeshObject& obj);
+// Recomputes normals from current positions: area-weighted face normals summed per vertex in a
+// fixed order, so the result is the same for any thread count.
+void update_normals(MeshObject& obj);
+
+}  // namespace dr

@@ -1,0 +1,79 @@
+#pragma once
+// Rays against a whole scene: the top-level tree over instances, then each instance's mesh tree
+// in object space. The object-space direction is not renormalised, so t means the same distance
+// along the ray in every instance and hits compare directly.
+#include "bvh/traverse.h"
+#include "scene/scene.h"
+
+namespace dr {
+
+struct SceneHit {
+    float t = std::numeric_limits<float>::infinity();
+    uint32_t inst = kNoHit;
+    uint32_t prim = kNoHit;
+    float u = 0, v = 0;
+    bool found() const { return prim != kNoHit; }
+};
+
+// Ties at equal t go to the lower (instance, primitive): images never depend on tree shape.
+inline bool closer(float t, uint32_t inst, uint32_t prim, const SceneHit& best) {
+    return t < best.t ||
+           (t == best.t && (inst < best.inst || (inst == best.inst && prim < best.prim)));
+}
+
+inline Ray to_object(const Instance& inst, const Ray& r) {
+    Ray local = r;
+    local.origin = glm::vec3(inst.to_object * glm::vec4(r.origin, 1.f));
+    local.dir = glm::vec3(inst.to_object * glm::vec4(r.dir, 0.f));
+    return local;
+}
+
+inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters) {
+    SceneHit best;
+    best.t = ray.tmax;
+    closest_hit(
+        scene.top, ray, best,
+        [&](uint32_t i, SceneHit& h) {
+            const Instance& inst = scene.instances[i];
+            const MeshObject& obj = scene.meshes[inst.mesh];
+            const Ray local = to_object(inst, ray);
+            const ShearedRay sr(local);
+            closest_hit(
+                obj.bvh, local, h,
+                [&](uint32_t p, SceneHit& hh) {
+                    const glm::uvec3 t = obj.mesh.indices[p];
+                    const auto& pos = obj.mesh.current;
+                    TriangleHit th;
+                    if (intersect_triangle(sr, pos[t.x], pos[t.y], pos[t.z], hh.t, th) &&
+                        closer(th.t, i, p, hh))
+                        hh = {th.t, i, p, th.u, th.v};
+                },
+                counters);
+        },
+        counters);
+    if (!best.found()) best.t = std::numeric_limits<float>::infinity();
+    return best;
+}
+
+inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters) {
+    return any_hit(
+        scene.top, ray,
+        [&](uint32_t i) {
+            const Instance& inst = scene.instances[i];
+            const MeshObject& obj = scene.meshes[inst.mesh];
+            const Ray local = to_object(inst, ray);
+            const ShearedRay sr(local);
+            return any_hit(
+                obj.bvh, local,
+                [&](uint32_t p) {
+                    const glm::uvec3 t = obj.mesh.indices[p];
+                    const auto& pos = obj.mesh.current;
+                    TriangleHit th;
+                    return intersect_triangle(sr, pos[t.x], pos[t.y], pos[t.z], ray.tmax, th);
+                },
+                counters);
+        },
+        counters);
+}
+
+}  // namespace dr
