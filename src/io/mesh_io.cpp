@@ -4,7 +4,9 @@
 #include <OpenMesh/Core/IO/MeshIO.hh>
 #include <OpenMesh/Core/IO/importer/ImporterT.hh>
 #include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>
+#include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
 #include <OpenMesh/Core/System/omstream.hh>
+#include <OpenMesh/Tools/Subdivider/Uniform/LoopT.hh>
 
 #include <algorithm>
 #include <filesystem>
@@ -97,6 +99,38 @@ TriangleMesh load_mesh(const std::string& path) {
     check_mesh(mesh, path);
     mesh.current = mesh.rest;
     return mesh;
+}
+
+TriangleMesh loop_subdivide(const TriangleMesh& mesh, int steps, const std::string& source) {
+    if (steps <= 0) return mesh;
+    silence_openmesh();
+    using TriMesh = OpenMesh::TriMesh_ArrayKernelT<>;
+    TriMesh tri;
+    std::vector<TriMesh::VertexHandle> vh;
+    vh.reserve(mesh.vertex_count());
+    for (const glm::vec3& p : mesh.rest)
+        vh.push_back(tri.add_vertex(TriMesh::Point(p.x, p.y, p.z)));
+    for (const glm::uvec3& t : mesh.indices) tri.add_face(vh[t.x], vh[t.y], vh[t.z]);
+    OpenMesh::Subdivider::Uniform::LoopT<TriMesh> loop;
+    loop.attach(tri);
+    loop(size_t(steps));
+    loop.detach();
+    TriangleMesh out;
+    out.rest.reserve(tri.n_vertices());
+    for (const auto& v : tri.vertices()) {
+        const auto& p = tri.point(v);
+        out.rest.emplace_back(p[0], p[1], p[2]);
+    }
+    out.indices.reserve(tri.n_faces());
+    for (const auto& f : tri.faces()) {
+        glm::uvec3 t;
+        int k = 0;
+        for (const auto& v : tri.fv_range(f)) t[k++] = uint32_t(v.idx());
+        out.indices.push_back(t);
+    }
+    check_mesh(out, source + " (after Loop subdivision)");
+    out.current = out.rest;
+    return out;
 }
 
 }  // namespace dr

@@ -10,4 +10,9 @@ namespace dr {
 // OpenMesh's own topology would reject (non-manifold edges). Throws InputError naming the file.
 TriangleMesh load_mesh(const std::string& path);
 
+// Loop subdivision through OpenMesh, `steps` times (each multiplies the triangle count by 4).
+// Works on the rest pose; faces OpenMesh cannot link (non-manifold) are dropped, so triangle ids
+// of the result are OpenMesh's. Throws InputError naming `source` if nothing is left.
+TriangleMesh loop_subdivide(const TriangleMesh& mesh, int steps, const std::string& source);
+
 }  // namespace dr

@@ -238,6 +238,8 @@ MeshObject read_mesh(Fields f, const std::string& sequence_path) {
     obj.name = f.required_string("name");
     const bool is_box = f.has("box");
     obj.mesh = read_mesh_source(f, sequence_path);
+    if (f.has("subdivide"))
+        obj.mesh = loop_subdivide(obj.mesh, f.integer("subdivide", 0, 0, 6), f.name("subdivide"));
     if (f.has("size")) fit_to_size(obj.mesh, float(f.number("size", 1, 1e-9, kBig)));
     obj.color = f.color("color", obj.color);
     const std::string normals = f.string("normals", is_box ? "face" : "smooth");
