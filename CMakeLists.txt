@@ -33,6 +33,10 @@ pkg_check_modules(TOMLPP QUIET IMPORTED_TARGET tomlplusplus)
 if(NOT TOMLPP_FOUND)
   message(FATAL_ERROR "toml++ not found: install the Debian package libtomlplusplus-dev")
 endif()
+pkg_check_modules(ASSIMP QUIET IMPORTED_TARGET assimp)
+if(NOT ASSIMP_FOUND)
+  message(FATAL_ERROR "Assimp not found: install the Debian package libassimp-dev")
+endif()
 
 set(DR_WARNINGS -Wall -Wextra)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
@@ -41,17 +45,26 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   list(APPEND DR_WARNINGS -Wno-restrict)
 endif()
 
+# Geometry alone: what both the deformers and the tree know.
+add_library(deformray_geom src/geom/mesh.cpp)
+target_include_directories(deformray_geom PUBLIC src)
+target_compile_options(deformray_geom PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray_geom PUBLIC glm::glm)
+
 add_library(deformray_core
-  src/geom/mesh.cpp
   src/bvh/build.cpp
   src/bvh/metrics.cpp
   src/bvh/mesh_bvh.cpp
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
   src/io/sequence.cpp
+  src/io/file_checks.cpp
+  src/io/mesh_text.cpp
+  src/io/deform_spec.cpp
   src/io/image_io.cpp
   src/io/frame_pattern.cpp
   src/io/stats.cpp
+  src/io/anim_import.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp
@@ -59,14 +72,19 @@ add_library(deformray_core
 )
 target_include_directories(deformray_core PUBLIC src)
 target_compile_options(deformray_core PRIVATE ${DR_WARNINGS})
-target_link_libraries(deformray_core PUBLIC deformray_anim glm::glm TBB::tbb OpenMeshCore
-  PkgConfig::OIIO PkgConfig::TOMLPP)
+target_link_libraries(deformray_core PUBLIC deformray_anim deformray_geom TBB::tbb OpenMeshCore
+  PkgConfig::OIIO PkgConfig::TOMLPP PkgConfig::ASSIMP)
 
 # Deformers know geometry only (glm), not trees or scenes.
-add_library(deformray_anim anim/deformer.cpp)
-target_include_directories(deformray_anim PUBLIC . )
+add_library(deformray_anim
+  anim/deformer.cpp
+  anim/procedural.cpp
+  anim/skinning.cpp
+  anim/keyframes.cpp
+)
+target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})
-target_link_libraries(deformray_anim PUBLIC glm::glm TBB::tbb)
+target_link_libraries(deformray_anim PUBLIC deformray_geom TBB::tbb)
 
 add_executable(deformray
   src/app/main.cpp
@@ -75,10 +93,12 @@ add_executable(deformray
   src/app/cmd_rays.cpp
   src/app/cmd_info.cpp
   src/app/cmd_render.cpp
+  src/app/cmd_bake.cpp
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray PRIVATE deformray_core CLI11::CLI11)
 
+add_subdirectory(tools/benchmark)
 include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)

@@ -4,65 +4,12 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
-#include <cmath>
 #include <limits>
-#include <numbers>
-#include <string>
 
 namespace dr::anim {
 
-namespace {
-
-constexpr float kTau = 2.f * std::numbers::pi_v<float>;
-
-template <class PerPoint>
-void for_each_point(std::span<glm::vec3> points, PerPoint&& f) {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, points.size(), 4096),
-                      [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i < r.end(); ++i) f(points[i]);
-                      });
-}
-
-class Wave final : public Deformer {
-  public:
-    explicit Wave(const WaveParams& p) : p_(p) {}
-    void apply(std::span<glm::vec3> points, const RestInfo&, float t) const override {
-        if (p_.amplitude == 0.f) return;
-        const float k = kTau / p_.wavelength, phase = p_.speed * t;
-        for_each_point(points, [&](glm::vec3& q) {
-            q[p_.displace] += p_.amplitude * std::sin(k * (q[p_.along] - phase));
-        });
-    }
-
-  private:
-    WaveParams p_;
-};
-
-class Twist final : public Deformer {
-  public:
-    explicit Twist(const TwistParams& p) : p_(p) {}
-    void apply(std::span<glm::vec3> points, const RestInfo& rest, float t) const override {
-        const float amount = p_.frequency == 0.f ? 1.f : std::sin(kTau * p_.frequency * t);
-        const float rate = p_.rate * amount;
-        if (rate == 0.f) return;
-        const glm::vec3 c = 0.5f * (rest.min + rest.max);
-        const int a = p_.axis, u = (a + 1) % 3, v = (a + 2) % 3;
-        for_each_point(points, [&](glm::vec3& q) {
-            const float angle = rate * (q[a] - c[a]);
-            const float cs = std::cos(angle), sn = std::sin(angle);
-            const float du = q[u] - c[u], dv = q[v] - c[v];
-            q[u] = c[u] + cs * du - sn * dv;
-            q[v] = c[v] + sn * du + cs * dv;
-        });
-    }
-
-  private:
-    TwistParams p_;
-};
-
-}  // namespace
-
 RestInfo measure_rest(std::span<const glm::vec3> rest_positions) {
+    if (rest_positions.empty()) return {};
     RestInfo info{glm::vec3(std::numeric_limits<float>::infinity()),
                   glm::vec3(-std::numeric_limits<float>::infinity())};
     for (const glm::vec3& p : rest_positions) {
@@ -85,11 +32,34 @@ int axis_index(const std::string& name) {
     return -1;
 }
 
-std::unique_ptr<Deformer> make_wave(const WaveParams& p) {
-    return std::make_unique<Wave>(p);
+namespace {
+
+class ThenTransform final : public Deformer {
+  public:
+    ThenTransform(std::unique_ptr<Deformer> inner, const glm::mat4& m)
+        : inner_(std::move(inner)), m_(m) {}
+    void apply(std::span<glm::vec3> points, const RestInfo& rest, float t) const override {
+        inner_->apply(points, rest, t);
+        parallel_for_index(points.size(), [&](size_t b, size_t e) {
+            for (size_t i = b; i < e; ++i) points[i] = glm::vec3(m_ * glm::vec4(points[i], 1.f));
+        });
+    }
+
+  private:
+    std::unique_ptr<Deformer> inner_;
+    glm::mat4 m_;
+};
+
+}  // namespace
+
+std::unique_ptr<Deformer> then_transform(std::unique_ptr<Deformer> inner, const glm::mat4& m) {
+    if (m == glm::mat4(1)) return inner;
+    return std::make_unique<ThenTransform>(std::move(inner), m);
 }
-std::unique_ptr<Deformer> make_twist(const TwistParams& p) {
-    return std::make_unique<Twist>(p);
+
+void parallel_for_index(size_t n, const std::function<void(size_t, size_t)>& chunk) {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 2048),
+                      [&](const tbb::blocked_range<size_t>& r) { chunk(r.begin(), r.end()); });
 }
 
 }  // namespace dr::anim

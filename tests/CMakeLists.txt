@@ -3,6 +3,15 @@ include(Catch)
 
 add_executable(deformray_tests
   main.cpp
+  test_refit.cpp
+  test_traverse.cpp
+  test_build.cpp
+  test_mesh_io.cpp
+  test_cli.cpp
+  test_render.cpp
+  test_sequence.cpp
+  test_policy.cpp
+  test_render_cli.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_tests PRIVATE deformray_core Catch2::Catch2)

@@ -26,4 +26,5 @@ fi
 tools/get-meshes.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build -j"$(nproc)"
+tools/bake-assets.sh
 echo "setup: built build/deformray"

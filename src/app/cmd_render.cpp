@@ -117,6 +117,7 @@ FrameStats frame_row(int frame, const TreeFrameStats& t, double render_ms,
     r.action = t.rebuilds > 0 ? "build" : "refit";
     r.rebuilds = t.rebuilds;
     r.refits = t.refits;
+    r.topology_changes = t.topology_changes;
     r.deform_ms = t.deform_ms;
     r.build_ms = t.build_ms;
     r.refit_ms = t.refit_ms;

@@ -22,5 +22,6 @@ Action add_raycast(CLI::App& app);
 Action add_rays(CLI::App& app);
 Action add_info(CLI::App& app);
 Action add_render(CLI::App& app);
+Action add_bake(CLI::App& app);
 
 }  // namespace dr::app

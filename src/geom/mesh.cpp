@@ -116,6 +116,26 @@ TriangleMesh make_torus(float major_radius, float minor_radius, uint32_t nu, uin
     return from_rest(std::move(v), std::move(f));
 }
 
+TriangleMesh make_plane(float sx, float sy, uint32_t nu, uint32_t nv) {
+    nu = std::max(nu, 1u);
+    nv = std::max(nv, 1u);
+    std::vector<glm::vec3> v;
+    v.reserve(size_t(nu + 1) * (nv + 1));
+    for (uint32_t j = 0; j <= nv; ++j)
+        for (uint32_t i = 0; i <= nu; ++i)
+            v.push_back(
+                {sx * (float(i) / float(nu) - 0.5f), sy * (float(j) / float(nv) - 0.5f), 0.f});
+    std::vector<glm::uvec3> f;
+    f.reserve(size_t(nu) * nv * 2);
+    for (uint32_t j = 0; j < nv; ++j)
+        for (uint32_t i = 0; i < nu; ++i) {
+            const uint32_t a = j * (nu + 1) + i, b = a + 1, c = a + nu + 2, d = a + nu + 1;
+            f.push_back({a, b, c});
+            f.push_back({a, c, d});
+        }
+    return from_rest(std::move(v), std::move(f));
+}
+
 TriangleMesh make_triangle_soup(uint32_t count, float size, uint32_t seed) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<float> unit(0.f, 1.f), offset(-size, size);

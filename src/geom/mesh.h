@@ -44,6 +44,9 @@ TriangleMesh make_box(float sx, float sy, float sz);
 TriangleMesh make_icosphere(int level);
 // A torus around the y axis with 2 * nu * nv triangles, welded; any size from 8 triangles up.
 TriangleMesh make_torus(float major_radius, float minor_radius, uint32_t nu, uint32_t nv);
+// A flat sheet in the xy plane, centred on the origin, of sx by sy with nu by nv cells, two
+// triangles each, welded: a flag or a piece of cloth.
+TriangleMesh make_plane(float sx, float sy, uint32_t nu, uint32_t nv);
 // `count` independent random triangles (unwelded) in the unit cube, of edge up to `size`.
 TriangleMesh make_triangle_soup(uint32_t count, float size, uint32_t seed);
 

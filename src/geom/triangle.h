@@ -32,37 +32,61 @@ struct TriangleHit {
     float t, u, v;
 };
 
-// Returns true and fills `out` when the ray hits the triangle at tmin < t <= tmax. Degenerate
-// (zero-area) triangles have a zero determinant and are never hit.
+// Zero area in exact arithmetic. Differences of floats of similar magnitude and their products
+// are exact in double, so this cross product is zero exactly when the triangle is degenerate,
+// where a float determinant can be left non-zero by rounding.
+inline bool degenerate(const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2) {
+    const glm::dvec3 e1 = glm::dvec3(p1) - glm::dvec3(p0), e2 = glm::dvec3(p2) - glm::dvec3(p0);
+    const glm::dvec3 n = glm::cross(e1, e2);
+    return n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
+}
+
+namespace detail {
+
+// The sign test and distance from the three edge functions. The determinant and distance are
+// formed in double: their float products overflow for coordinates beyond about 1e12, while
+// double costs no more on the scalar path.
+inline bool finish_hit(double u, double v, double w, double az, double bz, double cz,
+                       const ShearedRay& r, float tmax, TriangleHit& out) {
+    if ((u < 0 || v < 0 || w < 0) && (u > 0 || v > 0 || w > 0)) return false;
+    const double det = u + v + w;
+    if (det == 0) return false;
+    const double inv = 1.0 / det;
+    // Accept on the t rounded to float alone, so that the decision for a triangle never depends
+    // on how far the search has shrunk tmax by then (a tree and brute force must agree exactly).
+    out.t = float((u * az + v * bz + w * cz) * inv);
+    if (!(out.t > r.tmin && out.t <= tmax) || !std::isfinite(out.t)) return false;
+    out.u = float(v * inv);
+    out.v = float(w * inv);
+    return true;
+}
+
+}  // namespace detail
+
+// Returns true and fills `out` when the ray hits the triangle at tmin < t <= tmax (t finite).
+// Degenerate (zero-area) triangles are never hit.
 inline bool intersect_triangle(const ShearedRay& r, const glm::vec3& p0, const glm::vec3& p1,
                                const glm::vec3& p2, float tmax, TriangleHit& out) {
     const glm::vec3 a = p0 - r.origin, b = p1 - r.origin, c = p2 - r.origin;
     const float ax = a[r.kx] - r.sx * a[r.kz], ay = a[r.ky] - r.sy * a[r.kz];
     const float bx = b[r.kx] - r.sx * b[r.kz], by = b[r.ky] - r.sy * b[r.kz];
     const float cx = c[r.kx] - r.sx * c[r.kz], cy = c[r.ky] - r.sy * c[r.kz];
-    float u = cx * by - cy * bx;
-    float v = ax * cy - ay * cx;
-    float w = bx * ay - by * ax;
-    // An edge function of exactly zero is recomputed in double so that a ray through a shared
-    // edge or vertex is decided the same way for both neighbours.
-    if (u == 0.f || v == 0.f || w == 0.f) {
-        u = float(double(cx) * double(by) - double(cy) * double(bx));
-        v = float(double(ax) * double(cy) - double(ay) * double(cx));
-        w = float(double(bx) * double(ay) - double(by) * double(ax));
-    }
-    if ((u < 0.f || v < 0.f || w < 0.f) && (u > 0.f || v > 0.f || w > 0.f)) return false;
-    const float det = u + v + w;
-    if (det == 0.f) return false;
+    const float u = cx * by - cy * bx;
+    const float v = ax * cy - ay * cx;
+    const float w = bx * ay - by * ax;
     const float az = r.sz * a[r.kz], bz = r.sz * b[r.kz], cz = r.sz * c[r.kz];
-    const float t_scaled = u * az + v * bz + w * cz;
-    // Accept on the divided t alone, so that the decision for a triangle never depends on how
-    // far the search has shrunk tmax by then (a tree and brute force must agree exactly).
-    const float inv = 1.f / det;
-    out.t = t_scaled * inv;
-    if (!(out.t > r.tmin && out.t <= tmax)) return false;
-    out.u = v * inv;
-    out.v = w * inv;
-    return true;
+    bool hit;
+    if (u == 0.f || v == 0.f || w == 0.f) {
+        // An edge function of exactly zero (a ray through a shared edge or vertex, or one that
+        // underflowed) is decided in double, the same way for both neighbours of the edge.
+        const double du = double(cx) * by - double(cy) * bx;
+        const double dv = double(ax) * cy - double(ay) * cx;
+        const double dw = double(bx) * ay - double(by) * ax;
+        hit = detail::finish_hit(du, dv, dw, az, bz, cz, r, tmax, out);
+    } else {
+        hit = detail::finish_hit(u, v, w, az, bz, cz, r, tmax, out);
+    }
+    return hit && !degenerate(p0, p1, p2);
 }
 
 }  // namespace dr

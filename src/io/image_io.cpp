@@ -8,18 +8,13 @@
 #include <filesystem>
 
 #include "geom/mesh.h"
+#include "io/file_checks.h"
 
 namespace dr {
 
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string lower_extension(const std::string& path) {
-    std::string ext = fs::path(path).extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-    return ext;
-}
 
 bool keeps_float(const std::string& path) {
     const std::string ext = lower_extension(path);
@@ -87,7 +82,10 @@ bool image_complete(const std::string& path, int width, int height) {
     auto in = OIIO::ImageInput::open(path);
     if (!in) return false;
     const OIIO::ImageSpec& spec = in->spec();
-    const bool ok = spec.width == width && spec.height == height;
+    if (spec.width != width || spec.height != height) return false;
+    // A header alone proves nothing (a copy cut short keeps it): decode every pixel.
+    std::vector<float> pixels(size_t(spec.width) * spec.height * spec.nchannels);
+    const bool ok = in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data());
     in->close();
     return ok;
 }

@@ -11,7 +11,7 @@ namespace dr {
 // Throws InputError naming the path.
 void write_image(const Image& image, const std::string& path);
 
-// True when `path` holds a complete image of the given size (what --resume trusts).
+// True when `path` decodes completely as an image of the given size (what --resume trusts).
 bool image_complete(const std::string& path, int width, int height);
 
 // Throws InputError unless OpenImageIO can write files with this path's extension.

@@ -1,5 +1,8 @@
 #include "io/mesh_io.h"
 
+#include "io/file_checks.h"
+#include "io/mesh_text.h"
+
 #include <OpenMesh/Core/IO/IOManager.hh>
 #include <OpenMesh/Core/IO/MeshIO.hh>
 #include <OpenMesh/Core/IO/importer/ImporterT.hh>
@@ -11,6 +14,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 namespace dr {
 
@@ -52,17 +56,9 @@ void silence_openmesh() {
     (void)once;
 }
 
-void check_readable(const std::string& path) {
-    namespace fs = std::filesystem;
-    std::error_code ec;
-    const fs::file_status st = fs::status(path, ec);
-    if (!fs::exists(st)) throw InputError(path + ": no such file");
-    if (fs::is_directory(st)) throw InputError(path + ": is a directory, not a mesh file");
-    std::ifstream probe(path, std::ios::binary);
-    if (!probe) throw InputError(path + ": cannot be opened for reading");
-    if (probe.peek() == std::ifstream::traits_type::eof()) throw InputError(path + ": is empty");
-    std::string ext = fs::path(path).extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+void check_mesh_file(const std::string& path) {
+    check_readable_file(path, "mesh file");
+    const std::string ext = lower_extension(path);
     if (ext != ".ply" && ext != ".obj" && ext != ".off" && ext != ".stl")
         throw InputError(path + ": unsupported mesh format '" + ext +
                          "' (expected .ply, .obj, .off or .stl)");
@@ -71,13 +67,22 @@ void check_readable(const std::string& path) {
 }  // namespace
 
 TriangleMesh load_mesh(const std::string& path) {
-    check_readable(path);
+    check_mesh_file(path);
     silence_openmesh();
     PolyMesh poly;
     FaceRecorder recorder(poly);
     OpenMesh::IO::Options options;
-    if (!OpenMesh::IO::IOManager().read(path, recorder, options))
-        throw InputError(path + ": not a readable mesh of its format");
+    const std::string ext = lower_extension(path);
+    if (ext == ".obj") check_obj_text(path);
+    const std::string off_text = ext == ".off" ? checked_off_text(path) : "";
+    bool read_ok;
+    if (!off_text.empty()) {
+        std::istringstream in(off_text);
+        read_ok = OpenMesh::IO::IOManager().read(in, "off", recorder, options);
+    } else {
+        read_ok = OpenMesh::IO::IOManager().read(path, recorder, options);
+    }
+    if (!read_ok) throw InputError(path + ": not a readable mesh of its format");
     if (recorder.bad_index >= 0)
         throw InputError(path + ": face " + std::to_string(recorder.bad_face) +
                          " refers to vertex " + std::to_string(recorder.bad_index) +

@@ -1,13 +1,15 @@
 #include "io/sequence.h"
 
-#include <toml++/toml.h>
-
 #include <filesystem>
 #include <glm/gtc/matrix_transform.hpp>
 #include <map>
 #include <set>
 
+#include "io/deform_spec.h"
+#include "io/frame_pattern.h"
 #include "io/mesh_io.h"
+#include "io/toml_fields.h"
+#include "policy/policy.h"
 
 namespace dr {
 
@@ -15,175 +17,30 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string at(const std::string& file, const toml::source_region& src) {
-    return file + ":" + std::to_string(src.begin.line) + ":" + std::to_string(src.begin.column);
-}
-
-// A table being read: remembers which keys were read, so that leftovers are reported as unknown
-// keys, and turns every type or range problem into an InputError with file:line:column and the
-// key's full dotted name.
-class Fields {
-  public:
-    Fields(const toml::table& t, std::string file, std::string prefix)
-        : t_(t), file_(std::move(file)), prefix_(std::move(prefix)) {}
-
-    bool has(const std::string& key) const { return t_.contains(key); }
-    std::string name(const std::string& key) const {
-        return prefix_.empty() ? key : prefix_ + "." + key;
-    }
-    [[noreturn]] void fail(const std::string& key, const std::string& what) const {
-        const toml::node* n = t_.get(key);
-        throw InputError(at(file_, n ? n->source() : t_.source()) + ": " + name(key) + ": " + what);
-    }
-    [[noreturn]] void fail_table(const std::string& what) const {
-        throw InputError(at(file_, t_.source()) + ": " + (prefix_.empty() ? "" : prefix_ + ": ") +
-                         what);
-    }
-    const toml::node* node(const std::string& key) {
-        used_.insert(key);
-        return t_.get(key);
-    }
-
-    double number(const std::string& key, double fallback, double lo, double hi) {
-        const toml::node* n = node(key);
-        if (!n) return fallback;
-        std::optional<double> v = n->value<double>();
-        if (!v || !(n->is_integer() || n->is_floating_point())) fail(key, "expected a number");
-        if (!std::isfinite(*v) || *v < lo || *v > hi)
-            fail(key, "expected a number from " + fmt(lo) + " to " + fmt(hi) + ", got " + fmt(*v));
-        return *v;
-    }
-    int integer(const std::string& key, int fallback, int lo, int hi) {
-        const toml::node* n = node(key);
-        if (!n) return fallback;
-        if (!n->is_integer()) fail(key, "expected a whole number");
-        const int64_t v = *n->value<int64_t>();
-        if (v < lo || v > hi)
-            fail(key, "expected a whole number from " + std::to_string(lo) + " to " +
-                          std::to_string(hi) + ", got " + std::to_string(v));
-        return int(v);
-    }
-    std::string string(const std::string& key, const std::string& fallback) {
-        const toml::node* n = node(key);
-        if (!n) return fallback;
-        if (!n->is_string()) fail(key, "expected a string");
-        return *n->value<std::string>();
-    }
-    std::string required_string(const std::string& key) {
-        if (!has(key)) fail_table(name(key) + " is required");
-        return string(key, "");
-    }
-    bool boolean(const std::string& key, bool fallback) {
-        const toml::node* n = node(key);
-        if (!n) return fallback;
-        if (!n->is_boolean()) fail(key, "expected true or false");
-        return *n->value<bool>();
-    }
-    glm::vec3 vec3(const std::string& key, glm::vec3 fallback) {
-        const toml::node* n = node(key);
-        if (!n) return fallback;
-        const toml::array* a = n->as_array();
-        if (!a || a->size() != 3) fail(key, "expected an array of 3 numbers");
-        glm::vec3 v;
-        for (int i = 0; i < 3; ++i) {
-            std::optional<double> x = (*a)[size_t(i)].value<double>();
-            if (!x || !std::isfinite(*x)) fail(key, "expected an array of 3 finite numbers");
-            v[i] = float(*x);
-        }
-        return v;
-    }
-    // A colour: [r, g, b] or one number for grey; non-negative.
-    glm::vec3 color(const std::string& key, glm::vec3 fallback) {
-        const toml::node* n = t_.get(key);
-        glm::vec3 c =
-            n && !n->is_array() ? glm::vec3(float(number(key, 0, 0, 1e6))) : vec3(key, fallback);
-        if (c.x < 0 || c.y < 0 || c.z < 0) fail(key, "colour components must not be negative");
-        return c;
-    }
-    Fields table(const std::string& key) {
-        const toml::node* n = node(key);
-        static const toml::table empty;
-        if (!n) return Fields(empty, file_, name(key));
-        if (!n->is_table()) fail(key, "expected a table");
-        return Fields(*n->as_table(), file_, name(key));
-    }
-    // Each element of an array of tables, as Fields named key[i].
-    std::vector<Fields> tables(const std::string& key) {
-        std::vector<Fields> out;
-        const toml::node* n = node(key);
-        if (!n) return out;
-        const toml::array* a = n->as_array();
-        if (!a) fail(key, "expected an array of tables ([[" + key + "]] or [{...}, ...])");
-        for (size_t i = 0; i < a->size(); ++i) {
-            const toml::table* t = (*a)[i].as_table();
-            if (!t)
-                throw InputError(at(file_, (*a)[i].source()) + ": " + name(key) + "[" +
-                                 std::to_string(i) + "]: expected a table");
-            out.emplace_back(*t, file_, name(key) + "[" + std::to_string(i) + "]");
-        }
-        return out;
-    }
-    // Reports the first key that nothing read.
-    void finish() const {
-        for (const auto& [k, v] : t_)
-            if (!used_.count(std::string(k.str())))
-                throw InputError(at(file_, v.source()) + ": " + name(std::string(k.str())) +
-                                 ": unknown key");
-    }
-    const std::string& file() const { return file_; }
-    const toml::table& raw() const { return t_; }
-
-  private:
-    static std::string fmt(double v) {
-        char buf[32];
-        std::snprintf(buf, sizeof buf, "%g", v);
-        return buf;
-    }
-    const toml::table& t_;
-    std::string file_, prefix_;
-    std::set<std::string> used_;
-};
-
-constexpr double kBig = 1e30;
-
-int axis(Fields& f, const std::string& key, const std::string& fallback) {
-    const int a = anim::axis_index(f.string(key, fallback));
-    if (a < 0) f.fail(key, "expected \"x\", \"y\" or \"z\"");
-    return a;
-}
-
-std::unique_ptr<anim::Deformer> read_deformer(Fields f) {
-    const std::string type = f.required_string("type");
-    std::unique_ptr<anim::Deformer> d;
-    if (type == "wave") {
-        anim::WaveParams p;
-        p.amplitude = float(f.number("amplitude", p.amplitude, -kBig, kBig));
-        p.wavelength = float(f.number("wavelength", p.wavelength, 1e-9, kBig));
-        p.speed = float(f.number("speed", p.speed, -kBig, kBig));
-        p.along = axis(f, "along", "x");
-        p.displace = axis(f, "displace", "y");
-        d = anim::make_wave(p);
-    } else if (type == "twist") {
-        anim::TwistParams p;
-        p.rate = float(f.number("rate", p.rate, -kBig, kBig));
-        p.frequency = float(f.number("frequency", p.frequency, 0, kBig));
-        p.axis = axis(f, "axis", "y");
-        d = anim::make_twist(p);
-    } else {
-        f.fail("type", "unknown deformer '" + type + "' (expected wave or twist)");
-    }
-    f.finish();
-    return d;
-}
-
 fs::path resolve(const std::string& sequence_path, const std::string& file) {
     fs::path p(file);
     return p.is_absolute() ? p : fs::path(sequence_path).parent_path() / p;
 }
 
-TriangleMesh read_mesh_source(Fields& f, const std::string& sequence_path) {
-    const int sources = f.has("file") + f.has("box") + f.has("icosphere") + f.has("torus");
-    if (sources != 1) f.fail_table("needs exactly one of file, box, icosphere or torus");
+// What a [[meshes]] entry's source yields: a mesh, and the file's own animation when it has one.
+struct MeshSource {
+    TriangleMesh mesh;
+    std::optional<ImportedAnimation> imported;
+    std::string sequence_pattern;  // mesh sequences: one file per frame
+};
+
+fs::path existing_file(Fields& f, const std::string& key, const fs::path& path,
+                       const std::string& text) {
+    if (!fs::exists(path)) {
+        const std::string hint = text.find("assets/") != std::string::npos
+                                     ? " (run tools/get-meshes.sh to fetch it)"
+                                     : "";
+        f.fail(key, "'" + path.string() + "' does not exist" + hint);
+    }
+    return path;
+}
+
+TriangleMesh read_generated(Fields& f) {
     if (f.has("box")) {
         const glm::vec3 s = f.vec3("box", glm::vec3(1));
         if (s.x <= 0 || s.y <= 0 || s.z <= 0) f.fail("box", "sizes must be positive");
@@ -198,55 +55,112 @@ TriangleMesh read_mesh_source(Fields& f, const std::string& sequence_path) {
         g.finish();
         return m;
     }
-    if (f.has("torus")) {
-        Fields g = f.table("torus");
-        const float major = float(g.number("major", 1, 1e-9, kBig));
-        const float minor = float(g.number("minor", 0.3, 1e-9, kBig));
-        const int nu = g.integer("nu", 64, 3, 1 << 16), nv = g.integer("nv", 32, 3, 1 << 16);
+    if (f.has("plane")) {
+        Fields g = f.table("plane");
+        const float w = float(g.number("width", 1, 1e-9, kBig));
+        const float h = float(g.number("height", 1, 1e-9, kBig));
+        const int nu = g.integer("nu", 32, 1, 1 << 15), nv = g.integer("nv", 32, 1, 1 << 15);
         g.finish();
-        return make_torus(major, minor, uint32_t(nu), uint32_t(nv));
+        return make_plane(w, h, uint32_t(nu), uint32_t(nv));
     }
-    const std::string file = f.string("file", "");
-    const fs::path path = resolve(sequence_path, file);
-    if (!fs::exists(path)) {
-        std::string hint = file.find("assets/") != std::string::npos
-                               ? " (run tools/get-meshes.sh to fetch the scanned meshes)"
-                               : "";
-        f.fail("file", "'" + path.string() + "' does not exist" + hint);
+    Fields g = f.table("torus");
+    const float major = float(g.number("major", 1, 1e-9, kBig));
+    const float minor = float(g.number("minor", 0.3, 1e-9, kBig));
+    const int nu = g.integer("nu", 64, 3, 1 << 16), nv = g.integer("nv", 32, 3, 1 << 16);
+    g.finish();
+    return make_torus(major, minor, uint32_t(nu), uint32_t(nv));
+}
+
+MeshSource read_mesh_source(Fields& f, const SequenceSettings& settings,
+                            const std::string& sequence_path) {
+    const int sources = f.has("file") + f.has("box") + f.has("icosphere") + f.has("torus") +
+                        f.has("plane") + f.has("sequence");
+    if (sources != 1)
+        f.fail_table("needs exactly one of file, sequence, box, icosphere, torus or plane");
+    MeshSource src;
+    if (f.has("sequence")) {
+        const std::string text = f.string("sequence", "");
+        src.sequence_pattern = resolve(sequence_path, text).string();
+        const FramePattern pattern(src.sequence_pattern);
+        if (!pattern.has_frame_field()) f.fail("sequence", "needs a frame field (#### or %04d)");
+        // Every frame's file must be there before anything renders.
+        for (int frame = settings.first_frame; frame <= settings.last_frame(); ++frame)
+            existing_file(f, "sequence", pattern.path(frame), text);
+        try {
+            src.mesh = load_mesh(pattern.path(settings.first_frame));
+        } catch (const InputError& e) {
+            f.fail("sequence", e.what());
+        }
+        return src;
     }
+    if (!f.has("file")) {
+        src.mesh = read_generated(f);
+        return src;
+    }
+    const std::string text = f.string("file", "");
+    const fs::path path = existing_file(f, "file", resolve(sequence_path, text), text);
     try {
-        return load_mesh(path.string());
+        if (is_animation_file(path.string())) {
+            src.imported = import_animation(path.string());
+            src.mesh = src.imported->mesh;
+        } else {
+            src.mesh = load_mesh(path.string());
+        }
     } catch (const InputError& e) {
         f.fail("file", e.what());
     }
+    return src;
 }
 
-// Centres the rest pose on the origin and scales it so that its largest extent is `size`.
-void fit_to_size(TriangleMesh& m, float size) {
+// The map that centres the rest pose on the origin and scales its largest extent to `size`.
+glm::mat4 fit_to_size(const TriangleMesh& m, float size) {
     Aabb box;
     for (const auto& p : m.rest) box.grow(p);
     const glm::vec3 e = box.extent();
     const float largest = std::max({e.x, e.y, e.z});
-    if (largest <= 0) return;
-    const glm::vec3 c = box.center();
-    for (auto& p : m.rest) p = (p - c) * (size / largest);
-    m.current = m.rest;
+    if (largest <= 0) return glm::mat4(1);
+    return glm::scale(glm::mat4(1), glm::vec3(size / largest)) *
+           glm::translate(glm::mat4(1), -box.center());
 }
 
-MeshObject read_mesh(Fields f, const std::string& sequence_path) {
+void transform_points(std::vector<glm::vec3>& points, const glm::mat4& m) {
+    for (auto& p : points) p = glm::vec3(m * glm::vec4(p, 1.f));
+}
+
+// Mesh sequences load one file per frame, placed by the same fit as the first.
+std::function<TriangleMesh(int)> frame_loader(const std::string& pattern_text,
+                                              const glm::mat4& fit) {
+    return [pattern = FramePattern(pattern_text), fit](int frame) {
+        TriangleMesh m = load_mesh(pattern.path(frame));
+        transform_points(m.rest, fit);
+        m.current = m.rest;
+        return m;
+    };
+}
+
+MeshObject read_mesh(Fields f, const SequenceSettings& settings, const std::string& sequence_path) {
     MeshObject obj;
     obj.name = f.required_string("name");
     const bool is_box = f.has("box");
-    obj.mesh = read_mesh_source(f, sequence_path);
-    if (f.has("subdivide"))
+    MeshSource src = read_mesh_source(f, settings, sequence_path);
+    obj.mesh = std::move(src.mesh);
+    if (f.has("subdivide")) {
+        if (src.imported || !src.sequence_pattern.empty())
+            f.fail("subdivide", "cannot be used with an animated file or a mesh sequence");
         obj.mesh = loop_subdivide(obj.mesh, f.integer("subdivide", 0, 0, 6), f.name("subdivide"));
-    if (f.has("size")) fit_to_size(obj.mesh, float(f.number("size", 1, 1e-9, kBig)));
+    }
+    glm::mat4 fit(1);
+    if (f.has("size")) fit = fit_to_size(obj.mesh, float(f.number("size", 1, 1e-9, kBig)));
+    transform_points(obj.mesh.rest, fit);
+    obj.mesh.current = obj.mesh.rest;
     obj.color = f.color("color", obj.color);
     const std::string normals = f.string("normals", is_box ? "face" : "smooth");
     if (normals != "smooth" && normals != "face")
         f.fail("normals", "expected \"smooth\" or \"face\"");
     obj.smooth = normals == "smooth";
-    for (Fields& d : f.tables("deform")) obj.deformers.push_back(read_deformer(std::move(d)));
+    DeformTarget target{sequence_path, &obj.mesh, src.imported ? &*src.imported : nullptr, fit};
+    obj.deformers = read_deformers(f, target);
+    if (!src.sequence_pattern.empty()) obj.frame_source = frame_loader(src.sequence_pattern, fit);
     f.finish();
     prepare_mesh_object(obj);
     return obj;
@@ -310,6 +224,11 @@ void read_settings(Fields& root, SequenceSettings& s) {
     frames.finish();
     Fields out = root.table("output");
     s.pattern = out.string("pattern", s.pattern);
+    try {
+        FramePattern{s.pattern};
+    } catch (const InputError& e) {
+        out.fail("pattern", e.what());
+    }
     s.width = out.integer("width", s.width, 1, 32768);
     s.height = out.integer("height", s.height, 1, 32768);
     s.samples = out.integer("samples", s.samples, 1, 65536);
@@ -323,6 +242,11 @@ void read_settings(Fields& root, SequenceSettings& s) {
     s.build.leaf_size = bvh.integer("leaf_size", s.build.leaf_size, 1, 255);
     s.build.sah_bins = bvh.integer("bins", s.build.sah_bins, 2, 256);
     s.policy = bvh.string("policy", s.policy);
+    try {
+        RebuildPolicy::parse(s.policy);
+    } catch (const InputError& e) {
+        bvh.fail("policy", e.what());
+    }
     bvh.finish();
 }
 
@@ -372,7 +296,7 @@ Sequence load_sequence(const std::string& path) {
     try {
         doc = toml::parse_file(path);
     } catch (const toml::parse_error& e) {
-        throw InputError(at(path, e.source()) + ": " + std::string(e.description()));
+        throw InputError(location(path, e.source()) + ": " + std::string(e.description()));
     }
     Sequence seq;
     seq.path = path;
@@ -388,9 +312,10 @@ Sequence load_sequence(const std::string& path) {
     for (Fields& l : root.tables("lights")) seq.scene.lights.push_back(read_light(std::move(l)));
     std::set<std::string> names;
     for (Fields& m : root.tables("meshes")) {
-        MeshObject obj = read_mesh(std::move(m), path);
+        const Fields where = m;
+        MeshObject obj = read_mesh(std::move(m), seq.settings, path);
         if (!names.insert(obj.name).second)
-            throw InputError(path + ": meshes: two meshes are named '" + obj.name + "'");
+            where.fail("name", "two meshes are named '" + obj.name + "'");
         seq.scene.meshes.push_back(std::move(obj));
     }
     if (seq.scene.meshes.empty())

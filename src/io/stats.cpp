@@ -1,6 +1,7 @@
 #include "io/stats.h"
 
 #include <filesystem>
+#include <functional>
 
 #include "geom/mesh.h"
 
@@ -8,29 +9,68 @@ namespace dr {
 
 namespace {
 
-const char* kCsvHeader =
-    "frame,action,rebuilds,refits,deform_ms,build_ms,refit_ms,render_ms,rays,rays_per_s,"
-    "box_tests_per_ray,tri_tests_per_ray,sah_cost,volume,sah_ratio,volume_ratio\n";
+// The columns, once: CSV and JSON are both written from this list.
+struct Column {
+    const char* name;
+    std::function<std::string(const FrameStats&)> value;
+};
 
-void write_csv_row(std::FILE* f, const FrameStats& r) {
-    std::fprintf(f, "%d,%s,%u,%u,%.4f,%.4f,%.4f,%.4f,%llu,%.1f,%.3f,%.3f,%.6g,%.6g,%.6f,%.6f\n",
-                 r.frame, r.action.c_str(), r.rebuilds, r.refits, r.deform_ms, r.build_ms,
-                 r.refit_ms, r.render_ms, (unsigned long long)r.rays, r.rays_per_s,
-                 r.box_tests_per_ray, r.tri_tests_per_ray, r.sah_cost, r.volume, r.sah_ratio,
-                 r.volume_ratio);
+std::string fixed(double v, int digits) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+    return buf;
 }
 
-void write_json_row(std::FILE* f, const FrameStats& r, bool last) {
-    std::fprintf(
-        f,
-        "  {\"frame\": %d, \"action\": \"%s\", \"rebuilds\": %u, \"refits\": %u, "
-        "\"deform_ms\": %.4f, \"build_ms\": %.4f, \"refit_ms\": %.4f, \"render_ms\": %.4f, "
-        "\"rays\": %llu, \"rays_per_s\": %.1f, \"box_tests_per_ray\": %.3f, "
-        "\"tri_tests_per_ray\": %.3f, \"sah_cost\": %.6g, \"volume\": %.6g, "
-        "\"sah_ratio\": %.6f, \"volume_ratio\": %.6f}%s\n",
-        r.frame, r.action.c_str(), r.rebuilds, r.refits, r.deform_ms, r.build_ms, r.refit_ms,
-        r.render_ms, (unsigned long long)r.rays, r.rays_per_s, r.box_tests_per_ray,
-        r.tri_tests_per_ray, r.sah_cost, r.volume, r.sah_ratio, r.volume_ratio, last ? "" : ",");
+std::string general(double v) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.9g", v);
+    return buf;
+}
+
+const std::vector<Column>& columns() {
+    static const std::vector<Column> cols = {
+        {"frame", [](const FrameStats& r) { return std::to_string(r.frame); }},
+        {"action", [](const FrameStats& r) { return r.action; }},
+        {"rebuilds", [](const FrameStats& r) { return std::to_string(r.rebuilds); }},
+        {"refits", [](const FrameStats& r) { return std::to_string(r.refits); }},
+        {"topology_changes",
+         [](const FrameStats& r) { return std::to_string(r.topology_changes); }},
+        {"deform_ms", [](const FrameStats& r) { return fixed(r.deform_ms, 4); }},
+        {"build_ms", [](const FrameStats& r) { return fixed(r.build_ms, 4); }},
+        {"refit_ms", [](const FrameStats& r) { return fixed(r.refit_ms, 4); }},
+        {"render_ms", [](const FrameStats& r) { return fixed(r.render_ms, 4); }},
+        {"rays", [](const FrameStats& r) { return std::to_string(r.rays); }},
+        {"rays_per_s", [](const FrameStats& r) { return fixed(r.rays_per_s, 1); }},
+        {"box_tests_per_ray", [](const FrameStats& r) { return fixed(r.box_tests_per_ray, 3); }},
+        {"tri_tests_per_ray", [](const FrameStats& r) { return fixed(r.tri_tests_per_ray, 3); }},
+        {"sah_cost", [](const FrameStats& r) { return general(r.sah_cost); }},
+        {"volume", [](const FrameStats& r) { return general(r.volume); }},
+        {"sah_ratio", [](const FrameStats& r) { return fixed(r.sah_ratio, 6); }},
+        {"volume_ratio", [](const FrameStats& r) { return fixed(r.volume_ratio, 6); }},
+    };
+    return cols;
+}
+
+std::string csv_header() {
+    std::string line;
+    for (const Column& c : columns()) line += (line.empty() ? "" : ",") + std::string(c.name);
+    return line + "\n";
+}
+
+std::string csv_row(const FrameStats& r) {
+    std::string line;
+    for (const Column& c : columns()) line += (line.empty() ? "" : ",") + c.value(r);
+    return line + "\n";
+}
+
+std::string json_row(const FrameStats& r) {
+    std::string obj;
+    for (const Column& c : columns()) {
+        const bool text = std::string(c.name) == "action";
+        obj += (obj.empty() ? "{" : ", ") + std::string("\"") + c.name +
+               "\": " + (text ? "\"" + c.value(r) + "\"" : c.value(r));
+    }
+    return obj + "}";
 }
 
 }  // namespace
@@ -43,7 +83,7 @@ StatsWriter::StatsWriter(const std::string& path) : path_(path) {
     file_ = std::fopen(path.c_str(), "w");
     if (!file_) throw InputError("--stats " + path + ": cannot be opened for writing");
     if (!json_) {
-        std::fputs(kCsvHeader, file_);
+        std::fputs(csv_header().c_str(), file_);
         std::fflush(file_);
     }
 }
@@ -57,7 +97,7 @@ void StatsWriter::add(const FrameStats& row) {
         rows_.push_back(row);
         return;
     }
-    write_csv_row(file_, row);
+    std::fputs(csv_row(row).c_str(), file_);
     std::fflush(file_);
 }
 
@@ -66,7 +106,8 @@ void StatsWriter::close() {
     if (json_) {
         std::fputs("[\n", file_);
         for (size_t i = 0; i < rows_.size(); ++i)
-            write_json_row(file_, rows_[i], i + 1 == rows_.size());
+            std::fprintf(file_, "  %s%s\n", json_row(rows_[i]).c_str(),
+                         i + 1 == rows_.size() ? "" : ",");
         std::fputs("]\n", file_);
     }
     std::fclose(file_);

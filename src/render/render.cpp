@@ -6,6 +6,7 @@
 
 #include <cmath>
 
+#include "base/hash.h"
 #include "scene/trace.h"
 
 namespace dr {
@@ -13,20 +14,6 @@ namespace dr {
 namespace {
 
 constexpr int kTile = 16;
-
-// A 32-bit integer hash (lowbias32, by Chris Wellons) folded over the inputs.
-uint32_t hash(uint32_t x) {
-    x ^= x >> 16;
-    x *= 0x7feb352du;
-    x ^= x >> 15;
-    x *= 0x846ca68bu;
-    x ^= x >> 16;
-    return x;
-}
-
-float unit_float(uint32_t h) {
-    return float(h >> 8) * 0x1p-24f;
-}
 
 struct ShadingPoint {
     glm::vec3 position, normal;
@@ -106,8 +93,8 @@ RenderCounters& RenderCounters::operator+=(const RenderCounters& o) {
 glm::vec2 sample_offset(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint32_t n) {
     const uint32_t cols = uint32_t(std::ceil(std::sqrt(double(n))));
     const uint32_t rows = (n + cols - 1) / cols;
-    const uint32_t h = hash(hash(hash(hash(x) ^ y) ^ frame) ^ k);
-    const float jx = unit_float(h), jy = unit_float(hash(h));
+    const uint32_t h = hash32(hash32(hash32(hash32(x) ^ y) ^ frame) ^ k);
+    const float jx = hash_unit(h), jy = hash_unit(hash32(h));
     return {(float(k % cols) + jx) / float(cols), (float(k / cols) + jy) / float(rows)};
 }
 

@@ -16,7 +16,8 @@ struct TreeStep {
 // taken after the refit because volume:G and sah:G judge the refit tree.
 template <class Refit, class Build>
 TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, int64_t frame,
-                   const RebuildPolicy& policy, Refit&& refit_tree, Build&& build_tree) {
+                   const RebuildPolicy& policy, bool force, Refit&& refit_tree,
+                   Build&& build_tree) {
     TreeStep step;
     Stopwatch clock;
     auto build = [&] {
@@ -27,7 +28,7 @@ TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, int64_
     };
     TreeHistory h;
     h.frames_since_build = uint32_t(frame - built_frame);
-    if (built_frame < 0 || frame < built_frame || policy.rebuild_before_refit(h)) {
+    if (force || built_frame < 0 || frame < built_frame || policy.rebuild_before_refit(h)) {
         build();
     } else {
         refit_tree();
@@ -55,7 +56,7 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
         return boxes;
     };
     const TreeStep step = step_tree(
-        scene.top, at_build, built_frame, frame, policy,
+        scene.top, at_build, built_frame, frame, policy, false,
         [&] {
             refit_with_leaf_bounds(scene.top, [&](std::span<const uint32_t> ids) {
                 Aabb box;
@@ -65,6 +66,21 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
         },
         [&] { scene.top = build_bvh(world_boxes(), build); });
     count(stats, step);
+}
+
+// Replaces the rest pose with this frame's file; true when its faces differ from the last ones.
+bool load_frame_mesh(MeshObject& obj, int64_t frame) {
+    TriangleMesh m = obj.frame_source(int(frame));
+    const bool changed = m.indices != obj.mesh.indices;
+    obj.mesh.rest = std::move(m.rest);
+    obj.mesh.current.resize(obj.mesh.rest.size());
+    if (changed) {
+        obj.mesh.indices = std::move(m.indices);
+        prepare_mesh_object(obj);
+    } else {
+        obj.rest_info = anim::measure_rest(obj.mesh.rest);
+    }
+    return changed;
 }
 
 }  // namespace
@@ -89,12 +105,14 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
         const bool first = obj.built_frame < 0;
         if (!obj.animated() && !first) continue;
         Stopwatch deform_clock;
+        const bool new_topology = obj.frame_source && load_frame_mesh(obj, frame);
+        stats.topology_changes += new_topology;
         if (obj.animated())
             anim::deform(obj.mesh.rest, obj.rest_info, obj.deformers, t, obj.mesh.current);
         update_normals(obj);
         stats.deform_ms += deform_clock.ms();
         const TreeStep step = step_tree(
-            obj.bvh, obj.metrics_at_build, obj.built_frame, frame, policy,
+            obj.bvh, obj.metrics_at_build, obj.built_frame, frame, policy, new_topology,
             [&] { refit(obj.bvh, obj.mesh); }, [&] { obj.bvh = build_bvh(obj.mesh, build); });
         count(stats, step);
         if (!obj.animated()) continue;

@@ -2,6 +2,7 @@
 // A scene: meshes in their rest pose with their deformers and trees, instances that place them
 // (sharing one bottom-level tree per mesh: the seed's InstanceObject), lights, a camera, and a
 // top-level tree over the instances' world boxes.
+#include <functional>
 #include <glm/glm.hpp>
 #include <string>
 #include <vector>
@@ -38,11 +39,14 @@ struct MeshObject {
     bool smooth = true;
     VertexFaces vertex_faces;
     std::vector<glm::vec3> normals;  // per vertex (smooth) or per triangle (faceted)
+    // Mesh sequences: the mesh of a frame (its rest pose; deformers still apply on top). A
+    // frame whose faces differ from the last one's forces a rebuild.
+    std::function<TriangleMesh(int frame)> frame_source;
     Bvh bvh;
     TreeMetrics metrics_at_build;
     int64_t built_frame = -1;
 
-    bool animated() const { return !deformers.empty(); }
+    bool animated() const { return !deformers.empty() || frame_source; }
 };
 
 struct Instance {

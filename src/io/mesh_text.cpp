@@ -1,0 +1,138 @@
+#include "io/mesh_text.h"
+
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "geom/mesh.h"
+
+namespace dr {
+
+namespace {
+
+std::vector<std::string> tokens_of(const std::string& line) {
+    std::vector<std::string> out;
+    std::istringstream in(line);
+    for (std::string t; in >> t;) out.push_back(t);
+    return out;
+}
+
+std::string without_comment(std::string line) {
+    const size_t hash = line.find('#');
+    if (hash != std::string::npos) line.resize(hash);
+    return line;
+}
+
+bool parse_float(const std::string& t, float& v) {
+    const char* b = t.data() + (t.size() > 1 && t[0] == '+' ? 1 : 0);
+    const char* e = t.data() + t.size();
+    auto [ptr, ec] = std::from_chars(b, e, v);
+    return ec == std::errc() && ptr == e && std::isfinite(v);
+}
+
+bool parse_long(const std::string& t, long& v) {
+    auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+    return ec == std::errc() && ptr == t.data() + t.size();
+}
+
+struct Line {
+    size_t number;
+    std::vector<std::string> tokens;
+};
+
+// The file's non-blank lines without comments, with their 1-based line numbers.
+std::vector<Line> content_lines(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::vector<Line> lines;
+    std::string text;
+    for (size_t n = 1; std::getline(in, text); ++n) {
+        std::vector<std::string> t = tokens_of(without_comment(text));
+        if (!t.empty()) lines.push_back({n, std::move(t)});
+    }
+    return lines;
+}
+
+[[noreturn]] void fail(const std::string& path, size_t line, const std::string& what) {
+    throw InputError(path + ":" + std::to_string(line) + ": " + what);
+}
+
+void check_vertex(const std::string& path, const Line& l, size_t first) {
+    if (l.tokens.size() < first + 3) fail(path, l.number, "a vertex needs three coordinates");
+    for (size_t k = first; k < first + 3; ++k) {
+        float v;
+        if (!parse_float(l.tokens[k], v))
+            fail(path, l.number, "'" + l.tokens[k] + "' is not a finite number");
+    }
+}
+
+}  // namespace
+
+std::string checked_off_text(const std::string& path) {
+    std::vector<Line> lines = content_lines(path);
+    if (lines.empty() || lines[0].tokens[0] != "OFF") return "";
+    // The counts may follow "OFF" on the same line.
+    std::vector<std::string> counts(lines[0].tokens.begin() + 1, lines[0].tokens.end());
+    size_t next = 1;
+    if (counts.empty()) {
+        if (lines.size() < 2) fail(path, lines[0].number, "the vertex and face counts are missing");
+        counts = lines[1].tokens;
+        next = 2;
+    }
+    const size_t counts_line = lines[next - 1].number;
+    long nv = -1, nf = -1;
+    if (counts.size() < 2 || !parse_long(counts[0], nv) || !parse_long(counts[1], nf) || nv < 0 ||
+        nf < 0)
+        fail(path, counts_line, "expected the vertex, face and edge counts");
+    if (lines.size() < next + size_t(nv) + size_t(nf))
+        fail(path, lines.back().number,
+             "the file ends early: the header promises " + std::to_string(nv) + " vertices and " +
+                 std::to_string(nf) + " faces");
+    std::ostringstream clean;
+    clean << "OFF\n" << nv << " " << nf << " 0\n";
+    for (long v = 0; v < nv; ++v) {
+        const Line& l = lines[next++];
+        check_vertex(path, l, 0);
+        clean << l.tokens[0] << " " << l.tokens[1] << " " << l.tokens[2] << "\n";
+    }
+    for (long f = 0; f < nf; ++f) {
+        const Line& l = lines[next++];
+        long k = 0;
+        if (!parse_long(l.tokens[0], k) || k < 1 || size_t(k) + 1 > l.tokens.size())
+            fail(path, l.number, "expected a face: a corner count and that many vertex indices");
+        clean << k;
+        for (long c = 1; c <= k; ++c) {
+            long idx = -1;
+            if (!parse_long(l.tokens[size_t(c)], idx) || idx < 0 || idx >= nv)
+                fail(path, l.number,
+                     "vertex index '" + l.tokens[size_t(c)] + "' is not in 0.." +
+                         std::to_string(nv - 1));
+            clean << " " << idx;
+        }
+        clean << "\n";
+    }
+    return clean.str();
+}
+
+void check_obj_text(const std::string& path) {
+    long vertices = 0;
+    for (const Line& l : content_lines(path)) {
+        const std::string& kind = l.tokens[0];
+        if (kind == "v") {
+            check_vertex(path, l, 1);
+            ++vertices;
+        } else if (kind == "f") {
+            for (size_t c = 1; c < l.tokens.size(); ++c) {
+                const std::string& corner = l.tokens[c];
+                long idx = 0;
+                if (!parse_long(corner.substr(0, corner.find('/')), idx) || idx == 0 ||
+                    idx > vertices || -idx > vertices)
+                    fail(path, l.number,
+                         "face corner '" + corner + "' refers to no vertex defined so far");
+            }
+        }
+    }
+}
+
+}  // namespace dr

@@ -1,0 +1,20 @@
+#pragma once
+// Strict checks of text mesh formats before OpenMesh reads them. OpenMesh's ASCII readers do not
+// check that numbers parse (after a bad one they go on with stale values) and its OFF reader
+// does not skip comments, so a bad file would load as wrong geometry. These checks name the file
+// and line of the first problem; the OFF check also hands back the text without comments.
+#include <string>
+
+namespace dr {
+
+// Plain ASCII OFF ("OFF" header): counts, every coordinate finite, every face's indices in range,
+// and as many vertex and face lines as the header says. Returns the text with comments and blank
+// lines removed, for OpenMesh to read. Other OFF flavours (COFF, NOFF, binary) return "" and are
+// left to OpenMesh.
+std::string checked_off_text(const std::string& path);
+
+// OBJ: every `v` line has three finite numbers and every `f` corner refers to a vertex defined
+// so far (1-based, or negative counting back).
+void check_obj_text(const std::string& path);
+
+}  // namespace dr

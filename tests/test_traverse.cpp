@@ -1,0 +1,694 @@
+// Traversal agrees exactly (primitive id and t) with brute force over every triangle, for every
+// builder, leaf size, fresh and refit trees and awkward rays; and the triangle test itself is
+// checked analytically: barycentrics, degenerate triangles, watertightness, ties.
+#include <algorithm>
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <numeric>
+
+#include "test_support.h"
+
+using namespace dr;
+
+namespace {
+
+std::string describe(const Ray& r) {
+    std::ostringstream s;
+    s.precision(9);
+    s << "ray o=(" << r.origin.x << " " << r.origin.y << " " << r.origin.z << ") d=(" << r.dir.x
+      << " " << r.dir.y << " " << r.dir.z << ") tmin=" << r.tmin << " tmax=" << r.tmax;
+    return s.str();
+}
+
+std::string describe(const Hit& h) {
+    std::ostringstream s;
+    s.precision(9);
+    if (h.found())
+        s << "prim " << h.prim << " t " << h.t << " u " << h.u << " v " << h.v;
+    else
+        s << "miss (t " << h.t << ")";
+    return s.str();
+}
+
+bool same_hit(const Hit& a, const Hit& b) {
+    if (a.prim != b.prim) return false;
+    if (!a.found()) return std::isinf(a.t) && std::isinf(b.t);
+    // Exact: the same triangle test ran on the same triangle.
+    return std::memcmp(&a.t, &b.t, sizeof(float)) == 0 && a.u == b.u && a.v == b.v;
+}
+
+// Randomly -0.0 or +0.0.
+float signed_zero(std::mt19937& rng) {
+    return (rng() & 1) ? -0.f : 0.f;
+}
+
+// Thousands of rays of every awkward kind aimed at (and around) `mesh`.
+std::vector<Ray> awkward_rays(const TriangleMesh& mesh, uint32_t count, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u01(0.f, 1.f);
+    const Aabb box = mesh.bounds();
+    const glm::vec3 c = box.center(), e = glm::max(box.extent(), glm::vec3(1e-3f));
+    const float radius = glm::length(e);
+    auto in_box = [&](float grow) {
+        return c + (glm::vec3(u01(rng), u01(rng), u01(rng)) - 0.5f) * e * grow;
+    };
+    auto point_on_triangle = [&](uint32_t tri) {
+        const glm::uvec3 t = mesh.indices[tri];
+        float a = u01(rng), b = u01(rng);
+        if (a + b > 1.f) a = 1.f - a, b = 1.f - b;
+        return mesh.current[t.x] + a * (mesh.current[t.y] - mesh.current[t.x]) +
+               b * (mesh.current[t.z] - mesh.current[t.x]);
+    };
+    auto random_tri = [&] { return uint32_t(rng() % mesh.triangle_count()); };
+    std::vector<Ray> rays;
+    rays.reserve(count);
+    for (uint32_t i = 0; i < count; ++i) {
+        Ray r;
+        switch (i % 10) {
+            case 0:  // anywhere, including inside the mesh's and the nodes' boxes
+                r.origin = in_box(1.5f);
+                r.dir = drtest::random_unit(rng);
+                break;
+            case 1: {  // from outside, aimed at a point of some triangle
+                r.origin = c + radius * drtest::random_unit(rng);
+                r.dir = point_on_triangle(random_tri()) - r.origin;
+                break;
+            }
+            case 2: {  // axis-parallel, zero components of either sign
+                const int axis = int(rng() % 3);
+                r.origin = in_box(1.2f);
+                r.dir = glm::vec3(signed_zero(rng), signed_zero(rng), signed_zero(rng));
+                r.dir[axis] = (rng() & 1) ? 1.f : -1.f;
+                break;
+            }
+            case 3: {  // one zero component, aimed roughly at the mesh
+                r.origin = in_box(2.f);
+                r.dir = point_on_triangle(random_tri()) - r.origin;
+                r.dir[rng() % 3] = signed_zero(rng);
+                if (r.dir == glm::vec3(0)) r.dir = {1, 0, 0};
+                break;
+            }
+            case 4: {  // origin exactly on a face of a triangle's box or of the mesh's box
+                const Aabb b = (rng() & 3) ? mesh.triangle_bounds(random_tri()) : box;
+                const int axis = int(rng() % 3);
+                for (int k = 0; k < 3; ++k)
+                    r.origin[k] = b.min[k] + u01(rng) * (b.max[k] - b.min[k]);
+                r.origin[axis] = (rng() & 1) ? b.min[axis] : b.max[axis];
+                r.dir = drtest::random_unit(rng);
+                if (rng() & 1) r.dir[axis] = signed_zero(rng);  // along the face
+                if (r.dir == glm::vec3(0)) r.dir[(axis + 1) % 3] = 1.f;
+                break;
+            }
+            case 5: {  // along a mesh edge (grazing)
+                const glm::uvec3 t = mesh.indices[random_tri()];
+                const glm::vec3 a = mesh.current[t[rng() % 3]], b = mesh.current[t[rng() % 3]];
+                if (a == b) {
+                    r.origin = in_box(1.5f);
+                    r.dir = drtest::random_unit(rng);
+                    break;
+                }
+                r.dir = b - a;
+                r.origin = a - (0.25f + u01(rng)) * r.dir;
+                break;
+            }
+            case 6: {  // through a vertex or an edge midpoint
+                const glm::uvec3 t = mesh.indices[random_tri()];
+                const glm::vec3 a = mesh.current[t[rng() % 3]], b = mesh.current[t[rng() % 3]];
+                r.origin = c + radius * drtest::random_unit(rng);
+                r.dir = ((rng() & 1) ? a : 0.5f * (a + b)) - r.origin;
+                break;
+            }
+            case 7: {  // in the plane of a triangle, from outside it
+                const glm::uvec3 t = mesh.indices[random_tri()];
+                const glm::vec3 a = mesh.current[t.x], b = mesh.current[t.y],
+                                cc = mesh.current[t.z];
+                r.origin = a - (0.5f + u01(rng)) * (b - a);
+                r.dir = (u01(rng) * b + (1.f - u01(rng)) * cc) - r.origin;
+                if (r.dir == glm::vec3(0)) r.dir = {0, 1, 0};
+                break;
+            }
+            case 8: {  // finite tmax
+                r.origin = c + radius * drtest::random_unit(rng);
+                r.dir = glm::normalize(point_on_triangle(random_tri()) - r.origin);
+                r.tmax = 2.f * radius * u01(rng);
+                break;
+            }
+            default: {  // tmin > 0 starting outside, so near hits are skipped
+                r.origin = c + radius * drtest::random_unit(rng);
+                r.dir = glm::normalize(in_box(1.f) - r.origin);
+                r.tmin = radius * u01(rng);
+                break;
+            }
+        }
+        if (r.dir == glm::vec3(0)) r.dir = {0, 0, 1};
+        rays.push_back(r);
+    }
+    return rays;
+}
+
+struct Case {
+    std::string name;
+    TriangleMesh mesh;
+};
+
+std::vector<Case> traverse_meshes() {
+    std::vector<Case> out;
+    out.push_back({"icosphere(3)", make_icosphere(3)});
+    out.push_back({"torus 32x16", make_torus(1.f, 0.3f, 32, 16)});
+    out.push_back({"box", make_box(2.f, 1.f, 0.5f)});
+    out.push_back({"soup 1500", make_triangle_soup(1500, 0.08f, 3)});
+    out.push_back({"flat grid 20x20", drtest::make_grid(20, [](float, float) { return 0.f; })});
+    return out;
+}
+
+void sine_deform(TriangleMesh& m) {
+    for (size_t i = 0; i < m.rest.size(); ++i) {
+        const glm::vec3 p = m.rest[i];
+        m.current[i] = {p.x, p.y + 0.3f * std::sin(4.f * p.x + 3.f * p.z),
+                        p.z * (1.f + 0.3f * std::cos(2.f * p.y))};
+    }
+}
+
+// Compares a tree with brute force on every ray; returns the number of disagreements.
+size_t compare_with_brute_force(const Bvh& bvh, const TriangleMesh& mesh,
+                                const std::vector<Ray>& rays, const std::vector<Hit>& expect,
+                                const std::vector<uint8_t>& expect_any) {
+    size_t bad = 0;
+    TraceCounters counters;
+    for (size_t i = 0; i < rays.size(); ++i) {
+        const Hit h = trace_closest(bvh, mesh, rays[i], counters);
+        const bool any = trace_any(bvh, mesh, rays[i], counters);
+        if (!same_hit(h, expect[i]) || any != bool(expect_any[i])) {
+            if (bad < 5)
+                FAIL_CHECK("ray " << i << ": " << describe(rays[i]) << "\n  tree:  " << describe(h)
+                                  << " any " << any << "\n  brute: " << describe(expect[i])
+                                  << " any " << int(expect_any[i]));
+            ++bad;
+        }
+    }
+    return bad;
+}
+
+}  // namespace
+
+TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", "[traverse]") {
+    std::vector<BuildOptions> options = drtest::option_sets({1, 2, 4, 8});
+    BuildOptions few_bins;
+    few_bins.sah_bins = 2;
+    options.push_back(few_bins);
+    uint32_t seed = 100;
+    for (Case& cs : traverse_meshes()) {
+        for (int pose = 0; pose < 2; ++pose) {
+            TriangleMesh& mesh = cs.mesh;
+            mesh.current = mesh.rest;
+            std::vector<Bvh> rest_trees;
+            for (const BuildOptions& o : options) rest_trees.push_back(build_bvh(mesh, o));
+            if (pose == 1) sine_deform(mesh);
+            const std::vector<Ray> rays = awkward_rays(mesh, 3000, seed++);
+            std::vector<Hit> expect(rays.size());
+            std::vector<uint8_t> expect_any(rays.size());
+            size_t hits = 0;
+            for (size_t i = 0; i < rays.size(); ++i) {
+                expect[i] = drtest::brute_closest(mesh, rays[i]);
+                expect_any[i] = drtest::brute_any(mesh, rays[i]);
+                hits += expect[i].found();
+                // Any hit is exactly "closest hit found something".
+                REQUIRE(bool(expect_any[i]) == expect[i].found());
+            }
+            // The ray set is not degenerate: plenty of hits and plenty of misses.
+            CHECK(hits > rays.size() / 5);
+            CHECK(hits < rays.size());
+            for (size_t k = 0; k < options.size(); ++k) {
+                INFO(cs.name << (pose ? ", deformed" : ", rest") << ", "
+                             << drtest::name_of(options[k]));
+                {
+                    INFO("fresh tree");
+                    CHECK(compare_with_brute_force(build_bvh(mesh, options[k]), mesh, rays, expect,
+                                                   expect_any) == 0);
+                }
+                if (pose == 1) {
+                    INFO("tree built at rest, refit");
+                    Bvh bvh = rest_trees[k];
+                    refit(bvh, mesh);
+                    CHECK(compare_with_brute_force(bvh, mesh, rays, expect, expect_any) == 0);
+                }
+            }
+        }
+    }
+}
+
+TEST_CASE("a hit at exactly tmax counts, one ulp less does not, and tmin is exclusive",
+          "[traverse]") {
+    TriangleMesh mesh = make_icosphere(3);
+    std::mt19937 rng(42);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 300; ++i) {
+        Ray r;
+        r.origin = 3.f * drtest::random_unit(rng);
+        r.dir = 0.5f * drtest::random_unit(rng) - r.origin;
+        rays.push_back(r);
+    }
+    for (const BuildOptions& o : drtest::option_sets({1, 4})) {
+        INFO(drtest::name_of(o));
+        const Bvh bvh = build_bvh(mesh, o);
+        size_t bad = 0, tested = 0;
+        TraceCounters c;
+        for (Ray r : rays) {
+            const Hit full = drtest::brute_closest(mesh, r);
+            if (!full.found()) continue;
+            ++tested;
+            r.tmax = full.t;  // t <= tmax: still the same hit
+            const Hit at = trace_closest(bvh, mesh, r, c);
+            bad += !same_hit(at, full) || !trace_any(bvh, mesh, r, c);
+            r.tmax = std::nextafter(full.t, 0.f);  // just short of it
+            const Hit before = trace_closest(bvh, mesh, r, c);
+            bad += !same_hit(before, drtest::brute_closest(mesh, r));
+            bad += before.found() && !(before.t < full.t);
+            bad += before.found() && before.prim == full.prim;
+            bad += trace_any(bvh, mesh, r, c) != drtest::brute_any(mesh, r);
+            // tmin = the hit distance excludes that hit.
+            r.tmax = std::numeric_limits<float>::infinity();
+            r.tmin = full.t;
+            const Hit after = trace_closest(bvh, mesh, r, c);
+            bad += !same_hit(after, drtest::brute_closest(mesh, r));
+            bad += after.found() && !(after.t > full.t);
+        }
+        CHECK(tested > 100);
+        CHECK(bad == 0);
+    }
+}
+
+TEST_CASE("intersect_triangle: analytic t and barycentrics", "[traverse]") {
+    SECTION("an exact dyadic case") {
+        const glm::vec3 p0(0, 0, 2), p1(4, 0, 2), p2(0, 4, 2);
+        Ray ray;
+        ray.origin = {1, 1, 0};
+        ray.dir = {0, 0, 1};
+        TriangleHit h;
+        REQUIRE(intersect_triangle(ShearedRay(ray), p0, p1, p2, ray.tmax, h));
+        CHECK(h.t == 2.f);
+        CHECK(h.u == 0.25f);
+        CHECK(h.v == 0.25f);
+        // Both windings are hit at the same place; the barycentrics follow the vertex order.
+        REQUIRE(intersect_triangle(ShearedRay(ray), p0, p2, p1, ray.tmax, h));
+        CHECK(h.t == 2.f);
+        CHECK(h.u == 0.25f);
+        CHECK(h.v == 0.25f);
+        // Direction scaled by 4: t scales by 1/4.
+        ray.dir = {0, 0, 4};
+        REQUIRE(intersect_triangle(ShearedRay(ray), p0, p1, p2, ray.tmax, h));
+        CHECK(h.t == 0.5f);
+        // Pointing away: no hit. Aimed outside: no hit. tmax short: no hit.
+        ray.dir = {0, 0, -1};
+        CHECK_FALSE(intersect_triangle(ShearedRay(ray), p0, p1, p2, ray.tmax, h));
+        ray.dir = {0, 0, 1};
+        ray.origin = {3, 3, 0};
+        CHECK_FALSE(intersect_triangle(ShearedRay(ray), p0, p1, p2, ray.tmax, h));
+        ray.origin = {1, 1, 0};
+        CHECK_FALSE(intersect_triangle(ShearedRay(ray), p0, p1, p2, 1.999f, h));
+        CHECK(intersect_triangle(ShearedRay(ray), p0, p1, p2, 2.f, h));
+        ray.tmin = 2.f;
+        CHECK_FALSE(intersect_triangle(ShearedRay(ray), p0, p1, p2, 10.f, h));
+    }
+    SECTION("rays through the centroid of random triangles") {
+        std::mt19937 rng(9);
+        std::uniform_real_distribution<float> u(-2.f, 2.f), dist(0.5f, 5.f);
+        int tested = 0;
+        for (int i = 0; i < 2000; ++i) {
+            const glm::vec3 p0(u(rng), u(rng), u(rng)), p1(u(rng), u(rng), u(rng)),
+                p2(u(rng), u(rng), u(rng));
+            const glm::vec3 n = glm::cross(p1 - p0, p2 - p0);
+            const glm::vec3 d = drtest::random_unit(rng);
+            // Keep triangles that are not slivers and rays that are not grazing.
+            if (glm::length(n) < 0.5f || std::abs(glm::dot(glm::normalize(n), d)) < 0.2f) continue;
+            ++tested;
+            const glm::vec3 centroid = (p0 + p1 + p2) / 3.f;
+            const float t0 = dist(rng);
+            Ray ray;
+            ray.dir = d;
+            ray.origin = centroid - t0 * d;
+            TriangleHit h;
+            REQUIRE(intersect_triangle(ShearedRay(ray), p0, p1, p2, ray.tmax, h));
+            CHECK(h.t == Approx(t0).epsilon(1e-4));
+            CHECK(h.u == Approx(1.0 / 3.0).margin(1e-4));
+            CHECK(h.v == Approx(1.0 / 3.0).margin(1e-4));
+            // The barycentric point is the ray's point.
+            const glm::vec3 on_tri = p0 + h.u * (p1 - p0) + h.v * (p2 - p0);
+            const glm::vec3 on_ray = ray.origin + h.t * ray.dir;
+            CHECK(glm::length(on_tri - on_ray) < 1e-4f);
+        }
+        CHECK(tested > 500);
+    }
+}
+
+TEST_CASE("intersect_triangle: degenerate triangles are never hit (repeated vertices)",
+          "[traverse]") {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-2.f, 2.f);
+    size_t hits = 0, tested = 0;
+    for (int i = 0; i < 4000; ++i) {
+        const glm::vec3 a(u(rng), u(rng), u(rng)), b(u(rng), u(rng), u(rng));
+        // Aimed at a point of the segment a-b (or at the point a itself).
+        const glm::vec3 target = (i % 3 == 2) ? a : a + (0.5f * float(i % 2) + 0.25f) * (b - a);
+        Ray ray;
+        ray.origin = glm::vec3(u(rng), u(rng), u(rng)) * 3.f;
+        ray.dir = target - ray.origin;
+        const ShearedRay sr(ray);
+        TriangleHit h;
+        ++tested;
+        hits += intersect_triangle(sr, a, a, a, ray.tmax, h);  // a point
+        hits += intersect_triangle(sr, a, a, b, ray.tmax, h);  // a segment, in every order
+        hits += intersect_triangle(sr, a, b, a, ray.tmax, h);
+        hits += intersect_triangle(sr, b, a, a, ray.tmax, h);
+        hits += intersect_triangle(sr, a, b, b, ray.tmax, h);
+    }
+    CHECK(tested == 4000);
+    CHECK(hits == 0);
+}
+
+TEST_CASE("intersect_triangle: degenerate triangles are never hit (collinear vertices)",
+          "[traverse]") {
+    // Three distinct, exactly collinear vertices (dyadic coordinates, so c = a + 2 (b - a) holds
+    // in float): the triangle has zero area, and the header promises such triangles are never
+    // hit. The sheared 2D coordinates are rounded, so the edge functions need not sum to zero.
+    std::mt19937 rng(4);
+    std::uniform_int_distribution<int> ui(-64, 64);
+    std::uniform_real_distribution<float> u(-2.f, 2.f);
+    size_t hits = 0, tested = 0;
+    for (int i = 0; i < 20000; ++i) {
+        const glm::vec3 a(ui(rng) / 16.f, ui(rng) / 16.f, ui(rng) / 16.f);
+        const glm::vec3 step(ui(rng) / 16.f, ui(rng) / 16.f, ui(rng) / 16.f);
+        if (step == glm::vec3(0)) continue;
+        const glm::vec3 b = a + step, c = a + 2.f * step;
+        REQUIRE(glm::cross(b - a, c - a) == glm::vec3(0));  // exactly zero area
+        Ray ray;
+        ray.origin = glm::vec3(u(rng), u(rng), u(rng)) * 3.f;
+        ray.dir = (a + 0.7f * step) - ray.origin;
+        TriangleHit h;
+        ++tested;
+        const bool hit = intersect_triangle(ShearedRay(ray), a, b, c, ray.tmax, h);
+        if (hit && hits < 3)
+            FAIL_CHECK("degenerate triangle hit: a=("
+                       << a.x << " " << a.y << " " << a.z << ") step=(" << step.x << " " << step.y
+                       << " " << step.z << ") " << describe(ray) << " t=" << h.t);
+        hits += hit;
+    }
+    CHECK(tested > 10000);
+    CHECK(hits == 0);
+}
+
+TEST_CASE("watertight: rays at shared vertices and edge midpoints of a grid always hit",
+          "[traverse]") {
+    const uint32_t n = 24;
+    std::mt19937 jitter_rng(17);
+    std::uniform_real_distribution<float> jit(-0.02f, 0.02f);
+    std::vector<float> heights((n + 1) * (n + 1));
+    for (float& h : heights) h = jit(jitter_rng);
+    struct Grid {
+        std::string name;
+        TriangleMesh mesh;
+    };
+    std::vector<Grid> grids;
+    grids.push_back({"flat", drtest::make_grid(n, [](float, float) { return 0.f; })});
+    grids.push_back({"tilted", drtest::make_grid(n, [](float x, float y) {
+                         return 0.37f * x - 0.61f * y + 0.1f;
+                     })});
+    TriangleMesh bumpy = drtest::make_grid(n, [](float, float) { return 0.f; });
+    for (size_t i = 0; i < bumpy.rest.size(); ++i) bumpy.rest[i].z = heights[i];
+    bumpy.current = bumpy.rest;
+    grids.push_back({"jittered", bumpy});
+
+    for (const Grid& g : grids) {
+        const TriangleMesh& mesh = g.mesh;
+        // Targets: interior vertices (shared by six triangles) and midpoints of interior edges.
+        std::vector<glm::vec3> targets;
+        auto vid = [&](uint32_t i, uint32_t j) { return j * (n + 1) + i; };
+        for (uint32_t j = 1; j < n; ++j)
+            for (uint32_t i = 1; i < n; ++i) targets.push_back(mesh.current[vid(i, j)]);
+        for (uint32_t j = 0; j < n; ++j)
+            for (uint32_t i = 0; i < n; ++i) {
+                const glm::vec3 a = mesh.current[vid(i, j)];
+                if (j > 0) targets.push_back(0.5f * (a + mesh.current[vid(i + 1, j)]));
+                if (i > 0) targets.push_back(0.5f * (a + mesh.current[vid(i, j + 1)]));
+                targets.push_back(0.5f * (a + mesh.current[vid(i + 1, j + 1)]));  // diagonal
+            }
+        std::vector<BuildOptions> options = drtest::option_sets({1, 4});
+        std::vector<Bvh> trees;
+        for (const BuildOptions& o : options) trees.push_back(build_bvh(mesh, o));
+        std::mt19937 rng(23);
+        std::uniform_real_distribution<float> u(-1.f, 1.f);
+        size_t misses = 0, rays = 0;
+        TraceCounters c;
+        for (const glm::vec3& target : targets) {
+            for (int k = 0; k < 6; ++k) {
+                Ray r;
+                if (k == 0) {
+                    // Straight down, zero components of both signs.
+                    r.origin = target + glm::vec3(0, 0, 2);
+                    r.dir = glm::vec3((rng() & 1) ? -0.f : 0.f, (rng() & 1) ? -0.f : 0.f, -1.f);
+                } else {
+                    // From above or below, at any angle steeper than 45 degrees.
+                    const float side = (k % 2) ? 1.f : -1.f;
+                    r.origin = target + glm::vec3(u(rng), u(rng), side * (1.f + std::abs(u(rng))));
+                    r.dir = target - r.origin;
+                }
+                ++rays;
+                bool ok = drtest::brute_closest(mesh, r).found() && drtest::brute_any(mesh, r);
+                for (const Bvh& bvh : trees)
+                    ok = ok && trace_closest(bvh, mesh, r, c).found() && trace_any(bvh, mesh, r, c);
+                if (!ok && misses < 5)
+                    FAIL_CHECK(g.name << " grid: a ray fell through: " << describe(r));
+                misses += !ok;
+            }
+        }
+        INFO(g.name << " grid, " << rays << " rays");
+        CHECK(rays > 3000);
+        CHECK(misses == 0);
+    }
+}
+
+TEST_CASE("watertight: rays at the vertices and edge midpoints of a closed torus always hit",
+          "[traverse]") {
+    const float R = 1.f, r0 = 0.4f;
+    const TriangleMesh mesh = make_torus(R, r0, 48, 24);
+    const Bvh bvh = build_bvh(mesh);
+    std::mt19937 rng(31);
+    std::uniform_real_distribution<float> u(-0.1f, 0.1f);
+    size_t misses = 0, rays = 0;
+    TraceCounters c;
+    for (const glm::uvec3& t : mesh.indices) {
+        const glm::vec3 a = mesh.current[t.x], b = mesh.current[t.y];
+        for (const glm::vec3& target : {a, 0.5f * (a + b)}) {
+            // Outward normal of the ideal torus at the target; the ray comes in along it.
+            const glm::vec3 ring = R * glm::normalize(glm::vec3(target.x, 0.f, target.z));
+            const glm::vec3 normal = glm::normalize(target - ring);
+            Ray ray;
+            ray.origin = target + 0.8f * normal + glm::vec3(u(rng), u(rng), u(rng));
+            ray.dir = target - ray.origin;
+            ++rays;
+            const bool ok = trace_closest(bvh, mesh, ray, c).found() &&
+                            trace_any(bvh, mesh, ray, c) &&
+                            drtest::brute_closest(mesh, ray).found();
+            if (!ok && misses < 5) FAIL_CHECK("a ray fell through the torus: " << describe(ray));
+            misses += !ok;
+        }
+    }
+    CHECK(rays == 2 * mesh.triangle_count());
+    CHECK(misses == 0);
+}
+
+TEST_CASE("ties: of two coincident triangles the lower id wins, for every tree", "[traverse]") {
+    SECTION("two triangles alone") {
+        // The same triangle twice; ids 0 and 1, in both vertex orders of the second copy.
+        for (int flip = 0; flip < 2; ++flip) {
+            TriangleMesh m =
+                drtest::from_arrays({{0, 0, 1}, {1, 0, 1}, {0, 1, 1}}, {{0, 1, 2}, {0, 1, 2}});
+            if (flip) m.indices[0] = {1, 2, 0};
+            for (const BuildOptions& o : drtest::option_sets({1, 2, 4})) {
+                INFO(drtest::name_of(o) << " flip " << flip);
+                const Bvh bvh = build_bvh(m, o);
+                Ray r;
+                r.origin = {0.25f, 0.25f, 0.f};
+                r.dir = {0, 0, 1};
+                TraceCounters c;
+                const Hit h = trace_closest(bvh, m, r, c);
+                const Hit brute = drtest::brute_closest(m, r);
+                CHECK(h.prim == brute.prim);
+                CHECK(h.t == brute.t);
+                if (!flip) CHECK(h.prim == 0u);
+            }
+        }
+    }
+    SECTION("a grid overlaid by a shuffled copy of itself") {
+        // Ids 0..T-1: the grid's triangles in a random order; ids T..2T-1: the same triangles in
+        // grid order. Grid triangle j is thus both perm_id[j] and T + j, at exactly the same t.
+        const uint32_t n = 16;
+        const TriangleMesh grid =
+            drtest::make_grid(n, [](float x, float y) { return 0.25f * x + 0.125f * y; });
+        const uint32_t T = uint32_t(grid.triangle_count());
+        std::vector<uint32_t> order(T);
+        std::iota(order.begin(), order.end(), 0u);
+        std::shuffle(order.begin(), order.end(), std::mt19937(8));
+        TriangleMesh mesh = grid;
+        mesh.indices.clear();
+        std::vector<uint32_t> perm_id(T);
+        for (uint32_t k = 0; k < T; ++k) {
+            mesh.indices.push_back(grid.indices[order[k]]);
+            perm_id[order[k]] = k;
+        }
+        for (uint32_t j = 0; j < T; ++j) mesh.indices.push_back(grid.indices[j]);
+        std::vector<BuildOptions> options = drtest::option_sets({1, 2, 3, 4, 8});
+        std::mt19937 rng(12);
+        std::uniform_real_distribution<float> u01(0.f, 1.f), u(-0.5f, 0.5f);
+        for (const BuildOptions& o : options) {
+            INFO(drtest::name_of(o));
+            const Bvh bvh = build_bvh(mesh, o);
+            size_t bad = 0;
+            TraceCounters c;
+            for (uint32_t j = 0; j < T; ++j) {
+                // Aimed at an interior point of grid triangle j, from above at some angle.
+                const glm::uvec3 t = grid.indices[j];
+                float a, b;
+                do a = 0.05f + 0.9f * u01(rng), b = 0.05f + 0.9f * u01(rng);
+                while (a + b > 0.95f);
+                const glm::vec3 p = grid.current[t.x] +
+                                    a * (grid.current[t.y] - grid.current[t.x]) +
+                                    b * (grid.current[t.z] - grid.current[t.x]);
+                Ray r;
+                r.origin = p + glm::vec3(u(rng), u(rng), 1.f);
+                r.dir = p - r.origin;
+                const Hit h = trace_closest(bvh, mesh, r, c);
+                const Hit brute = drtest::brute_closest(mesh, r);
+                if (!same_hit(h, brute) || brute.prim != perm_id[j]) {
+                    if (bad < 5)
+                        FAIL_CHECK("grid triangle " << j << " (ids " << perm_id[j] << " and "
+                                                    << T + j << "): " << describe(r)
+                                                    << "\n  tree:  " << describe(h)
+                                                    << "\n  brute: " << describe(brute));
+                    ++bad;
+                }
+            }
+            CHECK(bad == 0);
+        }
+    }
+}
+
+TEST_CASE("ties: coincident triangles in an axis-aligned plane among clutter", "[traverse]") {
+    // Flat leaf boxes whose entry distance is computed by the slab test and whose triangles' t
+    // is computed by the sheared test: the two roundings differ, and a subtree holding the
+    // lower id must not be culled when its entry rounds just past the best t.
+    size_t bad = 0, total = 0;
+    for (uint32_t seed = 0; seed < 3; ++seed) {
+        std::mt19937 rng(seed);
+        const float z0 = 0.3f + 0.1f * float(seed);
+        const TriangleMesh grid = drtest::make_grid(12, [&](float, float) { return z0; });
+        const TriangleMesh soup = make_triangle_soup(300, 0.1f, seed);
+        std::vector<glm::vec3> v = grid.rest;
+        const uint32_t off = uint32_t(v.size());
+        for (const glm::vec3& p : soup.rest)
+            v.push_back(p * glm::vec3(1, 1, 0.05f) + glm::vec3(0, 0, z0 - 0.08f));
+        std::vector<glm::uvec3> f;
+        for (const glm::uvec3& t : grid.indices) f.push_back(t);
+        for (const glm::uvec3& t : grid.indices) f.push_back(t);
+        for (const glm::uvec3& t : soup.indices) f.push_back(t + glm::uvec3(off));
+        std::shuffle(f.begin(), f.end(), rng);
+        const TriangleMesh mesh = drtest::from_arrays(v, f);
+        std::uniform_real_distribution<float> u(0.f, 1.f);
+        std::vector<Ray> rays;
+        for (int i = 0; i < 1000; ++i) {
+            Ray r;
+            r.origin = {2 * u(rng) - 0.5f, 2 * u(rng) - 0.5f, z0 + 0.5f + u(rng)};
+            r.dir = glm::vec3(u(rng), u(rng), z0) - r.origin;
+            rays.push_back(r);
+        }
+        std::vector<Hit> expect;
+        for (const Ray& r : rays) expect.push_back(drtest::brute_closest(mesh, r));
+        for (const BuildOptions& o : drtest::option_sets({1, 2, 3, 4, 8})) {
+            const Bvh bvh = build_bvh(mesh, o);
+            TraceCounters c;
+            for (size_t i = 0; i < rays.size(); ++i) {
+                ++total;
+                const Hit h = trace_closest(bvh, mesh, rays[i], c);
+                if (!same_hit(h, expect[i])) {
+                    if (bad < 5)
+                        FAIL_CHECK(drtest::name_of(o)
+                                   << ": " << describe(rays[i]) << "\n  tree:  " << describe(h)
+                                   << "\n  brute: " << describe(expect[i]));
+                    ++bad;
+                }
+            }
+        }
+    }
+    CHECK(total == 30000);
+    CHECK(bad == 0);
+}
+
+TEST_CASE("intersect_triangle: tiny and huge triangles are hit at a finite t, only where they are",
+          "[traverse]") {
+    // Triangles of size ~1e-21 at ~1e-20 from the origin, traced by a ray at unit distance. The
+    // edge functions (products of 2D coordinates, ~1e-41) are subnormal in float: det is tiny,
+    // 1 / det overflows, and the test reports t = +inf, which tmax = inf accepts. Expected: the
+    // true t (1) and barycentrics in [0, 1], or at worst a miss, but never a hit at infinity.
+    SECTION("a ray straight through a tiny triangle") {
+        const glm::vec3 a(1e-20f, 0, 0), b(1.1e-20f, 0, 0), c(1e-20f, 1e-21f, 0);
+        Ray ray;
+        ray.origin = {1.02e-20f, 2e-23f, -1.f};
+        ray.dir = {0, 0, 1};
+        TriangleHit h{0, 0, 0};
+        const bool hit = intersect_triangle(ShearedRay(ray), a, b, c, ray.tmax, h);
+        INFO("hit " << hit << " t " << h.t << " u " << h.u << " v " << h.v);
+        CHECK((!hit || std::isfinite(h.t)));
+        CHECK(hit);
+        CHECK(h.t == Approx(1.f));
+        // With a finite tmax the hit at t = 1 must still be found.
+        CHECK(intersect_triangle(ShearedRay(ray), a, b, c, 10.f, h));
+    }
+    SECTION("a ray far outside a tiny triangle") {
+        // The triangle spans x in [2^-85, 2^-84.9], the ray passes at x = 2^-63: 2^22 of the
+        // triangle's sizes away, outside even its box.
+        const float x = std::exp2(-337.f / 4.f), s = 0.1f * x;
+        const glm::vec3 a(x, 0, 0), b(x + s, 0, 0), c(x, s, s);
+        const float rx = std::exp2(-250.f / 4.f);
+        Ray ray;
+        ray.origin = {rx + 0.02f * rx, 0.02f * rx, -1.f};
+        ray.dir = {0, 0, 1};
+        TriangleHit h{0, 0, 0};
+        const bool hit = intersect_triangle(ShearedRay(ray), a, b, c, ray.tmax, h);
+        INFO("hit " << hit << " t " << h.t << " u " << h.u << " v " << h.v);
+        CHECK_FALSE(hit);
+    }
+    SECTION("a huge triangle is hit through its middle") {
+        // The other end of the float range: edge functions ~1e38 overflow to inf, inf - inf is
+        // NaN, and the ray straight through the middle of the triangle misses it.
+        const float S = 1e19f;
+        const glm::vec3 a(-S, -S, 0), b(S, -S, 0), c(0, S, 0);
+        Ray ray;
+        ray.origin = {0, 0, -1};
+        ray.dir = {0, 0, 1};
+        TriangleHit h{0, 0, 0};
+        CHECK(intersect_triangle(ShearedRay(ray), a, b, c, ray.tmax, h));
+        CHECK(h.t == 1.f);
+    }
+    SECTION("a tree and brute force agree on a soup scaled down to 1e-20") {
+        // Spurious hits outside a triangle's box are found by brute force but never by a tree,
+        // which culls by boxes: the two disagree.
+        TriangleMesh m = make_triangle_soup(400, 0.05f, 21);
+        for (glm::vec3& p : m.rest) p *= 1e-20f;
+        m.current = m.rest;
+        const Bvh bvh = build_bvh(m);
+        std::mt19937 rng(2);
+        std::uniform_real_distribution<float> u(0.f, 1e-20f);
+        size_t bad = 0, infinite = 0;
+        TraceCounters cn;
+        for (int i = 0; i < 2000; ++i) {
+            Ray r;
+            r.origin = {u(rng), u(rng), -1.f};
+            r.dir = {0, 0, 1};
+            const Hit brute = drtest::brute_closest(m, r);
+            infinite += brute.found() && !std::isfinite(brute.t);
+            bad += !same_hit(trace_closest(bvh, m, r, cn), brute);
+        }
+        CHECK(infinite == 0);
+        CHECK(bad == 0);
+    }
+}

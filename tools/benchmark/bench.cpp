@@ -1,0 +1,294 @@
+// deformray-bench: build, refit and primary-ray figures for procedural tori of given sizes. It
+// prints figures (the median of --runs runs) and asserts nothing; tests assert behaviour.
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <numbers>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "base/stopwatch.h"
+#include "bvh/mesh_bvh.h"
+#include "bvh/metrics.h"
+#include "geom/mesh.h"
+
+namespace {
+
+using namespace dr;
+
+struct Args {
+    std::string sizes = "100k,1M,4M";
+    int runs = 5;
+    int threads = 0;  // 0: every core
+    int resolution = 512;
+    BuildOptions options;
+};
+
+// "100k", "1M", "4m", "250000" -> a triangle count. Throws InputError naming the item.
+uint64_t parse_count(const std::string& item) {
+    size_t used = 0;
+    double value = 0;
+    try {
+        value = std::stod(item, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    const std::string suffix = used ? item.substr(used) : "";
+    const double scale = suffix.empty()                     ? 1
+                         : (suffix == "k" || suffix == "K") ? 1e3
+                         : (suffix == "m" || suffix == "M") ? 1e6
+                                                            : 0;
+    if (!used || scale == 0 || !(value * scale >= 8) || value * scale > 4e9)
+        throw InputError("--sizes: '" + item + "': expected a count such as 100k or 1M (8 to 4G)");
+    return uint64_t(value * scale);
+}
+
+std::vector<uint64_t> parse_sizes(const std::string& list) {
+    std::vector<uint64_t> sizes;
+    std::stringstream in(list);
+    for (std::string item; std::getline(in, item, ',');) sizes.push_back(parse_count(item));
+    if (sizes.empty()) throw InputError("--sizes: empty list");
+    return sizes;
+}
+
+// A torus of about `triangles` triangles. The tube (minor) circle gets a third of the rings of
+// the major circle, roughly matching their circumferences so triangles stay near square.
+TriangleMesh make_bench_mesh(uint64_t triangles) {
+    const double quads = double(triangles) / 2;
+    const uint32_t nv = std::max(2u, uint32_t(std::lround(std::sqrt(quads / 3))));
+    const uint32_t nu = std::max(2u, uint32_t(std::lround(quads / nv)));
+    return make_torus(1.f, 0.3f, nu, nv);
+}
+
+// A travelling wave along x lifts the surface in y: local motion that keeps the topology, the
+// situation refit is for. t picks the phase, so each run moves the vertices differently.
+void apply_wave(TriangleMesh& mesh, float t) {
+    constexpr float kAmplitude = 0.05f, kWavelength = 0.5f;
+    const float k = 2.f * std::numbers::pi_v<float> / kWavelength;
+    tbb::parallel_for(size_t(0), mesh.rest.size(), [&](size_t i) {
+        const glm::vec3 p = mesh.rest[i];
+        mesh.current[i] = p + glm::vec3(0, kAmplitude * std::sin(k * p.x - t), 0);
+    });
+}
+
+// A pinhole camera 45 degrees above the mesh's middle, close enough that the mesh's widest
+// horizontal extent fills the view: most primary rays then hit, as in a framed shot.
+struct Camera {
+    glm::vec3 eye, corner, du, dv;  // ray through pixel (x, y): corner + (x+.5) du + (y+.5) dv
+
+    Camera(const Aabb& box, int resolution) {
+        constexpr float kFovDeg = 40.f;
+        const glm::vec3 at = box.center();
+        const float half_width = 0.5f * std::max(box.extent().x, box.extent().z);
+        const float half = std::tan(0.5f * kFovDeg * std::numbers::pi_v<float> / 180.f);
+        const glm::vec3 back = glm::normalize(glm::vec3(0, 1, 1));
+        eye = at + back * (half_width / half);
+        const glm::vec3 right = glm::normalize(glm::cross(glm::vec3(0, 1, 0), back));
+        const glm::vec3 up = glm::cross(back, right);
+        du = right * (2 * half / float(resolution));
+        dv = -up * (2 * half / float(resolution));
+        corner = -back - right * half + up * half;
+    }
+    Ray ray(int x, int y) const {
+        Ray r;
+        r.origin = eye;
+        r.dir = glm::normalize(corner + (float(x) + .5f) * du + (float(y) + .5f) * dv);
+        return r;
+    }
+};
+
+struct TraceTally {
+    TraceCounters counters;
+    uint64_t hits = 0;
+};
+
+struct TraceResult {
+    double ms = 0;
+    TraceTally tally;
+};
+
+// One image of primary rays, rows in parallel; each thread tallies its own counters so that no
+// counter is shared (and contended) between threads.
+TraceResult trace_image(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, int res) {
+    tbb::enumerable_thread_specific<TraceTally> local;
+    Stopwatch clock;
+    tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& rows) {
+        TraceTally& tally = local.local();
+        for (int y = rows.begin(); y < rows.end(); ++y)
+            for (int x = 0; x < res; ++x)
+                tally.hits += trace_closest(bvh, mesh, cam.ray(x, y), tally.counters).found();
+    });
+    TraceResult result{clock.ms(), {}};
+    for (const TraceTally& t : local) {
+        result.tally.counters += t.counters;
+        result.tally.hits += t.hits;
+    }
+    return result;
+}
+
+// One line of the table; a figure that does not apply to the line is absent.
+struct Row {
+    std::string tree;
+    std::optional<double> build_ms, refit_ms;
+    double sah_cost = 0, mrays = 0, boxes_per_ray = 0, tris_per_ray = 0, hit_percent = 0;
+};
+
+void measure_trace(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, const Args& a,
+                   Row& row) {
+    std::vector<double> ms;
+    TraceTally tally;  // the same rays every run, so any run's counts will do
+    for (int r = 0; r < a.runs; ++r) {
+        const TraceResult t = trace_image(bvh, mesh, cam, a.resolution);
+        ms.push_back(t.ms);
+        tally = t.tally;
+    }
+    const double rays = double(a.resolution) * a.resolution;
+    row.mrays = rays / (median(ms) * 1e3);
+    row.boxes_per_ray = double(tally.counters.box_tests) / rays;
+    row.tris_per_ray = double(tally.counters.tri_tests) / rays;
+    row.hit_percent = 100.0 * double(tally.hits) / rays;
+    row.sah_cost = compute_metrics(bvh).sah_cost;
+}
+
+// Builds `runs` times (the timed build includes the triangle boxes, as a rebuild per frame
+// would) and keeps the last tree.
+Bvh measure_build(const TriangleMesh& mesh, BuildOptions options, SplitStrategy s, const Args& a,
+                  Row& row) {
+    options.strategy = s;
+    row.tree = to_string(s);
+    std::vector<double> ms;
+    Bvh bvh;
+    for (int r = 0; r < a.runs; ++r) {
+        bvh = Bvh{};  // free the previous tree first so that a run never pays for two
+        Stopwatch clock;
+        bvh = build_bvh(mesh, options);
+        ms.push_back(clock.ms());
+    }
+    row.build_ms = median(ms);
+    return bvh;
+}
+
+// Deforms with a new phase each run, then refits; only the refit is timed.
+void measure_refit(Bvh& bvh, TriangleMesh& mesh, const Args& a, Row& row) {
+    row.tree = "sah+refit";
+    std::vector<double> ms;
+    for (int r = 0; r < a.runs; ++r) {
+        apply_wave(mesh, 0.7f * float(r + 1));
+        Stopwatch clock;
+        refit(bvh, mesh);
+        ms.push_back(clock.ms());
+    }
+    row.refit_ms = median(ms);
+}
+
+void print_table_header() {
+    std::printf("%10s  %-10s %9s %9s %9s %8s %10s %9s %6s\n", "triangles", "tree", "build ms",
+                "refit ms", "SAH cost", "Mrays/s", "boxes/ray", "tris/ray", "hit %");
+}
+
+std::string cell(const std::optional<double>& v) {
+    char buf[32];
+    if (v)
+        std::snprintf(buf, sizeof buf, "%.2f", *v);
+    else
+        std::snprintf(buf, sizeof buf, "-");
+    return buf;
+}
+
+void print_row(size_t triangles, const Row& r) {
+    std::printf("%10zu  %-10s %9s %9s %9.2f %8.3f %10.1f %9.2f %6.1f\n", triangles, r.tree.c_str(),
+                cell(r.build_ms).c_str(), cell(r.refit_ms).c_str(), r.sah_cost, r.mrays,
+                r.boxes_per_ray, r.tris_per_ray, r.hit_percent);
+    std::fflush(stdout);  // rows of large meshes take a while: show each as it is done
+}
+
+// midpoint and SAH trees traced on the rest pose, then the SAH tree refit to a wave and traced
+// on the deformed pose (what a refit-only policy traces).
+void bench_size(uint64_t target, const Args& a) {
+    TriangleMesh mesh = make_bench_mesh(target);
+    const Camera cam(mesh.bounds(), a.resolution);
+    Bvh sah_tree;
+    for (SplitStrategy s : {SplitStrategy::midpoint, SplitStrategy::sah}) {
+        Row row;
+        Bvh bvh = measure_build(mesh, a.options, s, a, row);
+        measure_trace(bvh, mesh, cam, a, row);
+        print_row(mesh.triangle_count(), row);
+        if (s == SplitStrategy::sah) sah_tree = std::move(bvh);
+    }
+    Row row;
+    measure_refit(sah_tree, mesh, a, row);
+    measure_trace(sah_tree, mesh, cam, a, row);
+    print_row(mesh.triangle_count(), row);
+}
+
+int run(const Args& a) {
+    check_build_options(a.options);
+    const std::vector<uint64_t> sizes = parse_sizes(a.sizes);
+    std::unique_ptr<tbb::global_control> limit;
+    if (a.threads > 0)
+        limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                      size_t(a.threads));
+    const size_t threads =
+        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
+    std::printf(
+        "deformray-bench: %zu threads (machine: %u cores), leaf size %d, %d SAH bins, "
+        "%dx%d primary rays, median of %d runs\n",
+        threads, std::thread::hardware_concurrency(), a.options.leaf_size, a.options.sah_bins,
+        a.resolution, a.resolution, a.runs);
+    print_table_header();
+    for (uint64_t n : sizes) bench_size(n, a);
+    return 0;
+}
+
+void add_flags(CLI::App& app, Args& a) {
+    app.add_option("--sizes", a.sizes, "triangle counts, comma-separated (k, M suffixes)")
+        ->capture_default_str();
+    app.add_option("--runs", a.runs, "runs per figure; each figure is their median")
+        ->check(CLI::Range(1, 1000))
+        ->capture_default_str();
+    app.add_option("--threads", a.threads, "worker threads (0: every core)")
+        ->check(CLI::Range(0, 4096))
+        ->capture_default_str();
+    app.add_option("--leaf-size", a.options.leaf_size, "most triangles per leaf (1-255)")
+        ->capture_default_str();
+    app.add_option("--bins", a.options.sah_bins, "SAH bins per axis (2-256)")
+        ->capture_default_str();
+    app.add_option("--resolution", a.resolution, "primary rays per image side")
+        ->check(CLI::Range(1, 16384))
+        ->capture_default_str();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"deformray-bench: build, refit and trace figures for procedural meshes"};
+    Args args;
+    add_flags(app, args);
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::CallForHelp& e) {
+        return app.exit(e);
+    } catch (const CLI::ParseError& e) {
+        // Exit status 2 for bad input, as deformray itself does.
+        std::fprintf(stderr, "deformray-bench: %s (see --help)\n", e.what());
+        return 2;
+    }
+    try {
+        return run(args);
+    } catch (const dr::InputError& e) {
+        std::fprintf(stderr, "deformray-bench: %s\n", e.what());
+        return 2;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "deformray-bench: internal error: %s\n", e.what());
+        return 1;
+    }
+}
