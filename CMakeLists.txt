@@ -93,6 +93,8 @@ add_executable(deformray
   src/app/cmd_rays.cpp
   src/app/cmd_info.cpp
   src/app/cmd_render.cpp
+  src/app/frame_loop.cpp
+  src/app/cmd_sweep.cpp
   src/app/cmd_bake.cpp
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})

@@ -19,7 +19,8 @@ class Keyframes final : public Deformer {
         }
         const std::vector<glm::vec3>& b = k.shapes[s.i + 1];
         parallel_for_index(points.size(), [&](size_t lo, size_t hi) {
-            for (size_t i = lo; i < hi; ++i) points[i] = glm::mix(a[i], b[i], s.w);
+            // a + w (b - a), not glm::mix's a (1 - w) + b w: equal shapes blend to exactly a.
+            for (size_t i = lo; i < hi; ++i) points[i] = a[i] + s.w * (b[i] - a[i]);
         });
     }
 

@@ -11,7 +11,7 @@ namespace {
 glm::vec3 sample(const std::vector<float>& times, const std::vector<glm::vec3>& values, float t) {
     const KeySpan s = find_span(times, t);
     if (s.w == 0.f) return values[s.i];
-    return glm::mix(values[s.i], values[s.i + 1], s.w);
+    return values[s.i] + s.w * (values[s.i + 1] - values[s.i]);
 }
 
 glm::quat sample(const std::vector<float>& times, const std::vector<glm::quat>& values, float t) {

@@ -12,6 +12,9 @@ add_executable(deformray_tests
   test_sequence.cpp
   test_policy.cpp
   test_render_cli.cpp
+  test_anim_import.cpp
+  test_anim.cpp
+  test_anim_sequences.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_tests PRIVATE deformray_core Catch2::Catch2)

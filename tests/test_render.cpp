@@ -405,11 +405,10 @@ TEST_CASE("camera rays, sample offsets and misses", "[render][camera]") {
     }
 }
 
-TEST_CASE("sample offsets stay below 1 when the jitter is close to 1", "[render][!mayfail]") {
-    // Known bug: sample_offset (src/render/render.cpp) computes (cell + jitter) / cols in float;
-    // with jitter = 1 - 2^-24 and cell = cols - 1 the sum rounds up to cols, so the offset is
-    // exactly 1 -- outside the documented [0, 1) and on the next pixel's edge. These inputs were
-    // found by a search over pixels for n = 16.
+TEST_CASE("sample offsets stay below 1 when the jitter is close to 1", "[render]") {
+    // (cell + jitter) / cols in float rounds up to exactly 1 when jitter = 1 - 2^-24 and
+    // cell = cols - 1: outside the documented [0, 1). These inputs (found by a search over
+    // pixels for n = 16) hit that case; sample_offset must clamp them below 1.
     const glm::vec2 a = sample_offset(877, 1314, 0, 15, 16);
     CHECK(a.y < 1.f);
     const glm::vec2 b = sample_offset(1137, 3559, 0, 15, 16);

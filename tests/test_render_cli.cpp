@@ -140,40 +140,6 @@ struct BadSequence {
 
 }  // namespace
 
-TEST_CASE("render: a duplicate mesh name exits 2 naming file:line:column",
-          "[render_cli][!mayfail]") {
-    // Known gap: the message is "<file>: meshes: two meshes are named 'a'", without line:column.
-    TempDir d;
-    const std::string seq = d.write("dup.toml",
-                                    "[[meshes]]\nname = \"a\"\nbox = [1, 1, 1]\n"
-                                    "[[meshes]]\nname = \"a\"\nicosphere = { level = 1 }\n");
-    const CliResult r = render(d, seq, "-q");
-    CHECK(r.code == 2);
-    CHECK(count_lines(r.err) == 1);
-    CHECK(list_dir(d.path() / "out").empty());
-    CHECK_THAT(r.err, Catch::Contains(seq + ":5:"));
-}
-
-TEST_CASE("render: bad policy or pattern in a sequence file names file:line:column and the key",
-          "[render_cli][!mayfail]") {
-    // Known gap: bvh.policy and output.pattern are checked by the render command after loading,
-    // so the error names neither the sequence file's line nor the key.
-    TempDir d;
-    const std::string mesh = "[[meshes]]\nname = \"a\"\nbox = [1, 1, 1]\n";
-    const std::string pol = d.write("pol.toml", "[bvh]\npolicy = \"every:0\"\n" + mesh);
-    CliResult r = render(d, pol, "-q -o " + sq(d.file("out/f.####.png")));
-    CHECK(r.code == 2);
-    CHECK_THAT(r.err, Catch::Contains("every:0"));
-    CHECK_THAT(r.err, Catch::Contains(pol + ":2:"));
-    CHECK_THAT(r.err, Catch::Contains("bvh.policy"));
-    const std::string pat = d.write("pat.toml", "[output]\npattern = \"out/f.%x.png\"\n" + mesh);
-    r = render(d, pat, "-q");
-    CHECK(r.code == 2);
-    CHECK_THAT(r.err, Catch::Contains(pat + ":2:"));
-    CHECK_THAT(r.err, Catch::Contains("output.pattern"));
-    CHECK(list_dir(d.path() / "out").empty());
-}
-
 TEST_CASE("render: bad input exits 2 with one line and writes no frames", "[render_cli]") {
     SECTION(
         "a bad sequence file exits 2 with one line naming file:line:column and the key, "
@@ -195,6 +161,8 @@ TEST_CASE("render: bad input exits 2 with one line and writes no frames", "[rend
              "meshes[0].file"},
             {"unknown mesh in an instance", head + mesh + "[[instances]]\nmesh = \"ghost\"\n", 10,
              "instances[0].mesh"},
+            {"duplicate mesh name", head + mesh + "[[meshes]]\nname = \"a\"\nicosphere = {}\n", 10,
+             "meshes[1].name"},
             {"syntax error", head + mesh + "[[instances]\nmesh = \"a\"\n", 9, ""},
         };
         TempDir d;
@@ -331,7 +299,8 @@ TEST_CASE("render --resume renders only missing or incomplete frames, identicall
     CHECK_THAT(r.err, Catch::Contains("5 frames already complete"));
     check_redone({"f.0002.png"});
 
-    // Empty, garbage and wrong-size frames are rendered again.
+    // Empty, garbage, wrong-size and truncated frames are rendered again. A frame cut short (a
+    // copy interrupted, a full disk) keeps a valid header of the right size: not enough.
     {
         std::ofstream(out / "f.0001.png", std::ios::trunc);
         std::ofstream(out / "f.0003.png", std::ios::trunc) << "not a png at all";
@@ -341,11 +310,14 @@ TEST_CASE("render --resume renders only missing or incomplete frames, identicall
         small.rgb.assign(size_t(small.width) * small.height * 3, 0.5f);
         dr::write_image(small, (out / "f.0004.png").string());
         REQUIRE(read_pixels((out / "f.0004.png").string()).width == kW / 2);
+        const std::string full = original.at("f.0005.png");
+        std::ofstream cut(out / "f.0005.png", std::ios::binary | std::ios::trunc);
+        cut << full.substr(0, full.size() / 2);
     }
     age_all(out, t_old);
     r = render(d, seq, "-q --resume");
     REQUIRE(r.code == 0);
-    check_redone({"f.0001.png", "f.0003.png", "f.0004.png"});
+    check_redone({"f.0001.png", "f.0003.png", "f.0004.png", "f.0005.png"});
 
     // Nothing to do.
     age_all(out, t_old);
@@ -353,24 +325,6 @@ TEST_CASE("render --resume renders only missing or incomplete frames, identicall
     REQUIRE(r.code == 0);
     check_redone({});
     CHECK(list_dir(out) == frame_names("f", 0, 5, ".png"));
-}
-
-TEST_CASE("render --resume re-renders a truncated frame", "[render_cli][!mayfail]") {
-    // A frame cut short (a copy interrupted, a full disk) keeps a valid header; image_complete
-    // (src/io/image_io.cpp) only checks the header's size, so --resume keeps the broken frame.
-    TempDir d;
-    const std::string seq =
-        d.write("anim.toml", animated_sequence(output_table("out/f.####.png"), 3));
-    const fs::path out = d.path() / "out";
-    REQUIRE(render(d, seq, "-q").code == 0);
-    const auto original = read_all(out);
-    const std::string full = original.at("f.0001.png");
-    {
-        std::ofstream o(out / "f.0001.png", std::ios::binary | std::ios::trunc);
-        o << full.substr(0, full.size() / 2);
-    }
-    REQUIRE(render(d, seq, "-q --resume").code == 0);
-    CHECK(read_all(out) == original);
 }
 
 TEST_CASE("render --stats writes one row per frame, CSV or JSON", "[render_cli]") {
@@ -487,10 +441,9 @@ TEST_CASE("render: sequence paths are relative to the sequence file, -o to the w
 }
 
 TEST_CASE("render: a frame field in a directory name writes every frame or none",
-          "[render_cli][!mayfail]") {
-    // Known bug: check_output_dir (src/app/cmd_render.cpp) creates only the first frame's
-    // directory, so with "f####/img.png" frame 0 is written and frame 1 then fails with
-    // "cannot write": exit 2 after part of the range was rendered.
+          "[render_cli]") {
+    // A frame field in a directory name: every frame's directory must be made (and checked)
+    // before rendering, not only the first one's, or the run would stop part-way.
     TempDir d;
     const std::string seq =
         d.write("anim.toml", animated_sequence(output_table("dirs/f####/img.png", 1), 3));

@@ -2,6 +2,7 @@
 // and the key; a minimal file gets the documented defaults; what a full file says ends up in the
 // scene (lights, camera, transforms, relative paths).
 #include <catch2/catch.hpp>
+#include <cctype>
 #include <cmath>
 
 #include "io/sequence.h"
@@ -62,6 +63,13 @@ std::vector<BadCase> bad_cases() {
          "meshes[0].deform[0].type"},
         {"bad axis", mesh + "deform = [{ type = \"twist\", axis = \"w\" }]\n", 4,
          "meshes[0].deform[0].axis"},
+        {"duplicate mesh name", mesh + "[[meshes]]\nname = \"a\"\nbox = [2, 2, 2]\n", 5,
+         "meshes[1].name"},
+        {"bad policy", "[bvh]\npolicy = \"every:0\"\n" + mesh, 2, "bvh.policy"},
+        {"bad policy in a combination",
+         "[bvh]\nleaf_size = 2\npolicy = \"every:4+volume:abc\"\n" + mesh, 3, "bvh.policy"},
+        {"bad frame field in the output pattern", "[output]\npattern = \"out/f.%x.png\"\n" + mesh,
+         2, "output.pattern"},
         {"camera at == from", "[camera]\nfrom = [1, 1, 1]\nat = [1, 1, 1]\n" + mesh, 3,
          "camera.at"},
     };
@@ -104,33 +112,6 @@ TEST_CASE("sequence errors name where and what", "[sequence]") {
         const std::string empty = dir.write("empty.toml", "frames = { count = 2 }\n");
         CHECK_THAT(load_error(empty), Catch::Contains(empty) && Catch::Contains("meshes"));
     }
-}
-
-TEST_CASE("a duplicate mesh name is an error naming file:line:column and the name",
-          "[sequence][!mayfail]") {
-    // Known gap: load_sequence reports "<file>: meshes: two meshes are named 'a'" with no line or
-    // column (src/io/sequence.cpp, the names.insert check in load_sequence).
-    drtest::TempDir dir;
-    const std::string path =
-        dir.write("dup.toml", std::string(kMesh) + "[[meshes]]\nname = \"a\"\nbox = [2, 2, 2]\n");
-    CHECK_THROWS_AS(load_sequence(path), InputError);
-    const std::string msg = load_error(path);
-    CHECK_THAT(msg, Catch::Contains("'a'"));
-    CHECK_THAT(msg, Catch::StartsWith(path + ":5:"));
-    CHECK_THAT(msg, Catch::Contains("meshes[1].name"));
-}
-
-TEST_CASE("a bad bvh.policy in a sequence is an error naming file:line:column and the key",
-          "[sequence][!mayfail]") {
-    // Known gap: load_sequence takes bvh.policy as any string; it is parsed later by the render
-    // command, whose error names neither the file, the line nor the key.
-    drtest::TempDir dir;
-    const std::string path =
-        dir.write("pol.toml", "[bvh]\npolicy = \"every:0\"\n" + std::string(kMesh));
-    CHECK_THROWS_AS(load_sequence(path), InputError);
-    const std::string msg = load_error(path);
-    CHECK_THAT(msg, Catch::StartsWith(path + ":2:"));
-    CHECK_THAT(msg, Catch::Contains("bvh.policy"));
 }
 
 TEST_CASE("sequence defaults and contents", "[sequence]") {

@@ -23,5 +23,6 @@ Action add_rays(CLI::App& app);
 Action add_info(CLI::App& app);
 Action add_render(CLI::App& app);
 Action add_bake(CLI::App& app);
+Action add_sweep(CLI::App& app);
 
 }  // namespace dr::app

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
         actions[app.get_subcommands({})[before]] = std::move(action);
     };
     add(dr::app::add_render);
+    add(dr::app::add_sweep);
     add(dr::app::add_bake);
     add(dr::app::add_raycast);
     add(dr::app::add_rays);

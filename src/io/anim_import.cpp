@@ -460,8 +460,6 @@ void configure(Assimp::Importer& importer) {
     importer.SetPropertyInteger(AI_CONFIG_PP_LBW_MAX_WEIGHTS, 4);
     // Bones without geometry would otherwise become a drawn dummy skeleton.
     importer.SetPropertyBool(AI_CONFIG_IMPORT_NO_SKELETON_MESHES, true);
-    // Multipart MD3 loading would pull in sibling files with frame counts of their own.
-    importer.SetPropertyBool(AI_CONFIG_IMPORT_MD3_HANDLE_MULTIPART, false);
 }
 
 // Assimp's parser errors may quote a long stretch of the file, binary bytes and all; an
@@ -558,35 +556,112 @@ ImportedAnimation import_skeletal(const std::string& path) {
     return result;
 }
 
-// One Assimp import per keyframe; every frame must share frame 0's triangles. No vertex
-// joining: it works on one frame's positions and could weld frames differently.
-ImportedAnimation import_keyframed(const std::string& path, const std::string& ext, float fps) {
-    const int frames = keyframe_count(path, ext);
-    const char* property =
-        ext == ".md2" ? AI_CONFIG_IMPORT_MD2_KEYFRAME : AI_CONFIG_IMPORT_MD3_KEYFRAME;
-    Assimp::Importer importer;
-    configure(importer);
+// A per-vertex animated file: frame 0's merged mesh and every frame's positions.
+struct FrameSet {
     Merged first;
     std::vector<std::vector<glm::vec3>> shapes;
+};
+
+// MD2 through Assimp, one import per keyframe; every frame must share frame 0's triangles. No
+// vertex joining: it works on one frame's positions and could weld frames differently.
+FrameSet md2_frames(const std::string& path, int frames) {
+    Assimp::Importer importer;
+    configure(importer);
+    FrameSet out;
     for (int f = 0; f < frames; ++f) {
-        importer.SetPropertyInteger(property, f);
+        importer.SetPropertyInteger(AI_CONFIG_IMPORT_MD2_KEYFRAME, f);
         Merged frame = bake(read_scene(importer, path, kBaseFlags), path);
         if (f == 0)
-            first = frame;
-        else if (frame.mesh.indices != first.mesh.indices ||
-                 frame.mesh.rest.size() != first.mesh.rest.size())
+            out.first = frame;
+        else if (frame.mesh.indices != out.first.mesh.indices ||
+                 frame.mesh.rest.size() != out.first.mesh.rest.size())
             throw InputError(path + ": keyframe " + std::to_string(f) +
                              " has other triangles than keyframe 0");
-        shapes.push_back(std::move(frame.mesh.rest));
+        out.shapes.push_back(std::move(frame.mesh.rest));
     }
-    weld(first, &shapes);
+    return out;
+}
+
+// MD3 is read here: Assimp's MD3 loader (5.2 and later) checks AI_CONFIG_IMPORT_MD3_KEYFRAME
+// against the frame count but always returns frame 0's vertices. Like Assimp, z-up becomes
+// y-up and triangles are flipped.
+class Md3Reader {
+  public:
+    Md3Reader(const std::string& path, int frames) : path_(path), frames_(frames) {
+        std::ifstream in(path, std::ios::binary);
+        bytes_.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    }
+
+    FrameSet read() {
+        FrameSet out;
+        out.shapes.resize(size_t(frames_));
+        const int32_t surfaces = i32(84);
+        if (surfaces > 256) fail("implausible surface count");
+        int64_t at = i32(100);  // ofs_surfaces
+        for (int32_t s = 0; s < surfaces; ++s) at = surface(at, out);
+        out.first.mesh.rest = out.shapes[0];
+        return out;
+    }
+
+  private:
+    // Surface header: ident, name[64], flags, num_frames (72), num_shaders, num_verts (80),
+    // num_triangles (84), ofs_triangles (88), ofs_shaders, ofs_st, ofs_xyznormal (100),
+    // ofs_end (104); offsets are relative to the surface.
+    int64_t surface(int64_t at, FrameSet& out) {
+        if (std::memcmp(span(at, 108), "IDP3", 4) != 0) fail("bad surface ident");
+        const int64_t nv = i32(at + 80), nt = i32(at + 84), end = i32(at + 104);
+        if (i32(at + 72) != frames_) fail("a surface's frame count differs from the header's");
+        if (nv < 0 || nt < 0 || end < 108) fail("bad surface header");
+        const char* tris = span(at + i32(at + 88), 12 * nt);
+        const char* xyz = span(at + i32(at + 100), 8 * nv * frames_);
+        const uint32_t base = uint32_t(out.shapes[0].size());
+        for (int64_t t = 0; t < nt; ++t) {
+            glm::ivec3 v;
+            std::memcpy(&v, tris + 12 * t, 12);
+            if (glm::any(glm::lessThan(v, glm::ivec3(0))) ||
+                glm::any(glm::greaterThanEqual(v, glm::ivec3(int32_t(nv)))))
+                fail("a triangle indexes a missing vertex");
+            out.first.mesh.indices.push_back(glm::uvec3(v.x, v.z, v.y) + base);
+        }
+        for (int64_t f = 0; f < frames_; ++f)
+            for (int64_t v = 0; v < nv; ++v) {
+                int16_t p[3];
+                std::memcpy(p, xyz + 8 * (f * nv + v), 6);
+                out.shapes[size_t(f)].push_back(glm::vec3(p[0], p[2], -p[1]) / 64.f);
+            }
+        return at + end;
+    }
+
+    const char* span(int64_t at, int64_t n) const {
+        if (at < 0 || n < 0 || at > int64_t(bytes_.size()) || n > int64_t(bytes_.size()) - at)
+            fail("data lies outside the file (truncated or corrupt)");
+        return bytes_.data() + at;
+    }
+    int32_t i32(int64_t at) const {
+        int32_t v;
+        std::memcpy(&v, span(at, 4), 4);
+        return v;
+    }
+    [[noreturn]] void fail(const std::string& why) const {
+        throw InputError(path_ + ": MD3 " + why);
+    }
+
+    const std::string& path_;
+    int frames_;
+    std::string bytes_;
+};
+
+ImportedAnimation import_keyframed(const std::string& path, const std::string& ext, float fps) {
+    const int frames = keyframe_count(path, ext);
+    FrameSet set = ext == ".md2" ? md2_frames(path, frames) : Md3Reader(path, frames).read();
+    weld(set.first, &set.shapes);
     auto track = std::make_shared<anim::KeyframeTrack>();
     for (int f = 0; f < frames; ++f) track->times.push_back(float(f) / fps);
-    first.mesh.rest = shapes[0];
-    track->shapes = std::move(shapes);
-    finish(first, path);
+    set.first.mesh.rest = set.shapes[0];
+    track->shapes = std::move(set.shapes);
+    finish(set.first, path);
     ImportedAnimation result;
-    result.mesh = std::move(first.mesh);
+    result.mesh = std::move(set.first.mesh);
     result.keyframes = std::move(track);
     return result;
 }

@@ -11,9 +11,14 @@
 
 namespace dr {
 
+// Positions are in scene space (node transforms applied) and welded: vertices that move alike in
+// every frame are shared, so smooth normals show no seams. A skinned file whose node rest pose
+// is its bind pose skins to `mesh.rest` (up to rounding) at that pose. In a file with a skin, a
+// mesh without bones is bound rigidly to its node's joint, so node animation carries it.
 struct ImportedAnimation {
-    TriangleMesh mesh;                       // every mesh of the file, merged, bind pose
-    std::shared_ptr<const anim::Skin> skin;  // joints, clips, weights; null without bones
+    TriangleMesh mesh;  // every mesh of the file, merged, rest pose (MD2/MD3: keyframe 0)
+    std::shared_ptr<const anim::Skin> skin;  // joints, clips, weights; null without bones or
+                                             // node animation
     std::shared_ptr<const anim::KeyframeTrack> keyframes;  // per-vertex frames; null without
     std::vector<std::string> clip_names;                   // skeletal clips, in file order
 };
@@ -21,8 +26,10 @@ struct ImportedAnimation {
 // True for the extensions above: files whose own animation a mesh can play.
 bool is_animation_file(const std::string& path);
 
-// Throws InputError naming the file when it is missing, unreadable or has no triangles.
-// `keyframe_fps` sets the time between per-vertex keyframes (MD2 has no timing of its own).
+// Throws InputError naming the file when it is missing, unreadable, corrupt or has no triangles.
+// `keyframe_fps` sets the time between per-vertex keyframes (MD2 and MD3 have no timing of
+// their own): keyframe i is at i / keyframe_fps seconds. Clips keep the file's timing (ticks
+// per second, 25 when the file gives none).
 ImportedAnimation import_animation(const std::string& path, float keyframe_fps = 10.f);
 
 }  // namespace dr

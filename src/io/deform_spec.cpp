@@ -193,6 +193,11 @@ anim::DeformerList read_deformers(Fields& mesh_fields, DeformTarget& target) {
     for (Fields& f : specs) {
         const std::string type = f.required_string("type");
         std::unique_ptr<anim::Deformer> d;
+        const bool per_vertex =
+            type == "clip" || type == "morph" || type == "chain" || type == "explode";
+        if (target.mesh_sequence && per_vertex)
+            f.fail("type",
+                   "'" + type + "' keeps per-vertex data, so it cannot deform a mesh sequence");
         if (exploding && (type == "clip" || type == "morph" || type == "chain"))
             f.fail("type",
                    "'" + type + "' cannot be combined with explode (explode unwelds the mesh)");

@@ -15,6 +15,7 @@ struct DeformTarget {
     // The `size` fit applied to the file's rest pose: recorded animation (clips, morph targets)
     // comes in the file's units and is mapped through it.
     glm::mat4 fit{1};
+    bool mesh_sequence = false;  // the mesh changes per frame, so no per-vertex data can be fixed
 };
 
 anim::DeformerList read_deformers(Fields& mesh_fields, DeformTarget& target);

@@ -158,7 +158,8 @@ MeshObject read_mesh(Fields f, const SequenceSettings& settings, const std::stri
     if (normals != "smooth" && normals != "face")
         f.fail("normals", "expected \"smooth\" or \"face\"");
     obj.smooth = normals == "smooth";
-    DeformTarget target{sequence_path, &obj.mesh, src.imported ? &*src.imported : nullptr, fit};
+    DeformTarget target{sequence_path, &obj.mesh, src.imported ? &*src.imported : nullptr, fit,
+                        !src.sequence_pattern.empty()};
     obj.deformers = read_deformers(f, target);
     if (!src.sequence_pattern.empty()) obj.frame_source = frame_loader(src.sequence_pattern, fit);
     f.finish();

@@ -23,6 +23,7 @@ PolicyRule parse_rule(const std::string& rule) {
     using K = PolicyRule::Kind;
     if (rule == "refit") return {K::refit};
     if (rule == "rebuild") return {K::rebuild};
+    if (rule == "auto") return {K::cost};
     const size_t colon = rule.find(':');
     const std::string name = rule.substr(0, colon);
     const std::string arg = colon == std::string::npos ? "" : rule.substr(colon + 1);
@@ -40,7 +41,7 @@ PolicyRule parse_rule(const std::string& rule) {
         return {K::sah, parse_number(rule, arg, 1, "a number greater than 1 (sah:G)")};
     throw InputError(
         "policy '" + rule +
-        "': unknown; expected refit, rebuild, every:N, volume:G or sah:G, joined by '+'");
+        "': unknown; expected refit, rebuild, every:N, volume:G, sah:G or auto, joined by '+'");
 }
 
 }  // namespace
@@ -65,6 +66,7 @@ bool RebuildPolicy::rebuild_before_refit(const TreeHistory& h) const {
     for (const PolicyRule& r : rules_) {
         if (r.kind == PolicyRule::Kind::rebuild) return true;
         if (r.kind == PolicyRule::Kind::every && h.frames_since_build >= r.param) return true;
+        if (r.kind == PolicyRule::Kind::cost && h.cost.lost_ms > h.cost.build_ms) return true;
     }
     return false;
 }
@@ -81,6 +83,14 @@ bool RebuildPolicy::measures_tree() const {
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::volume || r.kind == PolicyRule::Kind::sah) return true;
     return false;
+}
+
+void TreeCost::on_render(double render_ms, double work_per_ray) {
+    if (baseline_work < 0) {
+        baseline_work = work_per_ray;
+        return;
+    }
+    if (work_per_ray > baseline_work) lost_ms += render_ms * (1.0 - baseline_work / work_per_ray);
 }
 
 std::vector<RebuildPolicy> parse_policy_list(const std::string& list) {

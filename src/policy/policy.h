@@ -9,9 +9,22 @@
 namespace dr {
 
 struct PolicyRule {
-    enum class Kind { refit, rebuild, every, volume, sah };
+    enum class Kind { refit, rebuild, every, volume, sah, cost };
     Kind kind;
     double param = 0;  // N for every, G for volume and sah
+};
+
+// The measured costs that `auto` weighs, kept per tree.
+struct TreeCost {
+    double build_ms = 0;        // the last build's measured time
+    double baseline_work = -1;  // box + triangle tests per ray on the first frame after it
+    double lost_ms = 0;         // render time lost to degradation since the last build
+    void on_build(double ms) { *this = TreeCost{ms, -1, 0}; }
+    // Each frame's render time minus the render time right after the build, summed. The
+    // difference is taken from the traversal work per ray (box and triangle tests), which is
+    // what a degrading tree increases: render_ms * (1 - baseline / work). So timer noise on a
+    // tree that does not degrade adds nothing.
+    void on_render(double render_ms, double work_per_ray);
 };
 
 // What a rule sees about one tree on one frame.
@@ -19,16 +32,19 @@ struct TreeHistory {
     uint32_t frames_since_build = 0;  // this frame's number minus the last build's
     double volume_ratio = 1;          // summed node volume now / at the last build
     double sah_ratio = 1;             // SAH cost now / at the last build
+    TreeCost cost;                    // for auto
 };
 
 class RebuildPolicy {
   public:
-    // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G` and '+'-joined combinations.
+    // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G`, `auto` and '+'-joined
+    // combinations. `auto` rebuilds before a frame once the render time lost since the last build
+    // exceeds that build's measured time.
     // Throws InputError, e.g. "volume:abc: expected a number greater than 1".
     static RebuildPolicy parse(const std::string& spelling);
 
     const std::string& spelling() const { return spelling_; }
-    // Decided before refitting: rebuild outright (rebuild, every:N).
+    // Decided before refitting: rebuild outright (rebuild, every:N, auto).
     bool rebuild_before_refit(const TreeHistory& h) const;
     // Decided after this frame's refit, from the refit tree's metrics (volume:G, sah:G).
     bool rebuild_after_refit(const TreeHistory& h) const;

@@ -4,6 +4,7 @@
 #include <tbb/combinable.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "base/hash.h"
@@ -95,30 +96,60 @@ glm::vec2 sample_offset(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint
     const uint32_t rows = (n + cols - 1) / cols;
     const uint32_t h = hash32(hash32(hash32(hash32(x) ^ y) ^ frame) ^ k);
     const float jx = hash_unit(h), jy = hash_unit(hash32(h));
-    return {(float(k % cols) + jx) / float(cols), (float(k / cols) + jy) / float(rows)};
+    // Rounding can carry (cols - 1 + jitter) / cols up to 1; keep the documented [0, 1).
+    const float below_one = std::nextafter(1.f, 0.f);
+    return {std::min((float(k % cols) + jx) / float(cols), below_one),
+            std::min((float(k / cols) + jy) / float(rows), below_one)};
 }
 
-Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& counters) {
+Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& counters,
+                   std::vector<float>* cost) {
     Image img;
     img.width = s.width;
     img.height = s.height;
     img.rgb.assign(size_t(s.width) * s.height * 3, 0.f);
+    if (cost) cost->assign(size_t(s.width) * s.height, 0.f);
     const Camera cam(scene.camera, s.width, s.height);
     tbb::combinable<RenderCounters> per_thread;
+    auto render_tile = [&](const tbb::blocked_range2d<int>& tile) {
+        RenderCounters& c = per_thread.local();
+        for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
+            for (int x = tile.cols().begin(); x < tile.cols().end(); ++x) {
+                const uint64_t before = c.work();
+                const glm::vec3 v = trace_pixel(scene, cam, s, uint32_t(x), uint32_t(y), c);
+                const size_t pixel = size_t(y) * s.width + x;
+                img.rgb[pixel * 3 + 0] = v.x;
+                img.rgb[pixel * 3 + 1] = v.y;
+                img.rgb[pixel * 3 + 2] = v.z;
+                if (cost) (*cost)[pixel] = float(c.work() - before) / float(s.samples);
+            }
+    };
     tbb::parallel_for(tbb::blocked_range2d<int>(0, s.height, kTile, 0, s.width, kTile),
-                      [&](const tbb::blocked_range2d<int>& tile) {
-                          RenderCounters& c = per_thread.local();
-                          for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
-                              for (int x = tile.cols().begin(); x < tile.cols().end(); ++x) {
-                                  const glm::vec3 v =
-                                      trace_pixel(scene, cam, s, uint32_t(x), uint32_t(y), c);
-                                  float* out = &img.rgb[(size_t(y) * s.width + x) * 3];
-                                  out[0] = v.x;
-                                  out[1] = v.y;
-                                  out[2] = v.z;
-                              }
-                      });
+                      render_tile);
     per_thread.combine_each([&](const RenderCounters& c) { counters += c; });
+    return img;
+}
+
+Image cost_heat_map(const std::vector<float>& cost, int width, int height) {
+    // Fixed stops from dark blue (0 tests) through cyan, green and yellow to red (kCostScale).
+    static const glm::vec3 stops[] = {{0.02f, 0.02f, 0.25f},
+                                      {0.0f, 0.6f, 0.9f},
+                                      {0.1f, 0.8f, 0.2f},
+                                      {0.95f, 0.9f, 0.1f},
+                                      {0.9f, 0.1f, 0.05f}};
+    constexpr int kStops = 5;
+    Image img;
+    img.width = width;
+    img.height = height;
+    img.rgb.resize(cost.size() * 3);
+    for (size_t i = 0; i < cost.size(); ++i) {
+        const float x = std::clamp(cost[i] / kCostScale, 0.f, 1.f) * float(kStops - 1);
+        const int k = std::min(int(x), kStops - 2);
+        const glm::vec3 c = glm::mix(stops[k], stops[k + 1], x - float(k));
+        img.rgb[i * 3 + 0] = c.x;
+        img.rgb[i * 3 + 1] = c.y;
+        img.rgb[i * 3 + 2] = c.z;
+    }
     return img;
 }
 

@@ -25,10 +25,22 @@ struct RenderCounters {
     uint64_t primary_rays = 0, shadow_rays = 0;
     TraceCounters primary, shadow;
     uint64_t rays() const { return primary_rays + shadow_rays; }
+    // Box and triangle tests of all rays: the traversal work.
+    uint64_t work() const {
+        return primary.box_tests + primary.tri_tests + shadow.box_tests + shadow.tri_tests;
+    }
     RenderCounters& operator+=(const RenderCounters& o);
 };
 
-Image render_frame(const Scene& scene, const RenderSettings& settings, RenderCounters& counters);
+// With `cost`, also fills one value per pixel: box plus triangle tests of the pixel's primary and
+// shadow rays, averaged over its samples.
+Image render_frame(const Scene& scene, const RenderSettings& settings, RenderCounters& counters,
+                   std::vector<float>* cost = nullptr);
+
+// The cost AOV as a false-colour image on a fixed scale: 0 tests per pixel is dark blue, then
+// cyan, green and yellow, and kCostScale or more is red (linear in between).
+inline constexpr float kCostScale = 400.f;
+Image cost_heat_map(const std::vector<float>& cost, int width, int height);
 
 // Sample k of n within a pixel, in [0, 1)^2: an n-cell stratified grid with a jitter hashed from
 // (x, y, frame, k). Exposed for tests.

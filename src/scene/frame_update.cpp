@@ -15,26 +15,32 @@ struct TreeStep {
 // Chooses refit or rebuild for one tree. `refit_tree` and `build_tree` do the work; metrics are
 // taken after the refit because volume:G and sah:G judge the refit tree.
 template <class Refit, class Build>
-TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, int64_t frame,
-                   const RebuildPolicy& policy, bool force, Refit&& refit_tree,
+TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, TreeCost& cost,
+                   int64_t frame, const RebuildPolicy& policy, bool force, Refit&& refit_tree,
                    Build&& build_tree) {
     TreeStep step;
     Stopwatch clock;
     auto build = [&] {
+        Stopwatch build_clock;
         build_tree();
+        cost.on_build(build_clock.ms());
         at_build = compute_metrics(bvh);
         built_frame = frame;
         step.built = true;
     };
     TreeHistory h;
     h.frames_since_build = uint32_t(frame - built_frame);
+    h.cost = cost;
     if (force || built_frame < 0 || frame < built_frame || policy.rebuild_before_refit(h)) {
         build();
     } else {
         refit_tree();
         if (policy.measures_tree()) {
             const TreeMetrics m = compute_metrics(bvh);
-            h.volume_ratio = at_build.total_volume > 0 ? m.total_volume / at_build.total_volume : 1;
+            // A flat mesh (a sheet) has no volume; its boxes' summed area measures it instead.
+            h.volume_ratio = at_build.total_volume > 0 ? m.total_volume / at_build.total_volume
+                             : at_build.total_area > 0 ? m.total_area / at_build.total_area
+                                                       : 1;
             h.sah_ratio = at_build.sah_cost > 0 ? m.sah_cost / at_build.sah_cost : 1;
             if (policy.rebuild_after_refit(h)) build();
         }
@@ -56,7 +62,7 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
         return boxes;
     };
     const TreeStep step = step_tree(
-        scene.top, at_build, built_frame, frame, policy, false,
+        scene.top, at_build, built_frame, scene.top_cost, frame, policy, false,
         [&] {
             refit_with_leaf_bounds(scene.top, [&](std::span<const uint32_t> ids) {
                 Aabb box;
@@ -85,6 +91,12 @@ bool load_frame_mesh(MeshObject& obj, int64_t frame) {
 
 }  // namespace
 
+void record_render_cost(Scene& scene, double render_ms, double work_per_ray) {
+    for (MeshObject& obj : scene.meshes)
+        if (obj.animated()) obj.cost.on_render(render_ms, work_per_ray);
+    scene.top_cost.on_render(render_ms, work_per_ray);
+}
+
 Aabb instance_world_box(const Scene& scene, uint32_t instance) {
     const Instance& inst = scene.instances[instance];
     const Aabb local = scene.meshes[inst.mesh].bvh.bounds();
@@ -112,7 +124,7 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
         update_normals(obj);
         stats.deform_ms += deform_clock.ms();
         const TreeStep step = step_tree(
-            obj.bvh, obj.metrics_at_build, obj.built_frame, frame, policy, new_topology,
+            obj.bvh, obj.metrics_at_build, obj.built_frame, obj.cost, frame, policy, new_topology,
             [&] { refit(obj.bvh, obj.mesh); }, [&] { obj.bvh = build_bvh(obj.mesh, build); });
         count(stats, step);
         if (!obj.animated()) continue;

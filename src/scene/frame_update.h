@@ -21,6 +21,10 @@ struct TreeFrameStats {
 TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
                             const BuildOptions& build);
 
+// After rendering a frame: its measured render time and traversal work (box and triangle tests
+// per ray), which the auto policy weighs against each tree's build time.
+void record_render_cost(Scene& scene, double render_ms, double work_per_ray);
+
 // The world box of each instance: its mesh tree's root box through its transform.
 Aabb instance_world_box(const Scene& scene, uint32_t instance);
 

@@ -11,6 +11,7 @@
 #include "bvh/bvh.h"
 #include "bvh/metrics.h"
 #include "geom/mesh.h"
+#include "policy/policy.h"
 #include "scene/camera.h"
 
 namespace dr {
@@ -45,6 +46,7 @@ struct MeshObject {
     Bvh bvh;
     TreeMetrics metrics_at_build;
     int64_t built_frame = -1;
+    TreeCost cost;  // measured build and render costs, for the auto policy
 
     bool animated() const { return !deformers.empty() || frame_source; }
 };
@@ -66,6 +68,7 @@ struct Scene {
     Bvh top;  // primitives are instance ids
     TreeMetrics top_metrics_at_build;
     int64_t top_built_frame = -1;
+    TreeCost top_cost;
     float scale = 1.f;  // the scene's diagonal: sets the shadow-ray offset
 };
 

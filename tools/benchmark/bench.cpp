@@ -6,7 +6,9 @@
 #include <tbb/parallel_for.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <numbers>
@@ -142,8 +144,9 @@ struct Row {
     double sah_cost = 0, mrays = 0, boxes_per_ray = 0, tris_per_ray = 0, hit_percent = 0;
 };
 
-void measure_trace(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, const Args& a,
-                   Row& row) {
+// A tree's SAH cost, and its tracing speed and work per ray over the camera's image.
+void measure_tree(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, const Args& a,
+                  Row& row) {
     std::vector<double> ms;
     TraceTally tally;  // the same rays every run, so any run's counts will do
     for (int r = 0; r < a.runs; ++r) {
@@ -220,13 +223,13 @@ void bench_size(uint64_t target, const Args& a) {
     for (SplitStrategy s : {SplitStrategy::midpoint, SplitStrategy::sah}) {
         Row row;
         Bvh bvh = measure_build(mesh, a.options, s, a, row);
-        measure_trace(bvh, mesh, cam, a, row);
+        measure_tree(bvh, mesh, cam, a, row);
         print_row(mesh.triangle_count(), row);
         if (s == SplitStrategy::sah) sah_tree = std::move(bvh);
     }
     Row row;
     measure_refit(sah_tree, mesh, a, row);
-    measure_trace(sah_tree, mesh, cam, a, row);
+    measure_tree(sah_tree, mesh, cam, a, row);
     print_row(mesh.triangle_count(), row);
 }
 

@@ -1,0 +1,135 @@
+#include "app/frame_loop.h"
+
+#include <cstdio>
+
+#include "base/stopwatch.h"
+#include "scene/frame_update.h"
+
+namespace dr::app {
+
+namespace {
+
+FrameStats frame_row(int frame, const TreeFrameStats& t, double render_ms,
+                     const RenderCounters& c) {
+    FrameStats r;
+    r.frame = frame;
+    r.action = t.rebuilds > 0 ? "build" : "refit";
+    r.rebuilds = t.rebuilds;
+    r.refits = t.refits;
+    r.topology_changes = t.topology_changes;
+    r.deform_ms = t.deform_ms;
+    r.build_ms = t.build_ms;
+    r.refit_ms = t.refit_ms;
+    r.render_ms = render_ms;
+    r.rays = c.rays();
+    r.rays_per_s = render_ms > 0 ? double(c.rays()) / (render_ms * 1e-3) : 0;
+    const double n = double(std::max<uint64_t>(c.rays(), 1));
+    r.box_tests_per_ray = double(c.primary.box_tests + c.shadow.box_tests) / n;
+    r.tri_tests_per_ray = double(c.primary.tri_tests + c.shadow.tri_tests) / n;
+    r.sah_cost = t.sah_cost;
+    r.volume = t.volume;
+    r.sah_ratio = t.sah_ratio;
+    r.volume_ratio = t.volume_ratio;
+    return r;
+}
+
+int parse_int(const std::string& part, const std::string& text) {
+    size_t used = 0;
+    int v = 0;
+    try {
+        v = std::stoi(part, &used);
+    } catch (const std::exception&) {
+        used = std::string::npos;
+    }
+    if (part.empty() || used != part.size())
+        throw InputError("--frames " + text + ": expected A:B (inclusive) or a single frame");
+    return v;
+}
+
+}  // namespace
+
+FrameRange parse_frames(const std::string& text, const SequenceSettings& s) {
+    if (text.empty()) return {s.first_frame, s.last_frame()};
+    const size_t colon = text.find(':');
+    FrameRange r;
+    r.first = parse_int(text.substr(0, colon), text);
+    r.last = colon == std::string::npos ? r.first : parse_int(text.substr(colon + 1), text);
+    if (r.first > r.last) throw InputError("--frames " + text + ": the range is empty (A > B)");
+    if (r.first < s.first_frame || r.last > s.last_frame())
+        throw InputError("--frames " + text + ": outside the sequence's frames " +
+                         std::to_string(s.first_frame) + ":" + std::to_string(s.last_frame()));
+    return r;
+}
+
+void apply_resolution(const std::string& text, SequenceSettings& s) {
+    if (text.empty()) return;
+    int w = 0, h = 0;
+    char x = 0, extra = 0;
+    if (std::sscanf(text.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') ||
+        w < 1 || h < 1 || w > 32768 || h > 32768)
+        throw InputError("--resolution " + text + ": expected WxH, e.g. 800x600");
+    s.width = w;
+    s.height = h;
+}
+
+void LoopTotals::add(const FrameStats& row) {
+    ++frames;
+    rebuilds += row.rebuilds;
+    refits += row.refits;
+    build_ms += row.build_ms;
+    refit_ms += row.refit_ms;
+    render_ms += row.render_ms;
+    rays += row.rays;
+    box_tests += uint64_t(row.box_tests_per_ray * double(row.rays) + 0.5);
+    tri_tests += uint64_t(row.tri_tests_per_ray * double(row.rays) + 0.5);
+    sah_ratio_sum += row.sah_ratio;
+}
+
+LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vector<int>& frames,
+                      const LoopOptions& options,
+                      const std::function<void(const FrameOutput&)>& on_frame) {
+    const SequenceSettings& s = seq.settings;
+    LoopTotals totals;
+    Stopwatch wall;
+    std::vector<float> cost;
+    for (size_t i = 0; i < frames.size(); ++i) {
+        const int frame = frames[i];
+        Stopwatch frame_clock;
+        const TreeFrameStats tree =
+            update_scene(seq.scene, frame, s.time_of(frame), policy, s.build);
+        if (options.after_update) options.after_update(seq.scene);
+        RenderCounters counters;
+        const RenderSettings rs{s.width, s.height, s.samples, uint32_t(frame)};
+        Stopwatch render_clock;
+        const Image image =
+            render_frame(seq.scene, rs, counters, options.cost_aov ? &cost : nullptr);
+        const double render_ms = render_clock.ms();
+        const FrameStats row = frame_row(frame, tree, render_ms, counters);
+        record_render_cost(seq.scene, render_ms, row.box_tests_per_ray + row.tri_tests_per_ray);
+        on_frame({frame, image, options.cost_aov ? &cost : nullptr, row});
+        totals.add(row);
+        if (options.progress) {
+            const double per = wall.ms() / double(i + 1);
+            std::fprintf(stderr, "\rframe %zu/%zu (%d)  %.0f ms/frame  ETA %.1f s   ", i + 1,
+                         frames.size(), frame, frame_clock.ms(),
+                         per * double(frames.size() - i - 1) * 1e-3);
+        }
+    }
+    if (options.progress) std::fputc('\n', stderr);
+    totals.wall_ms = wall.ms();
+    return totals;
+}
+
+void print_totals(const LoopTotals& t, const std::string& policy) {
+    const double n = double(std::max<uint64_t>(t.rays, 1));
+    std::fprintf(stderr,
+                 "rendered %d frames (policy %s): %u rebuilds, %u refits; build %.3f s, refit "
+                 "%.3f s, render %.3f s, wall %.3f s; %.2f Mrays/s; %.1f box and %.1f triangle "
+                 "tests per ray\n",
+                 t.frames, policy.c_str(), t.rebuilds, t.refits, t.build_ms * 1e-3,
+                 t.refit_ms * 1e-3, t.render_ms * 1e-3, t.wall_ms * 1e-3,
+                 t.render_ms > 0 ? double(t.rays) / (t.render_ms * 1e3) : 0.0,
+                 double(t.box_tests) / n, double(t.tri_tests) / n);
+}
+
+}  // namespace dr::app
