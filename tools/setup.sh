@@ -8,7 +8,7 @@ packages=(
   build-essential cmake pkg-config
   libglm-dev libopenmesh-dev libopenimageio-dev libtbb-dev libcli11-dev libtomlplusplus-dev
   catch2 libassimp-dev libembree-dev
-  libcgal-demo assimp-testmodels
+  libcgal-demo assimp-testmodels python3-matplotlib
 )
 missing=()
 for p in "${packages[@]}"; do
