@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Sweeps every shipped sequence over the fixed policies and auto, and prints how auto's total time
+# compares with the best fixed policy's (the goal: within 10%). Arguments go to every sweep, e.g.
+#   tools/sweep-all.sh --resolution 160x120 --repeat 3
+set -euo pipefail
+cd "$(dirname "$0")/.."
+policies=refit,rebuild,every:5,every:20,volume:1.5,sah:1.3,auto
+out=${SWEEP_OUT:-out/sweeps}
+mkdir -p "$out"
+printf "%-16s %-14s %10s %10s %8s\n" sequence best "best s" "auto s" "auto/best"
+for seq in sequences/*.toml; do
+  name=$(basename "$seq" .toml)
+  frames=0:47
+  [ "$name" = large ] && frames=0:23
+  build/deformray sweep "$seq" --policies "$policies" --frames "$frames" -q \
+    --json "$out/$name.json" "$@" > "$out/$name.txt"
+  # Columns: policy rebuilds build refit render total ...; the fixed policies are all but auto.
+  awk -v name="$name" '
+    $1 == "auto" { auto = $6 }
+    $1 != "auto" && $1 != "policy" && $1 !~ /^\(/ && (best == "" || $6 < best) { best = $6; which = $1 }
+    END { printf "%-16s %-14s %10.3f %10.3f %8.3f\n", name, which, best, auto, auto / best }
+  ' "$out/$name.txt"
+done
