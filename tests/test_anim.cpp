@@ -36,6 +36,8 @@ constexpr float kPi = std::numbers::pi_v<float>;
 constexpr double kTauD = 2.0 * std::numbers::pi;
 
 using Points = std::vector<glm::vec3>;
+using drtest::bit_differences;
+using drtest::max_error;
 
 Points run(const anim::Deformer& d, const Points& rest, const anim::RestInfo& info, float t) {
     Points out = rest;
@@ -50,24 +52,7 @@ Points run_list(const anim::DeformerList& list, const Points& rest, const anim::
     return out;
 }
 
-// How many points differ from the reference in any bit.
-size_t bit_differences(const Points& a, const Points& b) {
-    if (a.size() != b.size()) return std::max(a.size(), b.size());
-    size_t n = 0;
-    for (size_t i = 0; i < a.size(); ++i) n += std::memcmp(&a[i], &b[i], sizeof(glm::vec3)) != 0;
-    return n;
-}
 
-// The largest coordinate difference.
-float max_error(const Points& a, const Points& b) {
-    REQUIRE(a.size() == b.size());
-    float e = 0;
-    for (size_t i = 0; i < a.size(); ++i) {
-        const glm::vec3 d = glm::abs(a[i] - b[i]);
-        e = std::max({e, d.x, d.y, d.z});
-    }
-    return e;
-}
 
 float max_error(const glm::vec3& a, const glm::vec3& b) {
     const glm::vec3 d = glm::abs(a - b);

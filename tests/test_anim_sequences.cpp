@@ -24,6 +24,8 @@ using namespace dr;
 namespace {
 
 using Points = std::vector<glm::vec3>;
+using drtest::bit_differences;
+using drtest::max_error;
 
 std::string obj_text(const Points& v, const std::vector<glm::uvec3>& faces) {
     std::string s = "# written by test_anim_sequences\n";
@@ -40,22 +42,7 @@ std::string obj_text(const Points& v, const std::vector<glm::uvec3>& faces) {
     return s;
 }
 
-size_t bit_differences(const Points& a, const Points& b) {
-    if (a.size() != b.size()) return std::max(a.size(), b.size());
-    size_t n = 0;
-    for (size_t i = 0; i < a.size(); ++i) n += std::memcmp(&a[i], &b[i], sizeof(glm::vec3)) != 0;
-    return n;
-}
 
-float max_error(const Points& a, const Points& b) {
-    REQUIRE(a.size() == b.size());
-    float e = 0;
-    for (size_t i = 0; i < a.size(); ++i) {
-        const glm::vec3 d = glm::abs(a[i] - b[i]);
-        e = std::max({e, d.x, d.y, d.z});
-    }
-    return e;
-}
 
 Points deformed(const MeshObject& obj, float t) {
     Points out(obj.mesh.rest.size());

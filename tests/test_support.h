@@ -3,6 +3,8 @@
 // tracing, boxes recomputed from scratch over a subtree), option sets and small mesh makers.
 #include <unistd.h>
 
+#include <algorithm>
+#include <catch2/catch.hpp>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -187,6 +189,25 @@ inline glm::vec3 random_unit(std::mt19937& rng) {
         const float l = glm::length(d);
         if (l > 1e-3f) return d / l;
     }
+}
+
+// How many points differ from the reference in any bit.
+inline size_t bit_differences(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b) {
+    if (a.size() != b.size()) return std::max(a.size(), b.size());
+    size_t n = 0;
+    for (size_t i = 0; i < a.size(); ++i) n += std::memcmp(&a[i], &b[i], sizeof(glm::vec3)) != 0;
+    return n;
+}
+
+// The largest coordinate difference between two point lists of one size.
+inline float max_error(const std::vector<glm::vec3>& a, const std::vector<glm::vec3>& b) {
+    REQUIRE(a.size() == b.size());
+    float e = 0;
+    for (size_t i = 0; i < a.size(); ++i) {
+        const glm::vec3 d = glm::abs(a[i] - b[i]);
+        e = std::max({e, d.x, d.y, d.z});
+    }
+    return e;
 }
 
 }  // namespace drtest
