@@ -15,6 +15,8 @@ add_executable(deformray_tests
   test_anim_import.cpp
   test_anim.cpp
   test_anim_sequences.cpp
+  test_sweep.cpp
+  test_auto_policy.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_tests PRIVATE deformray_core Catch2::Catch2)

@@ -181,17 +181,17 @@ void write_csv(const std::string& path, const std::vector<PolicyResult>& results
 void write_json(const std::string& path, const SweepArgs& a,
                 const std::vector<PolicyResult>& results, const std::vector<int>& todo) {
     std::FILE* f = open_out(path);
-    std::fprintf(f, "{\n  \"sequence\": \"%s\",\n  \"repeat\": %d,\n  \"policies\": [\n",
-                 a.sequence.c_str(), a.repeat);
+    std::fprintf(f, "{\n  \"sequence\": %s,\n  \"repeat\": %d,\n  \"policies\": [\n",
+                 json_quote(a.sequence).c_str(), a.repeat);
     for (size_t p = 0; p < results.size(); ++p) {
         const PolicyResult& r = results[p];
-        std::fprintf(
-            f,
-            "    {\"policy\": \"%s\", \"rebuilds\": %u, \"build_s\": %.6f, \"refit_s\": %.6f, "
-            "\"render_s\": %.6f, \"total_s\": %.6f, \"mrays_per_s\": %.4f, "
-            "\"mean_sah_ratio\": %.6f, \"best\": %s,\n     \"frames\": [\n",
-            r.policy.c_str(), r.rebuilds(), r.build_s(), r.refit_s(), r.render_s(), r.total_s(),
-            r.mrays(), r.sah_ratio(), r.best ? "true" : "false");
+        std::fprintf(f,
+                     "    {\"policy\": %s, \"rebuilds\": %u, \"build_s\": %.6f, \"refit_s\": %.6f, "
+                     "\"render_s\": %.6f, \"total_s\": %.6f, \"mrays_per_s\": %.4f, "
+                     "\"mean_sah_ratio\": %.6f, \"best\": %s,\n     \"frames\": [\n",
+                     json_quote(r.policy).c_str(), r.rebuilds(), r.build_s(), r.refit_s(),
+                     r.render_s(), r.total_s(), r.mrays(), r.sah_ratio(),
+                     r.best ? "true" : "false");
         for (size_t i = 0; i < todo.size(); ++i) {
             const FrameStats& row = r.frames[0][i];
             std::fprintf(f,

@@ -75,6 +75,24 @@ std::string json_row(const FrameStats& r) {
 
 }  // namespace
 
+std::string json_quote(const std::string& text) {
+    std::string out = "\"";
+    for (const char ch : text) {
+        const unsigned char c = static_cast<unsigned char>(ch);
+        if (c == '"' || c == '\\') {
+            out += '\\';
+            out += ch;
+        } else if (c < 0x20) {
+            char buf[8];
+            std::snprintf(buf, sizeof buf, "\\u%04x", c);
+            out += buf;
+        } else {
+            out += ch;
+        }
+    }
+    return out + "\"";
+}
+
 StatsWriter::StatsWriter(const std::string& path) : path_(path) {
     const std::string ext = std::filesystem::path(path).extension().string();
     if (ext != ".csv" && ext != ".json")

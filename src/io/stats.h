@@ -18,6 +18,9 @@ struct FrameStats {
     double sah_cost = 0, volume = 0, sah_ratio = 1, volume_ratio = 1;
 };
 
+// `text` as a JSON string literal, quotes included.
+std::string json_quote(const std::string& text);
+
 class StatsWriter {
   public:
     // Opens `path` (.csv or .json; anything else is an InputError). CSV rows are flushed as they

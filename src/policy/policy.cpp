@@ -90,7 +90,8 @@ void TreeCost::on_render(double render_ms, double work_per_ray) {
         baseline_work = work_per_ray;
         return;
     }
-    if (work_per_ray > baseline_work) lost_ms += render_ms * (1.0 - baseline_work / work_per_ray);
+    if (degraded && work_per_ray > baseline_work)
+        lost_ms += render_ms * (1.0 - baseline_work / work_per_ray);
 }
 
 std::vector<RebuildPolicy> parse_policy_list(const std::string& list) {

@@ -19,11 +19,14 @@ struct TreeCost {
     double build_ms = 0;        // the last build's measured time
     double baseline_work = -1;  // box + triangle tests per ray on the first frame after it
     double lost_ms = 0;         // render time lost to degradation since the last build
-    void on_build(double ms) { *this = TreeCost{ms, -1, 0}; }
+    // Whether the tree's boxes have changed since it was built. A tree that has not changed is
+    // charged nothing, whatever the frame's work did: another mesh may have slowed the frame.
+    bool degraded = true;
+    void on_build(double ms) { *this = TreeCost{ms, -1, 0, true}; }
     // Each frame's render time minus the render time right after the build, summed. The
     // difference is taken from the traversal work per ray (box and triangle tests), which is
-    // what a degrading tree increases: render_ms * (1 - baseline / work). So timer noise on a
-    // tree that does not degrade adds nothing.
+    // what a degrading tree increases: render_ms * (1 - baseline / work), counted only while
+    // `degraded`. So timer noise, or another tree's decay, adds nothing to a tree that holds.
     void on_render(double render_ms, double work_per_ray);
 };
 

@@ -49,6 +49,14 @@ TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, TreeCo
     return step;
 }
 
+// A tree whose boxes are exactly as built cannot have degraded, whatever the frame's work did.
+// (The SAH cost alone would not do: it is relative to the root box, so a mesh flying apart
+// evenly keeps it while its traversal work grows.)
+bool changed_since_build(const TreeMetrics& now, const TreeMetrics& at_build) {
+    return now.total_volume != at_build.total_volume || now.total_area != at_build.total_area ||
+           now.sah_cost != at_build.sah_cost;
+}
+
 void count(TreeFrameStats& s, const TreeStep& step) {
     (step.built ? s.rebuilds : s.refits) += 1;
     (step.built ? s.build_ms : s.refit_ms) += step.ms;
@@ -72,6 +80,7 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
         },
         [&] { scene.top = build_bvh(world_boxes(), build); });
     count(stats, step);
+    scene.top_cost.degraded = changed_since_build(compute_metrics(scene.top), at_build);
 }
 
 // Replaces the rest pose with this frame's file; true when its faces differ from the last ones.
@@ -129,6 +138,7 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
         count(stats, step);
         if (!obj.animated()) continue;
         const TreeMetrics m = compute_metrics(obj.bvh);
+        obj.cost.degraded = changed_since_build(m, obj.metrics_at_build);
         stats.sah_cost += m.sah_cost;
         stats.volume += m.total_volume;
         sah_at_build += obj.metrics_at_build.sah_cost;

@@ -1,4 +1,5 @@
-// deformray-bench: build, refit and primary-ray figures for procedural tori of given sizes. It
+// deformray-bench: build, refit and primary-ray figures for procedural tori of given sizes; with
+// the `embree` subcommand, deformray against Embree on deforming meshes (embree_bench.cpp). It
 // prints figures (the median of --runs runs) and asserts nothing; tests assert behaviour.
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -21,6 +22,7 @@
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
+#include "embree_bench.h"
 #include "geom/mesh.h"
 
 namespace {
@@ -276,6 +278,10 @@ int main(int argc, char** argv) {
     CLI::App app{"deformray-bench: build, refit and trace figures for procedural meshes"};
     Args args;
     add_flags(app, args);
+    dr::bench::EmbreeArgs embree_args;
+    CLI::App* embree = app.add_subcommand(
+        "embree", "deformray against Embree 3 on deforming meshes (W1, explode, twist)");
+    dr::bench::add_embree_flags(*embree, embree_args);
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
@@ -286,7 +292,7 @@ int main(int argc, char** argv) {
         return 2;
     }
     try {
-        return run(args);
+        return embree->parsed() ? dr::bench::run_embree_bench(embree_args) : run(args);
     } catch (const dr::InputError& e) {
         std::fprintf(stderr, "deformray-bench: %s\n", e.what());
         return 2;

@@ -1,0 +1,528 @@
+// `deformray sweep` from outside: the table, the JSON and CSV files agree with each other and with
+// what each policy must do; a damaged tree is caught as a mismatch (exit 3); -o writes every
+// policy's frames, pixel-identical across policies; --repeat; bad policies and frame ranges.
+#include <catch2/catch.hpp>
+#include <cctype>
+#include <cstdlib>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+
+#include "render_support.h"
+
+using namespace drtest;
+
+namespace {
+
+// ---- a small strict JSON reader (RFC 8259 grammar), enough to check the sweep's file ----
+
+struct Json {
+    enum class Type { null, boolean, number, string, array, object };
+    Type type = Type::null;
+    bool b = false;
+    double n = 0;
+    std::string s;
+    std::vector<Json> items;                           // array
+    std::vector<std::pair<std::string, Json>> fields;  // object, in file order
+
+    const Json& at(const std::string& key) const {
+        for (const auto& [k, v] : fields)
+            if (k == key) return v;
+        throw std::runtime_error("no key '" + key + "'");
+    }
+};
+
+class JsonReader {
+  public:
+    explicit JsonReader(const std::string& text) : t_(text) {}
+    Json parse() {
+        Json v = value();
+        space();
+        if (i_ != t_.size()) fail("text after the value");
+        return v;
+    }
+
+  private:
+    const std::string& t_;
+    size_t i_ = 0;
+
+    [[noreturn]] void fail(const std::string& what) const {
+        throw std::runtime_error("JSON: " + what + " at offset " + std::to_string(i_));
+    }
+    void space() {
+        while (i_ < t_.size() &&
+               (t_[i_] == ' ' || t_[i_] == '\n' || t_[i_] == '\r' || t_[i_] == '\t'))
+            ++i_;
+    }
+    bool eat(char c) {
+        space();
+        if (i_ < t_.size() && t_[i_] == c) {
+            ++i_;
+            return true;
+        }
+        return false;
+    }
+    void expect(char c) {
+        if (!eat(c)) fail(std::string("expected '") + c + "'");
+    }
+    bool word(const char* w) {
+        const size_t n = std::strlen(w);
+        if (t_.compare(i_, n, w) != 0) return false;
+        i_ += n;
+        return true;
+    }
+    std::string string_body() {
+        expect('"');
+        std::string out;
+        for (;;) {
+            if (i_ >= t_.size()) fail("unterminated string");
+            const char c = t_[i_++];
+            if (c == '"') return out;
+            if (static_cast<unsigned char>(c) < 0x20) fail("control character in a string");
+            if (c != '\\') {
+                out += c;
+                continue;
+            }
+            if (i_ >= t_.size()) fail("unterminated escape");
+            const char e = t_[i_++];
+            switch (e) {
+                case '"':
+                    out += '"';
+                    break;
+                case '\\':
+                    out += '\\';
+                    break;
+                case '/':
+                    out += '/';
+                    break;
+                case 'b':
+                    out += '\b';
+                    break;
+                case 'f':
+                    out += '\f';
+                    break;
+                case 'n':
+                    out += '\n';
+                    break;
+                case 'r':
+                    out += '\r';
+                    break;
+                case 't':
+                    out += '\t';
+                    break;
+                case 'u':
+                    for (int k = 0; k < 4; ++k)
+                        if (i_ >= t_.size() || !std::isxdigit(static_cast<unsigned char>(t_[i_++])))
+                            fail("bad \\u escape");
+                    out += '?';
+                    break;
+                default:
+                    fail(std::string("bad escape \\") + e);
+            }
+        }
+    }
+    double number() {
+        const size_t start = i_;
+        auto digits = [&] {
+            const size_t from = i_;
+            while (i_ < t_.size() && std::isdigit(static_cast<unsigned char>(t_[i_]))) ++i_;
+            return i_ - from;
+        };
+        if (i_ < t_.size() && t_[i_] == '-') ++i_;
+        if (i_ < t_.size() && t_[i_] == '0')
+            ++i_;
+        else if (digits() == 0)
+            fail("bad number");
+        if (i_ < t_.size() && t_[i_] == '.') {
+            ++i_;
+            if (digits() == 0) fail("bad fraction");
+        }
+        if (i_ < t_.size() && (t_[i_] == 'e' || t_[i_] == 'E')) {
+            ++i_;
+            if (i_ < t_.size() && (t_[i_] == '+' || t_[i_] == '-')) ++i_;
+            if (digits() == 0) fail("bad exponent");
+        }
+        return std::strtod(t_.substr(start, i_ - start).c_str(), nullptr);
+    }
+    Json value() {
+        space();
+        if (i_ >= t_.size()) fail("expected a value");
+        Json v;
+        const char c = t_[i_];
+        if (c == '{') {
+            v.type = Json::Type::object;
+            ++i_;
+            if (eat('}')) return v;
+            do {
+                space();
+                std::string key = string_body();
+                expect(':');
+                v.fields.emplace_back(std::move(key), value());
+            } while (eat(','));
+            expect('}');
+        } else if (c == '[') {
+            v.type = Json::Type::array;
+            ++i_;
+            if (eat(']')) return v;
+            do v.items.push_back(value());
+            while (eat(','));
+            expect(']');
+        } else if (c == '"') {
+            v.type = Json::Type::string;
+            v.s = string_body();
+        } else if (word("true")) {
+            v.type = Json::Type::boolean;
+            v.b = true;
+        } else if (word("false")) {
+            v.type = Json::Type::boolean;
+        } else if (word("null")) {
+            v.type = Json::Type::null;
+        } else {
+            v.type = Json::Type::number;
+            v.n = number();
+        }
+        return v;
+    }
+};
+
+Json parse_json_file(const std::string& path) {
+    const std::string text = read_text(path);
+    return JsonReader(text).parse();
+}
+
+// ---- the table on stdout ----
+
+struct TableRow {
+    std::string policy;
+    unsigned rebuilds = 0;
+    bool best = false;
+};
+
+// The rows between the header (starting with "policy") and the closing "(...)" line.
+std::vector<TableRow> parse_table(const std::string& out, std::string* trailer = nullptr) {
+    std::vector<TableRow> rows;
+    std::istringstream in(out);
+    std::string line;
+    bool in_table = false;
+    while (std::getline(in, line)) {
+        if (!in_table) {
+            in_table = line.rfind("policy ", 0) == 0;
+            continue;
+        }
+        if (line.rfind("(", 0) == 0) {
+            if (trailer) *trailer = line;
+            break;
+        }
+        std::istringstream fields(line);
+        TableRow r;
+        fields >> r.policy >> r.rebuilds;
+        if (!fields) throw std::runtime_error("bad table row: " + line);
+        r.best = line.find("<- best") != std::string::npos;
+        rows.push_back(r);
+    }
+    return rows;
+}
+
+std::vector<std::string> split(const std::string& s, char sep) {
+    std::vector<std::string> out;
+    size_t start = 0;
+    for (;;) {
+        const size_t p = s.find(sep, start);
+        out.push_back(s.substr(start, p == std::string::npos ? p : p - start));
+        if (p == std::string::npos) return out;
+        start = p + 1;
+    }
+}
+
+// Non-empty lines of a text file, each split on commas.
+std::vector<std::vector<std::string>> read_csv(const std::string& path) {
+    std::vector<std::vector<std::string>> rows;
+    std::istringstream in(read_text(path));
+    std::string line;
+    while (std::getline(in, line))
+        if (!line.empty()) rows.push_back(split(line, ','));
+    return rows;
+}
+
+int column(const std::vector<std::string>& header, const std::string& name) {
+    for (size_t i = 0; i < header.size(); ++i)
+        if (header[i] == name) return int(i);
+    FAIL("no column " << name);
+    return -1;
+}
+
+bool is_hex16(const std::string& s) {
+    if (s.size() != 16) return false;
+    for (char c : s)
+        if (!std::isxdigit(static_cast<unsigned char>(c))) return false;
+    return true;
+}
+
+std::string seq_output() {
+    return "pattern = \"unused/f.####.png\"\nwidth = 48\nheight = 36\nsamples = 1";
+}
+
+// Trees of animated_sequence(): blob and ring are animated, ground is static, plus the top tree.
+constexpr unsigned kTrees = 4, kAnimatedTrees = 3;
+
+CliResult sweep(const TempDir& d, const std::string& seq, const std::string& flags) {
+    return run_deformray(d, "sweep " + sq(seq) + " " + flags);
+}
+
+}  // namespace
+
+TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agree", "[sweep]") {
+    TempDir d;
+    const int frames = 6;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), frames, "refit"));
+    const std::vector<std::string> policies = {"refit",      "rebuild", "every:2",
+                                               "volume:1.2", "sah:1.2", "auto"};
+    const std::string json = d.file("sweep.json"), csv = d.file("sweep.csv");
+    const CliResult r = sweep(d, seq,
+                              "--policies refit,rebuild,every:2,volume:1.2,sah:1.2,auto "
+                              "--threads 2 -q --json " +
+                                  sq(json) + " --csv " + sq(csv));
+    INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+    REQUIRE(r.code == 0);
+    CHECK(r.err.empty());  // -q: no progress lines
+
+    // The table: one row per policy, in the order given, exactly one marked best.
+    std::string trailer;
+    std::vector<TableRow> rows;
+    REQUIRE_NOTHROW(rows = parse_table(r.out, &trailer));
+    REQUIRE(rows.size() == policies.size());
+    int best_rows = 0, best_index = -1;
+    for (size_t i = 0; i < rows.size(); ++i) {
+        CHECK(rows[i].policy == policies[i]);
+        if (rows[i].best) {
+            ++best_rows;
+            best_index = int(i);
+        }
+    }
+    CHECK(best_rows == 1);
+    CHECK_THAT(trailer, Catch::Contains("one run"));
+
+    // Rebuild counts (tree builds over all trees): frame 0 builds the four trees under every
+    // policy; after that only the three animated trees are touched.
+    const std::map<std::string, unsigned> count = [&] {
+        std::map<std::string, unsigned> m;
+        for (const TableRow& row : rows) m[row.policy] = row.rebuilds;
+        return m;
+    }();
+    CHECK(count.at("refit") == kTrees);
+    CHECK(count.at("rebuild") == kTrees + kAnimatedTrees * (frames - 1));
+    CHECK(count.at("rebuild") >= unsigned(frames));
+    CHECK(count.at("every:2") == kTrees + kAnimatedTrees * ((frames - 1) / 2));
+    for (const auto& [name, n] : count) {
+        INFO(name);
+        CHECK(n >= count.at("refit"));  // refit's is the least possible
+        CHECK(n <= count.at("rebuild"));
+    }
+
+    // The JSON file parses and says the same.
+    Json doc;
+    REQUIRE_NOTHROW(doc = parse_json_file(json));
+    REQUIRE(doc.type == Json::Type::object);
+    CHECK(doc.at("sequence").s == seq);
+    CHECK(doc.at("repeat").n == 1);
+    const Json& list = doc.at("policies");
+    REQUIRE(list.type == Json::Type::array);
+    REQUIRE(list.items.size() == policies.size());
+    std::vector<std::vector<std::string>> hashes(policies.size());
+    int json_best = 0;
+    for (size_t p = 0; p < policies.size(); ++p) {
+        const Json& pol = list.items[p];
+        INFO("policy " << policies[p]);
+        CHECK(pol.at("policy").s == policies[p]);
+        CHECK(pol.at("rebuilds").n == double(count.at(policies[p])));
+        REQUIRE(pol.at("best").type == Json::Type::boolean);
+        if (pol.at("best").b) {
+            ++json_best;
+            CHECK(int(p) == best_index);
+        }
+        const Json& fr = pol.at("frames");
+        REQUIRE(fr.type == Json::Type::array);
+        REQUIRE(fr.items.size() == size_t(frames));
+        for (int f = 0; f < frames; ++f) {
+            const Json& row = fr.items[f];
+            INFO("frame " << f);
+            CHECK(row.at("frame").n == f);
+            const std::string action = row.at("action").s;
+            CHECK((action == "build" || action == "refit"));
+            if (f == 0 || policies[p] == "rebuild") CHECK(action == "build");
+            if (f > 0 && policies[p] == "refit") CHECK(action == "refit");
+            if (policies[p] == "every:2") CHECK(action == (f % 2 == 0 ? "build" : "refit"));
+            CHECK(is_hex16(row.at("image_hash").s));
+            hashes[p].push_back(row.at("image_hash").s);
+        }
+    }
+    CHECK(json_best == 1);
+    // Every policy rendered the same images; the animation makes the frames differ.
+    for (size_t p = 1; p < policies.size(); ++p) {
+        INFO("policy " << policies[p]);
+        CHECK(hashes[p] == hashes[0]);
+    }
+    CHECK(hashes[0].front() != hashes[0].back());
+
+    // The CSV files: one row per policy, one per policy and frame.
+    const auto table = read_csv(csv);
+    REQUIRE(table.size() == 1 + policies.size());
+    const int c_policy = column(table[0], "policy"), c_rebuilds = column(table[0], "rebuilds"),
+              c_best = column(table[0], "best");
+    int csv_best = 0;
+    for (size_t p = 0; p < policies.size(); ++p) {
+        INFO("csv row " << p + 1);
+        REQUIRE(table[p + 1].size() == table[0].size());
+        CHECK(table[p + 1][c_policy] == policies[p]);
+        CHECK(table[p + 1][c_rebuilds] == std::to_string(count.at(policies[p])));
+        csv_best += table[p + 1][c_best] == "1";
+        if (table[p + 1][c_best] == "1") CHECK(int(p) == best_index);
+    }
+    CHECK(csv_best == 1);
+    const std::string frames_csv = d.file("sweep.frames.csv");
+    REQUIRE(fs::exists(frames_csv));
+    const auto per_frame = read_csv(frames_csv);
+    REQUIRE(per_frame.size() == 1 + policies.size() * frames);
+    const int c_p = column(per_frame[0], "policy"), c_f = column(per_frame[0], "frame"),
+              c_h = column(per_frame[0], "image_hash");
+    for (size_t p = 0; p < policies.size(); ++p)
+        for (int f = 0; f < frames; ++f) {
+            const auto& row = per_frame[1 + p * frames + f];
+            INFO("policy " << policies[p] << " frame " << f);
+            REQUIRE(row.size() == per_frame[0].size());
+            CHECK(row[c_p] == policies[p]);
+            CHECK(row[c_f] == std::to_string(f));
+            CHECK(row[c_h] == hashes[p][f]);
+            CHECK(row[c_h] == hashes[0][f]);
+        }
+}
+
+TEST_CASE("sweep: a damaged tree is reported as a mismatch with exit 3", "[sweep]") {
+    TempDir d;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), 6, "refit"));
+    const std::string json = d.file("broken.json");
+    const std::string flags = "--policies refit,rebuild --frames 1:3 -q --json " + sq(json);
+
+    const CliResult broken = sweep(d, seq, flags + " --test-break-tree rebuild");
+    {
+        INFO("stdout:\n" << broken.out << "\nstderr:\n" << broken.err);
+        CHECK(broken.code == 3);
+        CHECK(count_lines(broken.err) == 1);
+        // The first frame of the range already differs: it names that frame, not an index.
+        CHECK_THAT(broken.err, Catch::Contains("frame 1 ") && Catch::Contains("'refit'") &&
+                                   Catch::Contains("'rebuild'"));
+        CHECK(broken.out.find("<- best") == std::string::npos);  // no table for a failed check
+        CHECK_FALSE(fs::exists(json));
+    }
+    const CliResult fine = sweep(d, seq, flags);
+    INFO("stdout:\n" << fine.out << "\nstderr:\n" << fine.err);
+    CHECK(fine.code == 0);
+    CHECK(fine.err.empty());
+    CHECK(fs::exists(json));
+}
+
+TEST_CASE("sweep: -o writes every policy's frames, pixel-identical across policies", "[sweep]") {
+    TempDir d;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), 6, "refit"));
+    const fs::path out = d.path() / "frames";
+    const CliResult r = sweep(
+        d, seq,
+        "--policies refit,every:2,volume:1.5+every:3,auto --frames 2:4 -q -o " + sq(out.string()));
+    INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+    REQUIRE(r.code == 0);
+    const std::vector<std::string> dirs = {"refit", "every_2", "volume_1.5_every_3", "auto"};
+    std::vector<std::string> sorted = dirs;
+    std::sort(sorted.begin(), sorted.end());
+    CHECK(list_dir(out) == sorted);
+    const std::vector<std::string> names = {"frame.0002.png", "frame.0003.png", "frame.0004.png"};
+    for (const std::string& dir : dirs) {
+        INFO(dir);
+        CHECK(list_dir(out / dir) == names);  // nothing else, no temporaries left behind
+    }
+    for (const std::string& name : names) {
+        const Pixels ref = read_pixels((out / "refit" / name).string());
+        REQUIRE(ref.ok);
+        CHECK(ref.width == 48);
+        CHECK(ref.height == 36);
+        for (size_t k = 1; k < dirs.size(); ++k) {
+            INFO(dirs[k] << "/" << name);
+            CHECK(same_pixels(read_pixels((out / dirs[k] / name).string()), ref));
+        }
+    }
+    // The frames show the animation (so identical pixels across policies mean something).
+    CHECK_FALSE(same_pixels(read_pixels((out / "refit" / names.front()).string()),
+                            read_pixels((out / "refit" / names.back()).string())));
+}
+
+TEST_CASE("sweep: --repeat 3 runs each policy three times", "[sweep]") {
+    TempDir d;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), 4, "refit"));
+    const std::string json = d.file("r.json");
+    const CliResult r = sweep(
+        d, seq, "--policies refit,auto,every:2 --frames 0:2 --repeat 3 -q --json " + sq(json));
+    INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+    REQUIRE(r.code == 0);
+    std::string trailer;
+    std::vector<TableRow> rows;
+    REQUIRE_NOTHROW(rows = parse_table(r.out, &trailer));
+    REQUIRE(rows.size() == 3);
+    CHECK(rows[0].policy == "refit");
+    CHECK(rows[0].rebuilds == kTrees);
+    CHECK(rows[2].rebuilds == kTrees + kAnimatedTrees);  // every:2 over frames 0..2
+    CHECK_THAT(trailer, Catch::Contains("median of 3 runs"));
+    Json doc;
+    REQUIRE_NOTHROW(doc = parse_json_file(json));
+    CHECK(doc.at("repeat").n == 3);
+    REQUIRE(doc.at("policies").items.size() == 3);
+    for (const Json& p : doc.at("policies").items) CHECK(p.at("frames").items.size() == 3);
+}
+
+TEST_CASE("sweep: bad policies and frame ranges are input errors with exit 2", "[sweep]") {
+    TempDir d;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), 6, "refit"));
+    SECTION("an unknown policy in the list is quoted") {
+        for (const std::string bad : {"bogus", "every:2+sometimes"}) {
+            const std::string rule = bad == "bogus" ? "bogus" : "sometimes";
+            const CliResult r = sweep(d, seq, "--policies refit," + bad + ",auto -q");
+            INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+            CHECK(r.code == 2);
+            CHECK(count_lines(r.err) == 1);
+            CHECK_THAT(r.err, Catch::Contains("'" + rule + "'"));
+            CHECK(r.out.empty());
+        }
+    }
+    SECTION("frames outside the sequence") {
+        for (const std::string frames : {"0:6", "-1:2", "3:1"}) {
+            const CliResult r = sweep(d, seq, "--policies refit,auto -q --frames=" + frames);
+            INFO("--frames " << frames << "\nstdout:\n" << r.out << "\nstderr:\n" << r.err);
+            CHECK(r.code == 2);
+            CHECK(count_lines(r.err) == 1);
+            CHECK_THAT(r.err, Catch::Contains("--frames"));
+            CHECK(r.out.empty());
+        }
+        // The last frame itself is inside.
+        const CliResult last = sweep(d, seq, "--policies refit -q --frames 5:5");
+        INFO(last.err);
+        CHECK(last.code == 0);
+    }
+}
+
+TEST_CASE("sweep: the JSON file stays valid for a sequence path with a quote or backslash",
+          "[sweep]") {
+    // A legal Linux path: write_json prints the sequence path into a JSON string unescaped.
+    TempDir d;
+    fs::create_directories(d.path() / "odd \"name\" \\dir");
+    const std::string seq = (d.path() / "odd \"name\" \\dir" / "anim.toml").string();
+    {
+        std::ofstream o(seq);
+        o << animated_sequence(seq_output(), 2, "refit");
+    }
+    const std::string json = d.file("odd.json");
+    const CliResult r = sweep(d, seq, "--policies refit -q --frames 0:0 --json " + sq(json));
+    INFO("stderr:\n" << r.err);
+    REQUIRE(r.code == 0);
+    Json doc;
+    INFO("json:\n" << read_text(json));
+    REQUIRE_NOTHROW(doc = parse_json_file(json));
+    CHECK(doc.at("sequence").s == seq);
+}

@@ -1,0 +1,686 @@
+// `deformray-bench embree`: deformray against Embree 3 on the same deforming mesh, in the same
+// run. Per workload and engine, every rebuild policy renders the whole F-frame sequence --runs
+// times (the runs of the engines and policies interleaved, so that machine noise hits all of them
+// alike); a frame is the tree update (build or refit), one primary ray per pixel and one shadow
+// ray per hit, each pass parallel over image rows with tbb::parallel_for. Figures are medians
+// over the runs; ratios are deformray / Embree. It prints figures and asserts nothing.
+#include "embree_bench.h"
+
+#include <embree3/rtcore.h>
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "base/stopwatch.h"
+#include "bvh/mesh_bvh.h"
+#include "bvh/metrics.h"
+#include "workload.h"
+
+namespace dr::bench {
+
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// At bbox centre + (0, 0.2 diag, 1.5 diag), looking down -z, tan(half fov) = 0.4 on both axes.
+struct Camera {
+    glm::vec3 eye;
+    int res;
+    static constexpr float kTanHalf = 0.4f;
+
+    Camera(const Workload& w, int resolution)
+        : eye(w.rest_box.center() + glm::vec3(0, 0.2f * w.diag, 1.5f * w.diag)), res(resolution) {}
+    glm::vec3 dir(int x, int y) const {
+        const float sx = (2.f * (float(x) + .5f) / float(res) - 1.f) * kTanHalf;
+        const float sy = (1.f - 2.f * (float(y) + .5f) / float(res)) * kTanHalf;
+        return glm::normalize(glm::vec3(sx, sy, -1.f));
+    }
+};
+
+struct Shadow {
+    glm::vec3 sun = glm::normalize(glm::vec3(2, 1, 1));
+    float offset = 0;  // 1e-4 * diag, along the geometric normal (on the side the ray came from)
+};
+
+struct PixelHit {
+    float t = kInf;
+    uint32_t prim = kNoHit;
+    bool found() const { return prim != kNoHit; }
+};
+
+// One frame's pixels: what the primary ray hit and whether its shadow ray was blocked.
+struct Frame {
+    std::vector<PixelHit> hits;
+    std::vector<uint8_t> shadowed;
+};
+
+struct PassTimes {
+    double primary_ms = 0, shadow_ms = 0;
+    uint64_t shadow_rays = 0;
+    TraceCounters primary_work;  // deformray only
+};
+
+// Engine: closest(origin, dir, counters) -> PixelHit; occluded(origin, dir, counters) -> bool.
+template <class Engine>
+PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Camera& cam,
+                      const Shadow& shadow, Frame& out) {
+    const int res = cam.res;
+    out.hits.assign(size_t(res) * res, PixelHit{});
+    out.shadowed.assign(size_t(res) * res, 0);
+    PassTimes pt;
+    {
+        tbb::enumerable_thread_specific<TraceCounters> work;
+        Stopwatch clock;
+        tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
+            TraceCounters& tc = work.local();
+            for (int y = r.begin(); y < r.end(); ++y)
+                for (int x = 0; x < res; ++x)
+                    out.hits[size_t(y) * res + x] = engine.closest(cam.eye, cam.dir(x, y), tc);
+        });
+        pt.primary_ms = clock.ms();
+        for (const TraceCounters& tc : work) pt.primary_work += tc;
+    }
+    {
+        tbb::enumerable_thread_specific<TraceCounters> work;
+        tbb::enumerable_thread_specific<uint64_t> rays(0);
+        Stopwatch clock;
+        tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
+            TraceCounters& tc = work.local();
+            uint64_t& n = rays.local();
+            for (int y = r.begin(); y < r.end(); ++y)
+                for (int x = 0; x < res; ++x) {
+                    const size_t i = size_t(y) * res + x;
+                    const PixelHit h = out.hits[i];
+                    if (!h.found()) continue;
+                    const glm::vec3 d = cam.dir(x, y);
+                    const glm::uvec3 tri = mesh.indices[h.prim];
+                    const glm::vec3 p0 = mesh.current[tri.x];
+                    glm::vec3 ng = glm::cross(mesh.current[tri.y] - p0, mesh.current[tri.z] - p0);
+                    const float len = glm::length(ng);
+                    ng = len > 0 ? ng / len : glm::vec3(0);
+                    if (glm::dot(ng, d) > 0) ng = -ng;
+                    const glm::vec3 origin = cam.eye + h.t * d + shadow.offset * ng;
+                    out.shadowed[i] = engine.occluded(origin, shadow.sun, tc);
+                    ++n;
+                }
+        });
+        pt.shadow_ms = clock.ms();
+        for (uint64_t n : rays) pt.shadow_rays += n;
+    }
+    return pt;
+}
+
+// ---- the engines -------------------------------------------------------------------------------
+
+class DeformrayEngine {
+  public:
+    DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options)
+        : mesh_(mesh), options_(options) {}
+    void reset() { bvh_ = Bvh{}; }
+    void build() { bvh_ = build_bvh(mesh_, options_); }
+    void refit() { dr::refit(bvh_, mesh_); }
+    const Bvh& tree() const { return bvh_; }
+
+    PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
+        Ray r;
+        r.origin = o;
+        r.dir = d;
+        const Hit h = trace_closest(bvh_, mesh_, r, tc);
+        return h.found() ? PixelHit{h.t, h.prim} : PixelHit{};
+    }
+    bool occluded(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
+        Ray r;
+        r.origin = o;
+        r.dir = d;
+        return trace_any(bvh_, mesh_, r, tc);
+    }
+
+  private:
+    const TriangleMesh& mesh_;
+    BuildOptions options_;
+    Bvh bvh_;
+};
+
+// Embree device errors arrive through a callback; they are kept and thrown after the call.
+struct EmbreeErrors {
+    std::string first;
+};
+
+void on_embree_error(void* user, RTCError code, const char* message) {
+    auto* errors = static_cast<EmbreeErrors*>(user);
+    if (errors->first.empty())
+        errors->first = "Embree error " + std::to_string(int(code)) + ": " + (message ? message : "");
+}
+
+class EmbreeDevice {
+  public:
+    explicit EmbreeDevice(int threads) {
+        const std::string config = threads > 0 ? "threads=" + std::to_string(threads) : "";
+        device_ = rtcNewDevice(config.c_str());
+        if (!device_) throw std::runtime_error("rtcNewDevice failed");
+        rtcSetDeviceErrorFunction(device_, on_embree_error, &errors_);
+    }
+    ~EmbreeDevice() { rtcReleaseDevice(device_); }
+    EmbreeDevice(const EmbreeDevice&) = delete;
+    EmbreeDevice& operator=(const EmbreeDevice&) = delete;
+    RTCDevice get() const { return device_; }
+    void check(const char* what) {
+        if (!errors_.first.empty()) {
+            const std::string e = errors_.first;
+            errors_.first.clear();
+            throw std::runtime_error(std::string(what) + ": " + e);
+        }
+    }
+
+  private:
+    RTCDevice device_ = nullptr;
+    EmbreeErrors errors_;
+};
+
+// One triangle geometry in one scene. The vertex buffer is shared with mesh.current (padded, see
+// workload.h): the deformer writes it, then rtcUpdateGeometryBuffer + rtcCommitGeometry +
+// rtcCommitScene rebuild or refit.
+// - Rebuild mode: scene and geometry at RTC_BUILD_QUALITY_MEDIUM (no scene flags): every commit
+//   is a full SAH build (Embree 3.13 picks BVH8BuilderSAH, BVH8 with Triangle4 leaves on AVX).
+// - Refit mode: the geometry at RTC_BUILD_QUALITY_REFIT. Embree honours a per-geometry quality
+//   only in the two-level structure of a scene at RTC_BUILD_QUALITY_LOW
+//   (rtcSetGeometryBuildQuality(3)), so the scene gets LOW; and it needs RTC_SCENE_FLAG_DYNAMIC
+//   too: without it Embree makes the accel immutable after each commit and recreates it (a full
+//   build, at build cost) on the next one, so REFIT never refits (measured with 3.13.5).
+class EmbreeEngine {
+  public:
+    EmbreeEngine(EmbreeDevice& device, const TriangleMesh& mesh, bool refit_mode)
+        : device_(device), mesh_(mesh), refit_mode_(refit_mode) {
+        indices_.resize(3 * mesh.triangle_count() + 4);  // + 16 bytes Embree may read past the end
+        std::memcpy(indices_.data(), mesh.indices.data(), mesh.triangle_count() * sizeof(glm::uvec3));
+    }
+    ~EmbreeEngine() { release(); }
+    EmbreeEngine(const EmbreeEngine&) = delete;
+    EmbreeEngine& operator=(const EmbreeEngine&) = delete;
+
+    // A new scene and geometry, not yet built (untimed).
+    void reset() {
+        release();
+        RTCDevice dev = device_.get();
+        scene_ = rtcNewScene(dev);
+        if (refit_mode_) rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_DYNAMIC);
+        rtcSetSceneBuildQuality(scene_, refit_mode_ ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_MEDIUM);
+        geom_ = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+        rtcSetGeometryBuildQuality(geom_,
+                                   refit_mode_ ? RTC_BUILD_QUALITY_REFIT : RTC_BUILD_QUALITY_MEDIUM);
+        rtcSetSharedGeometryBuffer(geom_, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                   mesh_.current.data(), 0, sizeof(glm::vec3), mesh_.vertex_count());
+        rtcSetSharedGeometryBuffer(geom_, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices_.data(),
+                                   0, 3 * sizeof(uint32_t), mesh_.triangle_count());
+        rtcCommitGeometry(geom_);
+        rtcAttachGeometry(scene_, geom_);
+        committed_ = false;
+        device_.check("creating the Embree scene");
+    }
+    // The first commit builds; later ones rebuild (rebuild mode) or refit (refit mode).
+    void build() { update(); }
+    void refit() { update(); }
+
+    PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters&) const {
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        RTCRayHit rh;
+        rh.ray.org_x = o.x;
+        rh.ray.org_y = o.y;
+        rh.ray.org_z = o.z;
+        rh.ray.tnear = 0.f;
+        rh.ray.dir_x = d.x;
+        rh.ray.dir_y = d.y;
+        rh.ray.dir_z = d.z;
+        rh.ray.time = 0.f;
+        rh.ray.tfar = kInf;
+        rh.ray.mask = ~0u;
+        rh.ray.id = 0;
+        rh.ray.flags = 0;
+        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+        rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+        rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+        rtcIntersect1(scene_, &context, &rh);
+        if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return {};
+        return {rh.ray.tfar, rh.hit.primID};
+    }
+    bool occluded(const glm::vec3& o, const glm::vec3& d, TraceCounters&) const {
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        RTCRay ray;
+        ray.org_x = o.x;
+        ray.org_y = o.y;
+        ray.org_z = o.z;
+        ray.tnear = 0.f;
+        ray.dir_x = d.x;
+        ray.dir_y = d.y;
+        ray.dir_z = d.z;
+        ray.time = 0.f;
+        ray.tfar = kInf;
+        ray.mask = ~0u;
+        ray.id = 0;
+        ray.flags = 0;
+        rtcOccluded1(scene_, &context, &ray);
+        return ray.tfar == -kInf;
+    }
+
+  private:
+    void update() {
+        if (committed_) {
+            rtcUpdateGeometryBuffer(geom_, RTC_BUFFER_TYPE_VERTEX, 0);
+            rtcCommitGeometry(geom_);
+        }
+        rtcCommitScene(scene_);
+        committed_ = true;
+        device_.check("committing the Embree scene");
+    }
+    void release() {
+        if (geom_) rtcReleaseGeometry(geom_);
+        if (scene_) rtcReleaseScene(scene_);
+        geom_ = nullptr;
+        scene_ = nullptr;
+    }
+
+    EmbreeDevice& device_;
+    const TriangleMesh& mesh_;
+    bool refit_mode_;
+    std::vector<uint32_t> indices_;
+    RTCScene scene_ = nullptr;
+    RTCGeometry geom_ = nullptr;
+    bool committed_ = false;
+};
+
+// ---- sequences ---------------------------------------------------------------------------------
+
+// every = 0: build at frame 0, refit ever after; 1: build every frame; N: build when f % N == 0.
+std::string policy_name(int every) {
+    return every == 0 ? "refit" : every == 1 ? "rebuild" : "every:" + std::to_string(every);
+}
+
+// All runs of one engine under one policy.
+struct PolicyResult {
+    std::string policy;
+    std::vector<double> build_ms, refit_ms;       // every build and every refit of every run
+    std::vector<double> frame_ms;                 // per run: the sequence's mean frame time
+    std::vector<double> last_primary_ms, last_shadow_ms;  // the last frame's passes, every run
+    uint64_t last_shadow_rays = 0;
+    TraceCounters last_work;                      // the last frame's primary rays (deformray)
+    std::optional<TreeMetrics> last_tree;         // deformray's tree at the last frame
+    std::vector<Frame> recorded;                  // the last run's frames at sample_frames
+};
+
+struct Setup {
+    Workload& workload;
+    Camera camera;
+    Shadow shadow;
+    int frames;
+    // Evenly spaced frames from 0 to F-1: the frames compared between engines, and the frames a
+    // rebuild-every-frame sequence is timed on (its frames carry no state from one to the next).
+    std::vector<int> sample_frames;
+    bool sample_rebuild = true;
+    int trace_repeats = 3;
+};
+
+// One run: the whole sequence, frame 0 to F-1 (rebuild every frame: the sample frames when
+// sample_rebuild). Posing the mesh is untimed (the same for both engines); a frame's time is its
+// tree update plus its primary and shadow passes.
+template <class Engine>
+void run_sequence(Engine& engine, int every, const Setup& s, bool record, PolicyResult& out) {
+    std::vector<int> frames;
+    if (every == 1 && s.sample_rebuild)
+        frames = s.sample_frames;
+    else
+        for (int f = 0; f < s.frames; ++f) frames.push_back(f);
+    Frame frame;
+    double total_ms = 0;
+    if (record) out.recorded.clear();
+    for (int f : frames) {
+        s.workload.pose(f, s.frames);
+        if (f == frames.front()) engine.reset();
+        const bool rebuild = f == frames.front() || every == 1 || (every > 1 && f % every == 0);
+        Stopwatch clock;
+        if (rebuild)
+            engine.build();
+        else
+            engine.refit();
+        const double update_ms = clock.ms();
+        (rebuild ? out.build_ms : out.refit_ms).push_back(update_ms);
+        const PassTimes pt = trace_frame(engine, s.workload.mesh, s.camera, s.shadow, frame);
+        total_ms += update_ms + pt.primary_ms + pt.shadow_ms;
+        if (f == s.frames - 1) {
+            // Throughput: the last frame's passes, traced trace_repeats times in all (one pass
+            // takes tens of ms, short enough for a busy machine to spoil one sample).
+            out.last_primary_ms.push_back(pt.primary_ms);
+            out.last_shadow_ms.push_back(pt.shadow_ms);
+            out.last_shadow_rays = pt.shadow_rays;
+            out.last_work = pt.primary_work;
+            Frame again;
+            for (int k = 1; k < s.trace_repeats; ++k) {
+                const PassTimes more = trace_frame(engine, s.workload.mesh, s.camera, s.shadow, again);
+                out.last_primary_ms.push_back(more.primary_ms);
+                out.last_shadow_ms.push_back(more.shadow_ms);
+            }
+        }
+        if (record && std::find(s.sample_frames.begin(), s.sample_frames.end(), f) !=
+                          s.sample_frames.end())
+            out.recorded.push_back(frame);
+    }
+    out.frame_ms.push_back(total_ms / double(frames.size()));
+}
+
+// ---- correctness -------------------------------------------------------------------------------
+
+struct Agreement {
+    uint64_t pixels = 0, agree = 0, identical = 0;
+    uint64_t shadow_compared = 0, shadow_agree = 0;
+    double percent() const { return pixels ? 100.0 * double(agree) / double(pixels) : 0; }
+    double identical_percent() const {
+        return pixels ? 100.0 * double(identical) / double(pixels) : 0;
+    }
+    double shadow_percent() const {
+        return shadow_compared ? 100.0 * double(shadow_agree) / double(shadow_compared) : 100;
+    }
+};
+
+// Hit/miss agree, and hits' t within 1e-4 relative; shadows compared where both agree on a hit.
+Agreement compare(const std::vector<Frame>& a, const std::vector<Frame>& b) {
+    Agreement g;
+    for (size_t k = 0; k < std::min(a.size(), b.size()); ++k)
+        for (size_t i = 0; i < a[k].hits.size(); ++i) {
+            const PixelHit ha = a[k].hits[i], hb = b[k].hits[i];
+            ++g.pixels;
+            bool ok = ha.found() == hb.found();
+            if (ok && ha.found())
+                ok = std::abs(ha.t - hb.t) <= 1e-4f * std::max(std::abs(ha.t), std::abs(hb.t));
+            g.agree += ok;
+            g.identical += ha.found() == hb.found() && ha.prim == hb.prim &&
+                           (!ha.found() || ha.t == hb.t) && a[k].shadowed[i] == b[k].shadowed[i];
+            if (ok && ha.found()) {
+                ++g.shadow_compared;
+                g.shadow_agree += a[k].shadowed[i] == b[k].shadowed[i];
+            }
+        }
+    return g;
+}
+
+// ---- the table ---------------------------------------------------------------------------------
+
+std::string fmt(const std::optional<double>& v, const char* spec = "%.2f") {
+    if (!v) return "-";
+    char buf[32];
+    std::snprintf(buf, sizeof buf, spec, *v);
+    return buf;
+}
+
+struct Target {
+    std::string name;
+    double ratio;
+    double bound;
+    bool at_most;  // ratio <= bound, else ratio >= bound
+    bool met() const { return at_most ? ratio <= bound : ratio >= bound; }
+};
+
+void print_row(const std::string& label, std::optional<double> dr, std::optional<double> em,
+               const char* bound = nullptr, std::vector<Target>* targets = nullptr,
+               const std::string& target_name = "") {
+    std::optional<double> ratio;
+    if (dr && em && *em > 0) ratio = *dr / *em;
+    std::string verdict;
+    if (bound && ratio) {
+        const bool at_most = bound[0] == '<';
+        const double b = std::atof(bound + 2);
+        const Target t{target_name.empty() ? label : target_name, *ratio, b, at_most};
+        verdict = std::string(bound) + "  " + (t.met() ? "met" : "NOT met");
+        if (targets) targets->push_back(t);
+    }
+    std::printf("  %-46s %10s %10s %9s  %s\n", label.c_str(), fmt(dr).c_str(), fmt(em).c_str(),
+                ratio ? (fmt(ratio, "%.3f") + "x").c_str() : "-", verdict.c_str());
+}
+
+double mrays(double rays, double ms) {
+    return rays / (ms * 1e3);
+}
+
+std::vector<int> parse_every(const std::string& list) {
+    std::vector<int> out;
+    std::stringstream in(list);
+    for (std::string item; std::getline(in, item, ',');) {
+        if (item.empty()) continue;
+        size_t used = 0;
+        int n = 0;
+        try {
+            n = std::stoi(item, &used);
+        } catch (const std::exception&) {
+            used = 0;
+        }
+        if (used != item.size() || n < 2 || n > 100000)
+            throw InputError("--every: '" + item + "': expected a whole number of frames, 2 or more");
+        out.push_back(n);
+    }
+    return out;
+}
+
+int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& name) {
+    Stopwatch setup_clock;
+    Workload w = make_workload(name, a.mesh, a.subdiv);
+    Setup s{w, Camera(w, a.resolution), Shadow{}, a.frames, {}, true, a.trace_repeats};
+    s.shadow.offset = 1e-4f * w.diag;
+    const int samples = a.rebuild_frames <= 0 || a.rebuild_frames >= a.frames
+                            ? a.frames
+                            : std::max(2, a.rebuild_frames);
+    s.sample_rebuild = samples < a.frames;
+    std::string frames_list;
+    for (int i = 0; i < samples; ++i) {
+        const int f = samples == 1 ? 0 : int(std::lround(double(i) * (a.frames - 1) / (samples - 1)));
+        if (std::find(s.sample_frames.begin(), s.sample_frames.end(), f) == s.sample_frames.end())
+            s.sample_frames.push_back(f);
+    }
+    for (int f : s.sample_frames) frames_list += (frames_list.empty() ? "" : ",") + std::to_string(f);
+    const double rays = double(a.resolution) * a.resolution;
+    std::printf("\nworkload %s: %s\n  %zu triangles, %zu vertices, diag %.4g; %d frames, %dx%d "
+                "primary rays + 1 shadow ray per hit; set up in %.1f s\n",
+                w.name.c_str(), w.description.c_str(), w.mesh.triangle_count(),
+                w.mesh.vertex_count(), double(w.diag), a.frames, a.resolution, a.resolution,
+                setup_clock.ms() / 1e3);
+    std::fflush(stdout);
+
+    // deformray: refit, rebuild and every:N; Embree: refit and rebuild.
+    std::vector<int> dr_policies{0, 1};
+    for (int n : parse_every(a.every))
+        if (n < a.frames) dr_policies.push_back(n);
+    DeformrayEngine dr_engine(w.mesh, a.options);
+    EmbreeEngine em_rebuild(device, w.mesh, false), em_refit(device, w.mesh, true);
+
+    std::vector<PolicyResult> dr_results(dr_policies.size()), em_results(2);
+    for (size_t p = 0; p < dr_policies.size(); ++p) dr_results[p].policy = policy_name(dr_policies[p]);
+    em_results[0].policy = "refit";
+    em_results[1].policy = "rebuild";
+
+    Stopwatch run_clock;
+    for (int run = 0; run < a.runs; ++run) {
+        const bool record = run == a.runs - 1;
+        for (size_t p = 0; p < dr_policies.size(); ++p) {
+            run_sequence(dr_engine, dr_policies[p], s, record && p < 2, dr_results[p]);
+            if (run == a.runs - 1) dr_results[p].last_tree = compute_metrics(dr_engine.tree());
+        }
+        dr_engine.reset();
+        run_sequence(em_refit, 0, s, record, em_results[0]);
+        run_sequence(em_rebuild, 1, s, record, em_results[1]);
+        em_refit.reset();  // free the scenes between runs: at most one Embree tree alive at a time
+        em_rebuild.reset();
+    }
+    const PolicyResult& drf = dr_results[0];
+    const PolicyResult& drb = dr_results[1];
+    const PolicyResult& emf = em_results[0];
+    const PolicyResult& emb = em_results[1];
+    const double shadow_rays_dr_b = double(drb.last_shadow_rays);
+    const double shadow_rays_dr_f = double(drf.last_shadow_rays);
+    const double shadow_rays_em_b = double(emb.last_shadow_rays);
+    const double shadow_rays_em_f = double(emf.last_shadow_rays);
+
+    std::printf("  (%d runs in %.1f s; medians over runs, Mrays/s over %d passes per run; ratio = "
+                "deformray / Embree; sample frames %s: rebuild-every-frame %s, engines compared)\n",
+                a.runs, run_clock.ms() / 1e3, a.trace_repeats, frames_list.c_str(),
+                s.sample_rebuild ? "timed on these alone (its frames are independent)"
+                                 : "timed on every frame");
+    std::printf("  %-46s %10s %10s %9s  %s\n", "figure", "deformray", "Embree", "ratio",
+                "target");
+    std::vector<Target> targets;
+    print_row("build ms (SAH | MEDIUM)", median(drb.build_ms), median(emb.build_ms),
+              "<= 1.0", &targets, "SAH build");
+    print_row("refit ms (refit | DYNAMIC LOW scene, REFIT)", median(drf.refit_ms),
+              median(emf.refit_ms), "<= 0.6", &targets, "refit");
+    print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
+    const int last = a.frames - 1;
+    const std::string lf = " (frame " + std::to_string(last) + ")";
+    print_row("primary Mrays/s, rebuilt tree" + lf, mrays(rays, median(drb.last_primary_ms)),
+              mrays(rays, median(emb.last_primary_ms)), ">= 1.0", &targets,
+              "primary throughput, rebuilt tree");
+    print_row("shadow Mrays/s, rebuilt tree" + lf,
+              mrays(shadow_rays_dr_b, median(drb.last_shadow_ms)),
+              mrays(shadow_rays_em_b, median(emb.last_shadow_ms)), ">= 1.0", &targets,
+              "shadow throughput, rebuilt tree");
+    print_row("primary Mrays/s, refit tree" + lf, mrays(rays, median(drf.last_primary_ms)),
+              mrays(rays, median(emf.last_primary_ms)), ">= 1.0", &targets,
+              "primary throughput, refit tree");
+    print_row("shadow Mrays/s, refit tree" + lf,
+              mrays(shadow_rays_dr_f, median(drf.last_shadow_ms)),
+              mrays(shadow_rays_em_f, median(emf.last_shadow_ms)), ">= 1.0", &targets,
+              "shadow throughput, refit tree");
+    print_row("frame ms, refit only", median(drf.frame_ms), median(emf.frame_ms));
+    print_row(s.sample_rebuild ? "frame ms, rebuild every frame (sample frames)"
+                               : "frame ms, rebuild every frame",
+              median(drb.frame_ms), median(emb.frame_ms));
+    for (size_t p = 2; p < dr_results.size(); ++p)
+        print_row("frame ms, " + dr_results[p].policy, median(dr_results[p].frame_ms),
+                  std::nullopt);
+    size_t best_dr = 0;
+    for (size_t p = 1; p < dr_results.size(); ++p)
+        if (median(dr_results[p].frame_ms) < median(dr_results[best_dr].frame_ms)) best_dr = p;
+    const size_t best_em = median(emf.frame_ms) <= median(emb.frame_ms) ? 0 : 1;
+    print_row("frame ms, best policy (" + dr_results[best_dr].policy + " | " +
+                  em_results[best_em].policy + ")",
+              median(dr_results[best_dr].frame_ms), median(em_results[best_em].frame_ms),
+              "<= 0.8", &targets, "best-policy frame");
+
+    // Work per primary ray and tree cost: what degrades as a refit tree ages.
+    const TreeMetrics& mb = *drb.last_tree;
+    const TreeMetrics& mf = *drf.last_tree;
+    std::printf("  deformray at frame %d: rebuilt tree SAH cost %.2f, %.1f boxes + %.2f tris per "
+                "primary ray; refit tree SAH cost %.2f, %.1f boxes + %.2f tris per primary ray\n",
+                last, mb.sah_cost, double(drb.last_work.box_tests) / rays,
+                double(drb.last_work.tri_tests) / rays, mf.sah_cost,
+                double(drf.last_work.box_tests) / rays, double(drf.last_work.tri_tests) / rays);
+    std::printf("  primary hits at frame %d: %.1f%% of pixels (shadow rays: %llu)\n", last,
+                100.0 * shadow_rays_dr_b / rays, static_cast<unsigned long long>(drb.last_shadow_rays));
+
+    // Correctness, over frames recorded in the last run.
+    const Agreement rebuilt = compare(drb.recorded, emb.recorded);
+    const Agreement refitted = compare(drf.recorded, emf.recorded);
+    const Agreement self = compare(drf.recorded, drb.recorded);
+    auto verdict = [](const Agreement& g) { return g.percent() > 99.9 ? "ok" : "BELOW 99.9%"; };
+    std::printf("  primary hit/miss agreement deformray vs Embree (t within 1e-4 relative), sample "
+                "frames %s: rebuilt trees %.4f%% (%s), refit trees %.4f%% (%s) of %llu pixels\n",
+                frames_list.c_str(), rebuilt.percent(), verdict(rebuilt), refitted.percent(),
+                verdict(refitted), static_cast<unsigned long long>(rebuilt.pixels));
+    std::printf("  shadow agreement where the hits agree: rebuilt %.4f%%, refit %.4f%%; "
+                "deformray refit vs rebuilt tree: %.4f%% of pixels identical (hit, t, shadow)\n",
+                rebuilt.shadow_percent(), refitted.shadow_percent(), self.identical_percent());
+    std::printf("  targets:");
+    for (const Target& t : targets)
+        std::printf(" %s %.2fx %s;", t.name.c_str(), t.ratio, t.met() ? "met" : "NOT met");
+    std::printf("\n");
+    std::fflush(stdout);
+    return 0;
+}
+
+}  // namespace
+
+void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
+    app.add_option("--workload", a.workload,
+                   "w1 | explode | twist | all (comma-separated list allowed)")
+        ->capture_default_str();
+    app.add_option("--mesh", a.mesh, "source mesh of the workloads")->capture_default_str();
+    app.add_option("--subdiv", a.subdiv,
+                   "Loop subdivision steps (-1: the workload's own, w1 2, explode 1, twist 1)")
+        ->check(CLI::Range(-1, 4))
+        ->capture_default_str();
+    app.add_option("--runs", a.runs, "runs of every sequence; each figure is their median")
+        ->check(CLI::Range(1, 1000))
+        ->capture_default_str();
+    app.add_option("--threads", a.threads, "worker threads of both engines (0: every core)")
+        ->check(CLI::Range(0, 4096))
+        ->capture_default_str();
+    app.add_option("--frames", a.frames, "frames F of the animation")
+        ->check(CLI::Range(1, 10000))
+        ->capture_default_str();
+    app.add_option("--res,--resolution", a.resolution, "pixels per image side")
+        ->check(CLI::Range(1, 16384))
+        ->capture_default_str();
+    app.add_option("--every", a.every, "deformray's every:N policies, comma-separated")
+        ->capture_default_str();
+    app.add_option("--rebuild-frames", a.rebuild_frames,
+                   "evenly spaced frames (0 to F-1) that rebuild-every-frame is timed on and the "
+                   "engines are compared on (0: every frame)")
+        ->check(CLI::Range(0, 10000))
+        ->capture_default_str();
+    app.add_option("--trace-repeats", a.trace_repeats,
+                   "passes over the last frame per run for the throughput figures")
+        ->check(CLI::Range(1, 100))
+        ->capture_default_str();
+    app.add_option("--leaf-size", a.options.leaf_size, "deformray: most triangles per leaf")
+        ->capture_default_str();
+    app.add_option("--bins", a.options.sah_bins, "deformray: SAH bins per axis")
+        ->capture_default_str();
+}
+
+int run_embree_bench(const EmbreeArgs& a) {
+    check_build_options(a.options);
+    std::vector<std::string> names;
+    std::stringstream in(a.workload);
+    for (std::string item; std::getline(in, item, ',');) {
+        if (item == "all")
+            names.insert(names.end(), workload_names().begin(), workload_names().end());
+        else if (std::find(workload_names().begin(), workload_names().end(), item) !=
+                 workload_names().end())
+            names.push_back(item);
+        else
+            throw InputError("--workload: '" + item + "': expected w1, explode, twist or all");
+    }
+    if (names.empty()) throw InputError("--workload: empty list");
+    parse_every(a.every);
+
+    std::unique_ptr<tbb::global_control> limit;
+    if (a.threads > 0)
+        limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                      size_t(a.threads));
+    const size_t threads =
+        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
+    EmbreeDevice device(a.threads);
+    std::printf("deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
+                "(rtcIntersect1/rtcOccluded1), deformray %s leaf size %d, %d bins; "
+                "median of %d runs\n",
+                threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
+                to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
+    for (const std::string& n : names) run_workload(a, device, n);
+    return 0;
+}
+
+}  // namespace dr::bench

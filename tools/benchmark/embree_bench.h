@@ -1,0 +1,31 @@
+#pragma once
+// `deformray-bench embree`: deformray's tree against Embree 3 on deforming-mesh workloads (issue
+// 6). Embree is used here only, never by src/ or the renderer.
+#include <string>
+
+#include "bvh/build.h"
+
+namespace CLI {
+class App;
+}
+
+namespace dr::bench {
+
+struct EmbreeArgs {
+    std::string workload = "w1";
+    std::string mesh = "assets/meshes/armadillo.off";
+    int subdiv = -1;  // Loop steps; < 0: the workload's default
+    int runs = 5;
+    int threads = 0;  // 0: every core
+    int frames = 20;
+    int resolution = 512;
+    std::string every = "5,10";  // the every:N policies deformray also runs
+    int rebuild_frames = 5;      // frames rebuild-every-frame is timed on (0: all)
+    int trace_repeats = 3;       // passes over the last frame per run (throughput figures)
+    BuildOptions options;        // deformray's builder (SAH by default)
+};
+
+void add_embree_flags(CLI::App& app, EmbreeArgs& a);
+int run_embree_bench(const EmbreeArgs& a);
+
+}  // namespace dr::bench

@@ -1,0 +1,140 @@
+#include "workload.h"
+
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <numbers>
+
+#include "anim/procedural.h"
+#include "io/mesh_io.h"
+
+namespace dr::bench {
+
+namespace {
+
+constexpr float kPi = std::numbers::pi_v<float>;
+
+// A hash of a triangle id to [0, 1) (splitmix64's finaliser), so a workload needs no RNG state.
+float hash01(uint64_t x) {
+    x += 0x9e3779b97f4a7c15ull;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+    x ^= x >> 31;
+    return float(x >> 40) * 0x1p-24f;
+}
+
+TriangleMesh load_subdivided(const std::string& path, int steps) {
+    if (!std::filesystem::exists(path))
+        throw InputError(path + ": no such mesh file (tools/get-meshes.sh fetches the meshes)");
+    const TriangleMesh base = load_mesh(path);
+    return loop_subdivide(base, steps, path);
+}
+
+std::string describe_mesh(const std::string& path, int steps) {
+    return std::filesystem::path(path).filename().string() + ", Loop-subdivided " +
+           std::to_string(steps) + "x";
+}
+
+void finish(Workload& w) {
+    w.mesh.current = w.mesh.rest;
+    w.mesh.current.push_back(glm::vec3(0));  // the pad Embree may read; never indexed
+    w.rest_box = Aabb{};
+    for (const glm::vec3& p : w.mesh.rest) w.rest_box.grow(p);
+    w.diag = glm::length(w.rest_box.extent());
+}
+
+// W1: a sine along x lifts y; x is taken from the rest pose.
+//   p.y += 0.1 * diag * sin(6 * (x - xmin) / (xmax - xmin) + 2 * pi * f / F)
+void make_w1(Workload& w) {
+    const float xmin = w.rest_box.min.x, xext = w.rest_box.extent().x;
+    const float amp = 0.1f * w.diag;
+    w.deform = [xmin, xext, amp](TriangleMesh& m, int f, int frames) {
+        const float phase = 2.f * kPi * float(f) / float(frames);
+        tbb::parallel_for(size_t(0), m.rest.size(), [&](size_t i) {
+            glm::vec3 p = m.rest[i];
+            p.y += amp * std::sin(6.f * (p.x - xmin) / xext + phase);
+            m.current[i] = p;
+        });
+    };
+}
+
+// Explode: the mesh unwelded; every triangle moves along its rest normal by
+// 0.05 * diag * s * f / (F - 1), s in [0.5, 1.5) hashed from the triangle id.
+void make_explode(Workload& w) {
+    const size_t n = w.mesh.triangle_count();
+    auto normals = std::make_shared<std::vector<glm::vec3>>(n);
+    auto speeds = std::make_shared<std::vector<float>>(n);
+    for (size_t t = 0; t < n; ++t) {
+        const glm::uvec3 v = w.mesh.indices[t];
+        const glm::vec3 c = glm::cross(w.mesh.rest[v.y] - w.mesh.rest[v.x],
+                                       w.mesh.rest[v.z] - w.mesh.rest[v.x]);
+        const float len = glm::length(c);
+        (*normals)[t] = len > 0 ? c / len : glm::vec3(0);
+        (*speeds)[t] = 0.5f + hash01(t);
+    }
+    const float reach = 0.05f * w.diag;
+    w.deform = [normals, speeds, reach](TriangleMesh& m, int f, int frames) {
+        const float s = frames > 1 ? float(f) / float(frames - 1) : 0.f;
+        tbb::parallel_for(size_t(0), m.indices.size(), [&](size_t t) {
+            const glm::vec3 d = (*normals)[t] * (reach * s * (*speeds)[t]);
+            const glm::uvec3 v = m.indices[t];
+            for (int k = 0; k < 3; ++k) m.current[v[k]] = m.rest[v[k]] + d;
+        });
+    };
+}
+
+// Twist: rotation about the vertical axis through the rest centre by
+// pi * (y - yc) / (ymax - ymin) * f / (F - 1): half a turn between bottom and top at the end.
+void make_twist(Workload& w) {
+    const glm::vec3 c = w.rest_box.center();
+    const float yext = w.rest_box.extent().y;
+    w.deform = [c, yext](TriangleMesh& m, int f, int frames) {
+        const float s = frames > 1 ? float(f) / float(frames - 1) : 0.f;
+        tbb::parallel_for(size_t(0), m.rest.size(), [&](size_t i) {
+            const glm::vec3 p = m.rest[i];
+            const float a = kPi * s * (p.y - c.y) / yext;
+            const float cs = std::cos(a), sn = std::sin(a);
+            const float dx = p.x - c.x, dz = p.z - c.z;
+            m.current[i] = {c.x + cs * dx - sn * dz, p.y, c.z + sn * dx + cs * dz};
+        });
+    };
+}
+
+}  // namespace
+
+const std::vector<std::string>& workload_names() {
+    static const std::vector<std::string> names{"w1", "explode", "twist"};
+    return names;
+}
+
+Workload make_workload(const std::string& name, const std::string& mesh_path, int subdiv) {
+    Workload w;
+    w.name = name;
+    if (name == "w1") {
+        const int steps = subdiv < 0 ? 2 : subdiv;
+        w.mesh = load_subdivided(mesh_path, steps);
+        w.description = describe_mesh(mesh_path, steps) + "; y += 0.1 diag sin(6 x' + 2 pi f/F)";
+        finish(w);
+        make_w1(w);
+    } else if (name == "explode") {
+        const int steps = subdiv < 0 ? 1 : subdiv;
+        w.mesh = anim::unweld(load_subdivided(mesh_path, steps));
+        w.description = describe_mesh(mesh_path, steps) +
+                        ", unwelded; triangles fly along their normals, up to 0.075 diag";
+        finish(w);
+        make_explode(w);
+    } else if (name == "twist") {
+        const int steps = subdiv < 0 ? 1 : subdiv;
+        w.mesh = load_subdivided(mesh_path, steps);
+        w.description = describe_mesh(mesh_path, steps) + "; twist about y, up to pi over the height";
+        finish(w);
+        make_twist(w);
+    } else {
+        throw InputError("--workload: '" + name + "': expected w1, explode or twist");
+    }
+    return w;
+}
+
+}  // namespace dr::bench
