@@ -2,6 +2,7 @@
 # Sweeps every shipped sequence over the fixed policies and auto, and prints how auto's total time
 # compares with the best fixed policy's (the goal: within 10%). Arguments go to every sweep, e.g.
 #   tools/sweep-all.sh --resolution 160x120 --repeat 3
+# SWEEP_FRAMES (default 48) sets how many frames from 0 each sweep renders.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 policies=refit,rebuild,every:5,every:20,volume:1.5,sah:1.3,auto
@@ -10,8 +11,8 @@ mkdir -p "$out"
 printf "%-16s %-14s %10s %10s %8s\n" sequence best "best s" "auto s" "auto/best"
 for seq in sequences/*.toml; do
   name=$(basename "$seq" .toml)
-  frames=0:47
-  [ "$name" = large ] && frames=0:23
+  frames=0:$((${SWEEP_FRAMES:-48} - 1))
+  [ "$name" = large ] && [ "${SWEEP_FRAMES:-48}" -gt 24 ] && frames=0:23
   build/deformray sweep "$seq" --policies "$policies" --frames "$frames" -q \
     --json "$out/$name.json" "$@" > "$out/$name.txt"
   # Columns: policy rebuilds build refit render total ...; the fixed policies are all but auto.

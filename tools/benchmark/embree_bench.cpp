@@ -166,7 +166,8 @@ struct EmbreeErrors {
 void on_embree_error(void* user, RTCError code, const char* message) {
     auto* errors = static_cast<EmbreeErrors*>(user);
     if (errors->first.empty())
-        errors->first = "Embree error " + std::to_string(int(code)) + ": " + (message ? message : "");
+        errors->first =
+            "Embree error " + std::to_string(int(code)) + ": " + (message ? message : "");
 }
 
 class EmbreeDevice {
@@ -209,7 +210,8 @@ class EmbreeEngine {
     EmbreeEngine(EmbreeDevice& device, const TriangleMesh& mesh, bool refit_mode)
         : device_(device), mesh_(mesh), refit_mode_(refit_mode) {
         indices_.resize(3 * mesh.triangle_count() + 4);  // + 16 bytes Embree may read past the end
-        std::memcpy(indices_.data(), mesh.indices.data(), mesh.triangle_count() * sizeof(glm::uvec3));
+        std::memcpy(indices_.data(), mesh.indices.data(),
+                    mesh.triangle_count() * sizeof(glm::uvec3));
     }
     ~EmbreeEngine() { release(); }
     EmbreeEngine(const EmbreeEngine&) = delete;
@@ -221,14 +223,17 @@ class EmbreeEngine {
         RTCDevice dev = device_.get();
         scene_ = rtcNewScene(dev);
         if (refit_mode_) rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_DYNAMIC);
-        rtcSetSceneBuildQuality(scene_, refit_mode_ ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_MEDIUM);
+        rtcSetSceneBuildQuality(scene_,
+                                refit_mode_ ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_MEDIUM);
         geom_ = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-        rtcSetGeometryBuildQuality(geom_,
-                                   refit_mode_ ? RTC_BUILD_QUALITY_REFIT : RTC_BUILD_QUALITY_MEDIUM);
+        rtcSetGeometryBuildQuality(
+            geom_, refit_mode_ ? RTC_BUILD_QUALITY_REFIT : RTC_BUILD_QUALITY_MEDIUM);
         rtcSetSharedGeometryBuffer(geom_, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                   mesh_.current.data(), 0, sizeof(glm::vec3), mesh_.vertex_count());
-        rtcSetSharedGeometryBuffer(geom_, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices_.data(),
-                                   0, 3 * sizeof(uint32_t), mesh_.triangle_count());
+                                   mesh_.current.data(), 0, sizeof(glm::vec3),
+                                   mesh_.vertex_count());
+        rtcSetSharedGeometryBuffer(geom_, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                   indices_.data(), 0, 3 * sizeof(uint32_t),
+                                   mesh_.triangle_count());
         rtcCommitGeometry(geom_);
         rtcAttachGeometry(scene_, geom_);
         committed_ = false;
@@ -317,13 +322,13 @@ std::string policy_name(int every) {
 // All runs of one engine under one policy.
 struct PolicyResult {
     std::string policy;
-    std::vector<double> build_ms, refit_ms;       // every build and every refit of every run
-    std::vector<double> frame_ms;                 // per run: the sequence's mean frame time
+    std::vector<double> build_ms, refit_ms;  // every build and every refit of every run
+    std::vector<double> frame_ms;            // per run: the sequence's mean frame time
     std::vector<double> last_primary_ms, last_shadow_ms;  // the last frame's passes, every run
     uint64_t last_shadow_rays = 0;
-    TraceCounters last_work;                      // the last frame's primary rays (deformray)
-    std::optional<TreeMetrics> last_tree;         // deformray's tree at the last frame
-    std::vector<Frame> recorded;                  // the last run's frames at sample_frames
+    TraceCounters last_work;               // the last frame's primary rays (deformray)
+    std::optional<TreeMetrics> last_tree;  // deformray's tree at the last frame
+    std::vector<Frame> recorded;           // the last run's frames at sample_frames
 };
 
 struct Setup {
@@ -373,13 +378,14 @@ void run_sequence(Engine& engine, int every, const Setup& s, bool record, Policy
             out.last_work = pt.primary_work;
             Frame again;
             for (int k = 1; k < s.trace_repeats; ++k) {
-                const PassTimes more = trace_frame(engine, s.workload.mesh, s.camera, s.shadow, again);
+                const PassTimes more =
+                    trace_frame(engine, s.workload.mesh, s.camera, s.shadow, again);
                 out.last_primary_ms.push_back(more.primary_ms);
                 out.last_shadow_ms.push_back(more.shadow_ms);
             }
         }
-        if (record && std::find(s.sample_frames.begin(), s.sample_frames.end(), f) !=
-                          s.sample_frames.end())
+        if (record &&
+            std::find(s.sample_frames.begin(), s.sample_frames.end(), f) != s.sample_frames.end())
             out.recorded.push_back(frame);
     }
     out.frame_ms.push_back(total_ms / double(frames.size()));
@@ -471,7 +477,8 @@ std::vector<int> parse_every(const std::string& list) {
             used = 0;
         }
         if (used != item.size() || n < 2 || n > 100000)
-            throw InputError("--every: '" + item + "': expected a whole number of frames, 2 or more");
+            throw InputError("--every: '" + item +
+                             "': expected a whole number of frames, 2 or more");
         out.push_back(n);
     }
     return out;
@@ -488,17 +495,19 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     s.sample_rebuild = samples < a.frames;
     std::string frames_list;
     for (int i = 0; i < samples; ++i) {
-        const int f = samples == 1 ? 0 : int(std::lround(double(i) * (a.frames - 1) / (samples - 1)));
+        const int f =
+            samples == 1 ? 0 : int(std::lround(double(i) * (a.frames - 1) / (samples - 1)));
         if (std::find(s.sample_frames.begin(), s.sample_frames.end(), f) == s.sample_frames.end())
             s.sample_frames.push_back(f);
     }
-    for (int f : s.sample_frames) frames_list += (frames_list.empty() ? "" : ",") + std::to_string(f);
+    for (int f : s.sample_frames)
+        frames_list += (frames_list.empty() ? "" : ",") + std::to_string(f);
     const double rays = double(a.resolution) * a.resolution;
-    std::printf("\nworkload %s: %s\n  %zu triangles, %zu vertices, diag %.4g; %d frames, %dx%d "
-                "primary rays + 1 shadow ray per hit; set up in %.1f s\n",
-                w.name.c_str(), w.description.c_str(), w.mesh.triangle_count(),
-                w.mesh.vertex_count(), double(w.diag), a.frames, a.resolution, a.resolution,
-                setup_clock.ms() / 1e3);
+    std::printf(
+        "\nworkload %s: %s\n  %zu triangles, %zu vertices, diag %.4g; %d frames, %dx%d "
+        "primary rays + 1 shadow ray per hit; set up in %.1f s\n",
+        w.name.c_str(), w.description.c_str(), w.mesh.triangle_count(), w.mesh.vertex_count(),
+        double(w.diag), a.frames, a.resolution, a.resolution, setup_clock.ms() / 1e3);
     std::fflush(stdout);
 
     // deformray: refit, rebuild and every:N; Embree: refit and rebuild.
@@ -509,7 +518,8 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     EmbreeEngine em_rebuild(device, w.mesh, false), em_refit(device, w.mesh, true);
 
     std::vector<PolicyResult> dr_results(dr_policies.size()), em_results(2);
-    for (size_t p = 0; p < dr_policies.size(); ++p) dr_results[p].policy = policy_name(dr_policies[p]);
+    for (size_t p = 0; p < dr_policies.size(); ++p)
+        dr_results[p].policy = policy_name(dr_policies[p]);
     em_results[0].policy = "refit";
     em_results[1].policy = "rebuild";
 
@@ -535,18 +545,22 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     const double shadow_rays_em_b = double(emb.last_shadow_rays);
     const double shadow_rays_em_f = double(emf.last_shadow_rays);
 
-    std::printf("  (%d runs in %.1f s; medians over runs, Mrays/s over %d passes per run; ratio = "
-                "deformray / Embree; sample frames %s: rebuild-every-frame %s, engines compared)\n",
-                a.runs, run_clock.ms() / 1e3, a.trace_repeats, frames_list.c_str(),
-                s.sample_rebuild ? "timed on these alone (its frames are independent)"
-                                 : "timed on every frame");
-    std::printf("  %-46s %10s %10s %9s  %s\n", "figure", "deformray", "Embree", "ratio",
-                "target");
+    std::printf(
+        "  (%d runs in %.1f s; medians over runs, Mrays/s over %d passes per run; ratio = "
+        "deformray / Embree; sample frames %s: rebuild-every-frame %s, engines compared)\n",
+        a.runs, run_clock.ms() / 1e3, a.trace_repeats, frames_list.c_str(),
+        s.sample_rebuild ? "timed on these alone (its frames are independent)"
+                         : "timed on every frame");
+    std::printf("  %-46s %10s %10s %9s  %s\n", "figure", "deformray", "Embree", "ratio", "target");
     std::vector<Target> targets;
-    print_row("build ms (SAH | MEDIUM)", median(drb.build_ms), median(emb.build_ms),
-              "<= 1.0", &targets, "SAH build");
-    print_row("refit ms (refit | DYNAMIC LOW scene, REFIT)", median(drf.refit_ms),
-              median(emf.refit_ms), "<= 0.6", &targets, "refit");
+    print_row("build ms (SAH | MEDIUM)", median(drb.build_ms), median(emb.build_ms), "<= 1.0",
+              &targets, "SAH build");
+    auto median_or_none = [](const std::vector<double>& v) -> std::optional<double> {
+        if (v.empty()) return std::nullopt;  // one frame: nothing is refit
+        return median(v);
+    };
+    print_row("refit ms (refit | DYNAMIC LOW scene, REFIT)", median_or_none(drf.refit_ms),
+              median_or_none(emf.refit_ms), "<= 0.6", &targets, "refit");
     print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
     const int last = a.frames - 1;
     const std::string lf = " (frame " + std::to_string(last) + ")";
@@ -577,32 +591,36 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     const size_t best_em = median(emf.frame_ms) <= median(emb.frame_ms) ? 0 : 1;
     print_row("frame ms, best policy (" + dr_results[best_dr].policy + " | " +
                   em_results[best_em].policy + ")",
-              median(dr_results[best_dr].frame_ms), median(em_results[best_em].frame_ms),
-              "<= 0.8", &targets, "best-policy frame");
+              median(dr_results[best_dr].frame_ms), median(em_results[best_em].frame_ms), "<= 0.8",
+              &targets, "best-policy frame");
 
     // Work per primary ray and tree cost: what degrades as a refit tree ages.
     const TreeMetrics& mb = *drb.last_tree;
     const TreeMetrics& mf = *drf.last_tree;
-    std::printf("  deformray at frame %d: rebuilt tree SAH cost %.2f, %.1f boxes + %.2f tris per "
-                "primary ray; refit tree SAH cost %.2f, %.1f boxes + %.2f tris per primary ray\n",
-                last, mb.sah_cost, double(drb.last_work.box_tests) / rays,
-                double(drb.last_work.tri_tests) / rays, mf.sah_cost,
-                double(drf.last_work.box_tests) / rays, double(drf.last_work.tri_tests) / rays);
+    std::printf(
+        "  deformray at frame %d: rebuilt tree SAH cost %.2f, %.1f boxes + %.2f tris per "
+        "primary ray; refit tree SAH cost %.2f, %.1f boxes + %.2f tris per primary ray\n",
+        last, mb.sah_cost, double(drb.last_work.box_tests) / rays,
+        double(drb.last_work.tri_tests) / rays, mf.sah_cost, double(drf.last_work.box_tests) / rays,
+        double(drf.last_work.tri_tests) / rays);
     std::printf("  primary hits at frame %d: %.1f%% of pixels (shadow rays: %llu)\n", last,
-                100.0 * shadow_rays_dr_b / rays, static_cast<unsigned long long>(drb.last_shadow_rays));
+                100.0 * shadow_rays_dr_b / rays,
+                static_cast<unsigned long long>(drb.last_shadow_rays));
 
     // Correctness, over frames recorded in the last run.
     const Agreement rebuilt = compare(drb.recorded, emb.recorded);
     const Agreement refitted = compare(drf.recorded, emf.recorded);
     const Agreement self = compare(drf.recorded, drb.recorded);
     auto verdict = [](const Agreement& g) { return g.percent() > 99.9 ? "ok" : "BELOW 99.9%"; };
-    std::printf("  primary hit/miss agreement deformray vs Embree (t within 1e-4 relative), sample "
-                "frames %s: rebuilt trees %.4f%% (%s), refit trees %.4f%% (%s) of %llu pixels\n",
-                frames_list.c_str(), rebuilt.percent(), verdict(rebuilt), refitted.percent(),
-                verdict(refitted), static_cast<unsigned long long>(rebuilt.pixels));
-    std::printf("  shadow agreement where the hits agree: rebuilt %.4f%%, refit %.4f%%; "
-                "deformray refit vs rebuilt tree: %.4f%% of pixels identical (hit, t, shadow)\n",
-                rebuilt.shadow_percent(), refitted.shadow_percent(), self.identical_percent());
+    std::printf(
+        "  primary hit/miss agreement deformray vs Embree (t within 1e-4 relative), sample "
+        "frames %s: rebuilt trees %.4f%% (%s), refit trees %.4f%% (%s) of %llu pixels\n",
+        frames_list.c_str(), rebuilt.percent(), verdict(rebuilt), refitted.percent(),
+        verdict(refitted), static_cast<unsigned long long>(rebuilt.pixels));
+    std::printf(
+        "  shadow agreement where the hits agree: rebuilt %.4f%%, refit %.4f%%; "
+        "deformray refit vs rebuilt tree: %.4f%% of pixels identical (hit, t, shadow)\n",
+        rebuilt.shadow_percent(), refitted.shadow_percent(), self.identical_percent());
     std::printf("  targets:");
     for (const Target& t : targets)
         std::printf(" %s %.2fx %s;", t.name.c_str(), t.ratio, t.met() ? "met" : "NOT met");
@@ -674,11 +692,12 @@ int run_embree_bench(const EmbreeArgs& a) {
     const size_t threads =
         tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
     EmbreeDevice device(a.threads);
-    std::printf("deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
-                "(rtcIntersect1/rtcOccluded1), deformray %s leaf size %d, %d bins; "
-                "median of %d runs\n",
-                threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
-                to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
+    std::printf(
+        "deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
+        "(rtcIntersect1/rtcOccluded1), deformray %s leaf size %d, %d bins; "
+        "median of %d runs\n",
+        threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
+        to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
     for (const std::string& n : names) run_workload(a, device, n);
     return 0;
 }

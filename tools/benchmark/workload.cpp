@@ -68,8 +68,8 @@ void make_explode(Workload& w) {
     auto speeds = std::make_shared<std::vector<float>>(n);
     for (size_t t = 0; t < n; ++t) {
         const glm::uvec3 v = w.mesh.indices[t];
-        const glm::vec3 c = glm::cross(w.mesh.rest[v.y] - w.mesh.rest[v.x],
-                                       w.mesh.rest[v.z] - w.mesh.rest[v.x]);
+        const glm::vec3 c =
+            glm::cross(w.mesh.rest[v.y] - w.mesh.rest[v.x], w.mesh.rest[v.z] - w.mesh.rest[v.x]);
         const float len = glm::length(c);
         (*normals)[t] = len > 0 ? c / len : glm::vec3(0);
         (*speeds)[t] = 0.5f + hash01(t);
@@ -128,7 +128,8 @@ Workload make_workload(const std::string& name, const std::string& mesh_path, in
     } else if (name == "twist") {
         const int steps = subdiv < 0 ? 1 : subdiv;
         w.mesh = load_subdivided(mesh_path, steps);
-        w.description = describe_mesh(mesh_path, steps) + "; twist about y, up to pi over the height";
+        w.description =
+            describe_mesh(mesh_path, steps) + "; twist about y, up to pi over the height";
         finish(w);
         make_twist(w);
     } else {
