@@ -16,8 +16,12 @@ enum class SplitStrategy {
 struct BuildOptions {
     SplitStrategy strategy = SplitStrategy::sah;
     // Bins per axis for SAH; bins - 1 candidate planes per axis (10 bins = the seed's 9 planes).
-    int sah_bins = 16;
-    // A node with at most this many primitives becomes a leaf.
+    // Measured on a 1M-triangle torus: 8, 10, 16 and 32 bins trace within noise of each other
+    // (SAH cost 51.0, 50.8, 50.7, 50.5) while the build takes 0.96, 0.98, 1.32 and 1.79 s.
+    int sah_bins = 10;
+    // A node with at most this many primitives becomes a leaf. Measured on 1M triangles: leaf
+    // sizes 1, 2, 4 and 8 trace at 2.32, 2.40, 2.26, 2.24 Mrays/s on a loaded machine and build
+    // in 1.64, 1.48, 1.33, 0.84 s; 4 keeps both close to the best.
     int leaf_size = 4;
 };
 
