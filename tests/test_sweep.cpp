@@ -454,12 +454,14 @@ TEST_CASE("sweep: -o writes every policy's frames, pixel-identical across polici
                             read_pixels((out / "refit" / names.back()).string())));
 }
 
-TEST_CASE("sweep: --repeat 3 runs each policy three times", "[sweep]") {
+TEST_CASE("sweep: --repeat 3 runs each policy three times, interleaved and rotated", "[sweep]") {
     TempDir d;
     const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), 4, "refit"));
     const std::string json = d.file("r.json");
-    const CliResult r = sweep(
-        d, seq, "--policies refit,auto,every:2 --frames 0:2 --repeat 3 -q --json " + sq(json));
+    const CliResult r = sweep(d, seq,
+                              "--policies refit,auto,every:2 --frames 0:2 --repeat 3 --clock cpu "
+                              "--json " +
+                                  sq(json));
     INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
     REQUIRE(r.code == 0);
     std::string trailer;
@@ -469,10 +471,22 @@ TEST_CASE("sweep: --repeat 3 runs each policy three times", "[sweep]") {
     CHECK(rows[0].policy == "refit");
     CHECK(rows[0].rebuilds == kTrees);
     CHECK(rows[2].rebuilds == kTrees + kAnimatedTrees);  // every:2 over frames 0..2
-    CHECK_THAT(trailer, Catch::Contains("median of 3 runs"));
+    CHECK_THAT(trailer, Catch::Contains("median of 3 interleaved runs"));
+    CHECK_THAT(trailer, Catch::Contains("process CPU time"));
+    // The progress lines give the order the runs were made in: each round rotated by one.
+    const char* order[] = {"1/3: refit",   "1/3: auto",    "1/3: every:2",
+                           "2/3: auto",    "2/3: every:2", "2/3: refit",
+                           "3/3: every:2", "3/3: refit",   "3/3: auto"};
+    size_t at = 0;
+    for (const char* run : order) {
+        INFO(run);
+        at = r.err.find(std::string("sweep: run ") + run + "\n", at);
+        REQUIRE(at != std::string::npos);
+    }
     Json doc;
     REQUIRE_NOTHROW(doc = parse_json_file(json));
     CHECK(doc.at("repeat").n == 3);
+    CHECK(doc.at("clock").s == "cpu");
     REQUIRE(doc.at("policies").items.size() == 3);
     for (const Json& p : doc.at("policies").items) CHECK(p.at("frames").items.size() == 3);
 }

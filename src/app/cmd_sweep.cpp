@@ -25,6 +25,7 @@ constexpr int kMismatchExit = 3;
 
 struct SweepArgs {
     std::string sequence, policies, frames, resolution, out_dir, csv, json, break_policy;
+    std::string clock = "wall";
     int repeat = 1, samples = 0, threads = 0;
     bool quiet = false;
 };
@@ -93,31 +94,44 @@ void break_tree(Scene& scene) {
     }
 }
 
-PolicyResult sweep_policy(const SweepArgs& a, const RebuildPolicy& policy,
-                          const std::vector<int>& todo) {
-    PolicyResult result;
-    result.policy = policy.spelling();
-    for (int run = 0; run < a.repeat; ++run) {
-        Sequence seq = load_sequence(a.sequence);
-        if (a.samples > 0) seq.settings.samples = a.samples;
-        apply_resolution(a.resolution, seq.settings);
-        LoopOptions options;
-        if (!a.break_policy.empty() && a.break_policy == policy.spelling())
-            options.after_update = break_tree;
-        std::optional<FramePattern> pattern;
-        if (!a.out_dir.empty() && run == 0)
-            pattern.emplace(
-                (fs::path(a.out_dir) / dir_name(policy.spelling()) / "frame.####.png").string());
-        if (pattern) fs::create_directories(fs::path(pattern->path(0)).parent_path());
-        std::vector<FrameStats> rows;
-        result.runs.push_back(run_frames(seq, policy, todo, options, [&](const FrameOutput& out) {
-            rows.push_back(out.row);
-            if (run == 0) result.hashes.push_back(image_hash(out.image));
-            if (pattern) write_image(out.image, pattern->path(out.frame));
-        }));
-        result.frames.push_back(std::move(rows));
-    }
-    return result;
+// One run of one policy, added to its result. Images are written and hashed on the first run.
+void sweep_once(const SweepArgs& a, const RebuildPolicy& policy, const std::vector<int>& todo,
+                int run, PolicyResult& result) {
+    Sequence seq = load_sequence(a.sequence);
+    if (a.samples > 0) seq.settings.samples = a.samples;
+    apply_resolution(a.resolution, seq.settings);
+    LoopOptions options;
+    if (!a.break_policy.empty() && a.break_policy == policy.spelling())
+        options.after_update = break_tree;
+    std::optional<FramePattern> pattern;
+    if (!a.out_dir.empty() && run == 0)
+        pattern.emplace(
+            (fs::path(a.out_dir) / dir_name(policy.spelling()) / "frame.####.png").string());
+    if (pattern) fs::create_directories(fs::path(pattern->path(0)).parent_path());
+    std::vector<FrameStats> rows;
+    result.runs.push_back(run_frames(seq, policy, todo, options, [&](const FrameOutput& out) {
+        rows.push_back(out.row);
+        if (run == 0) result.hashes.push_back(image_hash(out.image));
+        if (pattern) write_image(out.image, pattern->path(out.frame));
+    }));
+    result.frames.push_back(std::move(rows));
+}
+
+// Runs are interleaved, run r visiting the policies in an order rotated by r: a slow spell of a
+// shared machine, or a warm cache, then falls on every policy alike instead of on one.
+std::vector<PolicyResult> sweep_all(const SweepArgs& a, const std::vector<RebuildPolicy>& policies,
+                                    const std::vector<int>& todo) {
+    std::vector<PolicyResult> results(policies.size());
+    for (size_t i = 0; i < policies.size(); ++i) results[i].policy = policies[i].spelling();
+    for (int run = 0; run < a.repeat; ++run)
+        for (size_t k = 0; k < policies.size(); ++k) {
+            const size_t i = (k + size_t(run)) % policies.size();
+            if (!a.quiet)
+                std::fprintf(stderr, "sweep: run %d/%d: %s\n", run + 1, a.repeat,
+                             policies[i].spelling().c_str());
+            sweep_once(a, policies[i], todo, run, results[i]);
+        }
+    return results;
 }
 
 // Every policy must have rendered the same pixels: ties, samples and shading do not depend on
@@ -134,15 +148,17 @@ void check_identical(const std::vector<PolicyResult>& results, const std::vector
             }
 }
 
-void print_table(const std::vector<PolicyResult>& results, int repeat) {
+void print_table(const std::vector<PolicyResult>& results, const SweepArgs& a) {
     std::printf("%-24s %8s %9s %9s %9s %9s %9s %9s\n", "policy", "rebuilds", "build s", "refit s",
                 "render s", "total s", "Mrays/s", "SAH ratio");
     for (const PolicyResult& r : results)
         std::printf("%-24s %8u %9.3f %9.3f %9.3f %9.3f %9.2f %9.3f%s\n", r.policy.c_str(),
                     r.rebuilds(), r.build_s(), r.refit_s(), r.render_s(), r.total_s(), r.mrays(),
                     r.sah_ratio(), r.best ? "  <- best" : "");
-    std::printf("(%s; total = build + refit + render; images identical across policies)\n",
-                repeat > 1 ? ("median of " + std::to_string(repeat) + " runs").c_str() : "one run");
+    const std::string runs =
+        a.repeat > 1 ? "median of " + std::to_string(a.repeat) + " interleaved runs" : "one run";
+    std::printf("(%s; %s time; total = build + refit + render; images identical across policies)\n",
+                runs.c_str(), a.clock == "cpu" ? "process CPU" : "wall");
 }
 
 std::FILE* open_out(const std::string& path) {
@@ -181,8 +197,10 @@ void write_csv(const std::string& path, const std::vector<PolicyResult>& results
 void write_json(const std::string& path, const SweepArgs& a,
                 const std::vector<PolicyResult>& results, const std::vector<int>& todo) {
     std::FILE* f = open_out(path);
-    std::fprintf(f, "{\n  \"sequence\": %s,\n  \"repeat\": %d,\n  \"policies\": [\n",
-                 json_quote(a.sequence).c_str(), a.repeat);
+    std::fprintf(f,
+                 "{\n  \"sequence\": %s,\n  \"repeat\": %d,\n  \"clock\": \"%s\",\n  "
+                 "\"policies\": [\n",
+                 json_quote(a.sequence).c_str(), a.repeat, a.clock.c_str());
     for (size_t p = 0; p < results.size(); ++p) {
         const PolicyResult& r = results[p];
         std::fprintf(f,
@@ -220,17 +238,14 @@ int run_sweep(const SweepArgs& a) {
     for (int f = range.first; f <= range.last; ++f) todo.push_back(f);
     std::optional<tbb::global_control> threads;
     if (a.threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, a.threads);
-    std::vector<PolicyResult> results;
-    for (const RebuildPolicy& p : policies) {
-        if (!a.quiet) std::fprintf(stderr, "sweep: %s\n", p.spelling().c_str());
-        results.push_back(sweep_policy(a, p, todo));
-    }
+    if (a.clock == "cpu") measure_clock() = MeasureClock::process_cpu;
+    std::vector<PolicyResult> results = sweep_all(a, policies, todo);
     check_identical(results, todo);
     size_t best = 0;
     for (size_t i = 1; i < results.size(); ++i)
         if (results[i].total_s() < results[best].total_s()) best = i;
     results[best].best = true;
-    print_table(results, a.repeat);
+    print_table(results, a);
     if (!a.csv.empty()) write_csv(a.csv, results, todo);
     if (!a.json.empty()) write_json(a.json, a, results, todo);
     return 0;
@@ -257,6 +272,10 @@ Action add_sweep(CLI::App& app) {
                     "also write each policy's images under DIR/<policy>/");
     cmd->add_option("--csv", a->csv, "per-policy table; per-frame rows go to <name>.frames.csv");
     cmd->add_option("--json", a->json, "per-policy and per-frame data");
+    cmd->add_option("--clock", a->clock,
+                    "what times are measured in: wall, or cpu (the process's CPU time, steadier "
+                    "on a shared machine; auto decides from it too)")
+        ->check(CLI::IsMember({"wall", "cpu"}));
     cmd->add_flag("-q,--quiet", a->quiet, "no progress lines");
     // A test-only hook: damage this policy's tree each frame, so the mismatch check must fire.
     cmd->add_option("--test-break-tree", a->break_policy)->group("");
