@@ -96,6 +96,8 @@ add_executable(deformray
   src/app/frame_loop.cpp
   src/app/cmd_sweep.cpp
   src/app/cmd_bake.cpp
+  src/app/cmd_plan.cpp
+  src/app/cmd_verify.cpp
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray PRIVATE deformray_core CLI11::CLI11)

@@ -17,6 +17,7 @@ add_executable(deformray_tests
   test_anim_sequences.cpp
   test_sweep.cpp
   test_auto_policy.cpp
+  test_farm.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_tests PRIVATE deformray_core Catch2::Catch2)
@@ -25,3 +26,10 @@ target_compile_definitions(deformray_tests PRIVATE
   DEFORMRAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(deformray_tests deformray)
 catch_discover_tests(deformray_tests)
+
+# A real single-node Slurm cluster renders a sequence as a job array (needs root, slurm-wlm and
+# munge; tools/setup.sh installs them). Fails, never skips, where Slurm cannot run.
+add_test(NAME slurm_job_array
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_array.sh $<TARGET_FILE:deformray>
+          ${PROJECT_SOURCE_DIR})
+set_tests_properties(slurm_job_array PROPERTIES TIMEOUT 300)

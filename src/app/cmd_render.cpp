@@ -24,8 +24,9 @@ namespace {
 namespace fs = std::filesystem;
 
 struct RenderArgs {
-    std::string sequence, pattern, frames, policy, resolution, stats, aov;
-    int samples = 0, threads = 0;
+    std::string sequence, frames, chunk, stats, aov;
+    SettingsFlags settings;
+    int threads = 0;
     bool resume = false, overwrite = false, quiet = false;
 };
 
@@ -80,12 +81,10 @@ void check_output_dirs(const FramePattern& pattern, const std::vector<int>& fram
 int run_render(const RenderArgs& a) {
     Sequence seq = load_sequence(a.sequence);
     SequenceSettings& s = seq.settings;
-    if (!a.pattern.empty()) s.pattern = a.pattern;
-    if (!a.policy.empty()) s.policy = a.policy;
-    if (a.samples > 0) s.samples = a.samples;
-    apply_resolution(a.resolution, s);
+    a.settings.apply(s);
     const RebuildPolicy policy = RebuildPolicy::parse(s.policy);
-    const FrameRange range = parse_frames(a.frames, s);
+    FrameRange range = parse_frames(a.frames, s);
+    if (!a.chunk.empty()) range = parse_chunk(a.chunk, range);
     const FramePattern pattern(s.pattern);
     if (!pattern.has_frame_field() && range.last > range.first)
         throw InputError(
@@ -124,12 +123,16 @@ Action add_render(CLI::App& app) {
     auto a = std::make_shared<RenderArgs>();
     CLI::App* cmd = app.add_subcommand("render", "render a sequence file to numbered images");
     cmd->add_option("SEQUENCE", a->sequence, "sequence file (.toml)")->required();
-    cmd->add_option("-o,--output", a->pattern, "output pattern; #### or %04d is the frame number");
+    cmd->add_option("-o,--output", a->settings.pattern,
+                    "output pattern; #### or %04d is the frame number");
     cmd->add_option("--frames", a->frames, "inclusive frame range A:B (default: all)");
-    cmd->add_option("--policy", a->policy,
+    cmd->add_option("--chunk", a->chunk,
+                    "render only chunk K of N (K from 0) of the frames, for a job array");
+    cmd->add_option("--policy", a->settings.policy,
                     "rebuild policy, e.g. refit, rebuild, every:10, volume:1.5+every:20");
-    cmd->add_option("--resolution", a->resolution, "image size WxH");
-    cmd->add_option("--samples", a->samples, "samples per pixel")->check(CLI::Range(1, 65536));
+    cmd->add_option("--resolution", a->settings.resolution, "image size WxH");
+    cmd->add_option("--samples", a->settings.samples, "samples per pixel")
+        ->check(CLI::Range(1, 65536));
     cmd->add_option("--threads", a->threads, "at most this many threads (default: all cores)")
         ->check(CLI::Range(1, 4096));
     cmd->add_option("--stats", a->stats, "per-frame statistics file (.csv or .json)");

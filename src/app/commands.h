@@ -24,5 +24,7 @@ Action add_info(CLI::App& app);
 Action add_render(CLI::App& app);
 Action add_bake(CLI::App& app);
 Action add_sweep(CLI::App& app);
+Action add_verify(CLI::App& app);
+Action add_plan(CLI::App& app);
 
 }  // namespace dr::app

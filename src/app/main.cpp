@@ -1,5 +1,6 @@
 // deformray's command line. Exit status: 0 success, 1 an internal failure, 2 bad input (a flag,
-// a file or its contents); one line on stderr says what and where.
+// a file or its contents); one line on stderr says what and where. `sweep` exits 3 when policies
+// disagree on an image, `verify` 4 when frames are missing or incomplete.
 #include <cstdio>
 #include <map>
 
@@ -21,6 +22,8 @@ int main(int argc, char** argv) {
     add(dr::app::add_raycast);
     add(dr::app::add_rays);
     add(dr::app::add_info);
+    add(dr::app::add_plan);
+    add(dr::app::add_verify);
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {

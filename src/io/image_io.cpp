@@ -27,10 +27,19 @@ uint8_t to_srgb8(float linear) {
     return uint8_t(std::lround(s * 255.f));
 }
 
+// The temporary file of `target` written by process `pid`: hidden, and with the extension kept
+// last, because OpenImageIO chooses the format from it.
+std::string temp_prefix(const fs::path& target) {
+    return "." + target.stem().string() + ".partial-";
+}
+
 fs::path temp_beside(const fs::path& target) {
-    // Keeps the extension last, because OpenImageIO chooses the format from it.
-    return target.parent_path() / ("." + target.stem().string() + ".partial-" +
-                                   std::to_string(::getpid()) + target.extension().string());
+    return target.parent_path() /
+           (temp_prefix(target) + std::to_string(::getpid()) + target.extension().string());
+}
+
+bool is_pid(const std::string& text) {
+    return !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
 }
 
 void write_file(const Image& img, const std::string& file, const std::string& shown) {
@@ -71,11 +80,29 @@ void write_image(const Image& img, const std::string& path) {
         fs::rename(temp, target, ec);
         if (ec)
             throw InputError(path + ": cannot move the finished frame into place: " + ec.message());
+        for (const std::string& stale : partial_files(path)) fs::remove(stale, ec);
     } catch (...) {
         std::error_code ignore;
         fs::remove(temp, ignore);
         throw;
     }
+}
+
+std::vector<std::string> partial_files(const std::string& path) {
+    const fs::path target(path);
+    const fs::path dir = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+    const std::string prefix = temp_prefix(target), ext = target.extension().string();
+    std::vector<std::string> found;
+    std::error_code ec;
+    for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+        const std::string name = it->path().filename().string();
+        if (name.size() <= prefix.size() + ext.size() || name.compare(0, prefix.size(), prefix) ||
+            name.compare(name.size() - ext.size(), ext.size(), ext))
+            continue;
+        if (is_pid(name.substr(prefix.size(), name.size() - prefix.size() - ext.size())))
+            found.push_back((target.parent_path() / name).string());
+    }
+    return found;
 }
 
 bool image_complete(const std::string& path, int width, int height) {

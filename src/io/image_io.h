@@ -1,5 +1,6 @@
 #pragma once
 #include <string>
+#include <vector>
 
 #include "render/render.h"
 
@@ -8,8 +9,13 @@ namespace dr {
 // Writes through OpenImageIO, which picks the format from the extension (.png .exr .bmp .jpg
 // .tif ...). EXR and HDR keep linear floats; other formats get 8-bit sRGB. The image goes to a
 // temporary file beside `path` and is renamed into place, so `path` is never half-written.
-// Throws InputError naming the path.
+// Throws InputError naming the path. Once the frame is in place, temporary files that killed
+// writers of the same frame left beside it are removed.
 void write_image(const Image& image, const std::string& path);
+
+// Temporary files beside `path` left by writers of it that died before renaming (a task killed
+// mid-write). They are hidden files and never count as frames.
+std::vector<std::string> partial_files(const std::string& path);
 
 // True when `path` decodes completely as an image of the given size (what --resume trusts).
 bool image_complete(const std::string& path, int width, int height);
