@@ -11,9 +11,15 @@ cluster_fail() {
   return 1
 }
 
-# A TCP port nothing listens on now (the kernel picks it).
+# A TCP port in 20000..59999 that nothing on this machine accepts connections on now (so test
+# clusters started side by side, by other checkouts' test runs, do not collide).
 cluster_free_port() {
-  /usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+  local port i
+  for i in $(seq 1 50); do
+    port=$((20000 + RANDOM % 40000))
+    (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null || { echo "$port"; return 0; }
+  done
+  cluster_fail "no free TCP port found"
 }
 
 cluster_write_conf() {
@@ -57,6 +63,7 @@ cluster_start() {
   CLUSTER_DIR=$1
   CLUSTER_PIDS=()
   local tool
+  PATH=$PATH:/usr/sbin:/sbin  # the daemons live there; a non-login root shell may lack them
   for tool in munged slurmctld slurmd sbatch squeue scancel sinfo; do
     command -v "$tool" >/dev/null ||
       { cluster_fail "$tool not found: install Debian's slurm-wlm and munge (tools/setup.sh)"; return 1; }
@@ -65,9 +72,13 @@ cluster_start() {
   mkdir -p "$CLUSTER_DIR/state" "$CLUSTER_DIR/spool"
   chmod 700 "$CLUSTER_DIR"
   local node cpus
-  node=$(hostname -s)
+  node=$(uname -n)
+  node=${node%%.*}  # the short name slurmd finds for itself
   cpus=$(nproc)
-  cluster_write_conf "$CLUSTER_DIR" "$node" "$cpus" "$(cluster_free_port)" "$(cluster_free_port)"
+  local ctld_port slurmd_port
+  ctld_port=$(cluster_free_port) && slurmd_port=$(cluster_free_port) || return 1
+  [ "$ctld_port" != "$slurmd_port" ] || slurmd_port=$((ctld_port + 1))
+  cluster_write_conf "$CLUSTER_DIR" "$node" "$cpus" "$ctld_port" "$slurmd_port"
   export SLURM_CONF=$CLUSTER_DIR/slurm.conf
 
   dd if=/dev/urandom of="$CLUSTER_DIR/munge.key" bs=1024 count=1 status=none

@@ -36,7 +36,7 @@ case " $* " in
   *) [ -z "${SLURM_CPUS_PER_TASK:-}" ] || threads=(--threads "$SLURM_CPUS_PER_TASK") ;;
 esac
 
-echo "render.sbatch: job ${SLURM_ARRAY_JOB_ID}_$SLURM_ARRAY_TASK_ID on $(hostname): chunk" \
+echo "render.sbatch: job ${SLURM_ARRAY_JOB_ID}_$SLURM_ARRAY_TASK_ID on $(uname -n): chunk" \
   "$SLURM_ARRAY_TASK_ID/$chunks of $sequence"
 exec "${DEFORMRAY_BIN:-deformray}" render "$sequence" --chunk "$SLURM_ARRAY_TASK_ID/$chunks" \
   --resume -q "${threads[@]}" "$@"
