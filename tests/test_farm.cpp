@@ -177,3 +177,23 @@ TEST_CASE("plan: one row per chunk with the frames --chunk renders, from one mea
     CHECK(count_lines(bad.err) == 1);
     CHECK_THAT(bad.err, Catch::Contains("--chunks 8"));
 }
+
+TEST_CASE("render: a finished frame removes the temporaries killed writers left beside it",
+          "[farm]") {
+    TempDir d;
+    const std::string seq = d.write("anim.toml", small_sequence(6));
+    // What writers killed mid-write leave (pid 4242), and a look-alike that is not one.
+    fs::create_directories(d.path() / "out");
+    d.write("out/.f.0003.partial-4242.png", "cut short");
+    d.write("out/.f.0004.partial-4242.png", "cut short");
+    d.write("out/.f.0003.partial-notapid.png", "someone else's");
+    CliResult r = run_deformray(d, "verify " + sq(seq) + " --chunks 2");
+    CHECK(r.code == 4);
+    CHECK_THAT(r.out, Catch::Contains("0 complete, 6 missing") &&
+                          Catch::Contains("2 temporary files of killed writers"));
+    r = run_deformray(d, "render " + sq(seq) + " -q --frames 3");
+    REQUIRE(r.code == 0);
+    CHECK(list_dir(d.path() / "out") ==
+          (std::vector<std::string>{".f.0003.partial-notapid.png", ".f.0004.partial-4242.png",
+                                    "f.0003.png"}));
+}
