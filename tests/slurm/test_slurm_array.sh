@@ -18,6 +18,7 @@ cleanup() {
   rm -rf "$work"
 }
 trap cleanup EXIT
+trap 'exit 130' INT TERM  # a ctest timeout still stops the daemons
 fail() {
   echo "test_slurm_array: FAIL: $*" >&2
   exit 1
