@@ -19,6 +19,7 @@ struct FrameRange {
 
 // "A:B" (inclusive) or "A", checked against the sequence's frames; empty means all of them.
 FrameRange parse_frames(const std::string& text, const SequenceSettings& s);
+
 // The flags that override a sequence file's settings, shared by the commands that render it.
 struct SettingsFlags {
     std::string pattern, policy, resolution;  // -o, --policy, --resolution WxH

@@ -1,3 +1,4 @@
+# shellcheck shell=bash
 # A throwaway single-node Slurm cluster on this machine, for tests: munged, slurmctld and slurmd
 # with every path (key, socket, state, spool, logs, pid files) under one temporary directory and
 # ports chosen free at start. No systemd and no cgroups (proctrack/linuxproc, task/none), so it
@@ -14,8 +15,8 @@ cluster_fail() {
 # A TCP port in 20000..59999 that nothing on this machine accepts connections on now (so test
 # clusters started side by side, by other checkouts' test runs, do not collide).
 cluster_free_port() {
-  local port i
-  for i in $(seq 1 50); do
+  local port _
+  for _ in $(seq 1 50); do
     port=$((20000 + RANDOM % 40000))
     (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null || { echo "$port"; return 0; }
   done
@@ -94,8 +95,8 @@ cluster_start() {
   slurmd -D -f "$SLURM_CONF" -N "$node" >"$CLUSTER_DIR/slurmd.out" 2>&1 &
   CLUSTER_PIDS+=("$!")
 
-  local i
-  for i in $(seq 1 60); do
+  local _
+  for _ in $(seq 1 60); do
     if sinfo -h -n "$node" -o '%t' 2>/dev/null | grep -qE '^(idle|mix|alloc)'; then return 0; fi
     local pid
     for pid in "${CLUSTER_PIDS[@]}"; do
@@ -115,8 +116,8 @@ cluster_stop() {
   local pid
   for pid in "${CLUSTER_PIDS[@]}"; do kill "$pid" 2>/dev/null || true; done
   for pid in "${CLUSTER_PIDS[@]}"; do
-    local i
-    for i in $(seq 1 20); do kill -0 "$pid" 2>/dev/null || break; sleep 0.25; done
+    local _
+    for _ in $(seq 1 20); do kill -0 "$pid" 2>/dev/null || break; sleep 0.25; done
     kill -9 "$pid" 2>/dev/null || true
   done
   CLUSTER_PIDS=()

@@ -9,7 +9,7 @@ set -euo pipefail
 [ $# -eq 2 ] || { echo "usage: test_slurm_array.sh DEFORMRAY_BIN SOURCE_DIR" >&2; exit 2; }
 bin=$1 src=$2
 submit=$src/tools/slurm/submit.sh
-# shellcheck source=local_cluster.sh
+# shellcheck disable=SC1091  # sourced by path at run time
 . "$src/tests/slurm/local_cluster.sh"
 
 work=$(mktemp -d "${TMPDIR:-/tmp}/deformray-slurm.XXXXXX")
@@ -55,8 +55,8 @@ TOML
 
 # Waits until no task of job $1 is queued or running.
 wait_gone() {
-  local i
-  for i in $(seq 1 240); do
+  local _
+  for _ in $(seq 1 240); do
     [ -z "$(squeue -h -j "$1" 2>/dev/null)" ] && return 0
     sleep 0.5
   done
@@ -79,11 +79,24 @@ step "four array tasks render the same sequence"
   fail "the array job failed: $(cat logs/* 2>/dev/null)"
 "$bin" verify anim.toml --chunks 4 -o farm/f.####.png >verify.txt ||
   fail "verify after a complete run: $(cat verify.txt)"
-[ "$(ls farm | wc -l)" -eq 8 ] || fail "expected 8 frames in farm/, got: $(ls -A farm)"
+[ "$(ls -A farm)" = "$(printf 'f.%04d.png\n' 0 1 2 3 4 5 6 7)" ] ||
+  fail "expected frames 0 to 7 and nothing else in farm/, got: $(ls -A farm)"
 same_frames ref farm 0 7
 for k in 0 1 2 3; do
   grep -q "chunk $k/4 of anim.toml" logs/"$(cat job.id)_$k.log" || fail "no log line from task $k"
 done
+
+step "sbatch on render.sbatch alone takes N from SLURM_ARRAY_TASK_COUNT, and refuses a partial array"
+sbatch_script=$src/tools/slurm/render.sbatch
+(unset DEFORMRAY_CHUNKS; sbatch --wait --array=0-3 -o "logs/direct-%a.log" "$sbatch_script" anim.toml \
+  -o direct/f.####.png >/dev/null) || fail "the plain sbatch array failed: $(cat logs/direct-*)"
+same_frames ref direct 0 7
+code=0
+(unset DEFORMRAY_CHUNKS; sbatch --wait --array=1,3 -o "logs/partial-%a.log" "$sbatch_script" \
+  anim.toml -o partial/f.####.png >/dev/null) || code=$?
+[ "$code" -ne 0 ] || fail "a partial array without DEFORMRAY_CHUNKS ran"
+grep -q "set DEFORMRAY_CHUNKS=N" logs/partial-1.log || fail "no clear refusal: $(cat logs/partial-*)"
+[ ! -e partial ] || fail "a refused task wrote frames: $(ls -A partial)"
 
 step "verify names the chunks of missing or cut-short frames; resubmitting them completes"
 rm farm/f.0002.png
@@ -104,7 +117,7 @@ slow=(--resolution 800x600 --samples 4)
 step "a task killed mid-frame leaves no partial frame"
 "$bin" render anim.toml -q -o slowref/f.####.png --frames 4:5 "${slow[@]}"
 job=$("$submit" anim.toml 4 --array=2 -o "logs/%A_%a.log" -- -o slow/f.####.png "${slow[@]}")
-for i in $(seq 1 600); do
+for _ in $(seq 1 600); do
   [ -e slow/f.0004.png ] && break
   [ -n "$(squeue -h -j "$job")" ] || fail "chunk 2 ended before its first frame: $(cat logs/"$job"_2.log)"
   sleep 0.1

@@ -24,9 +24,11 @@ shift
 
 chunks=${DEFORMRAY_CHUNKS:-}
 if [ -z "$chunks" ]; then
-  [ "$SLURM_ARRAY_TASK_MIN" -eq 0 ] && [ "$SLURM_ARRAY_TASK_MAX" -eq $((SLURM_ARRAY_TASK_COUNT - 1)) ] ||
-    fail "array $SLURM_ARRAY_TASK_MIN-$SLURM_ARRAY_TASK_MAX is not 0-(N-1): set DEFORMRAY_CHUNKS=N"
-  chunks=$SLURM_ARRAY_TASK_COUNT
+  min=${SLURM_ARRAY_TASK_MIN:?} max=${SLURM_ARRAY_TASK_MAX:?} count=${SLURM_ARRAY_TASK_COUNT:?}
+  if [ "$min" -ne 0 ] || [ "$max" -ne $((count - 1)) ]; then
+    fail "array $min-$max is not 0-(N-1) (resubmitting some chunks?): set DEFORMRAY_CHUNKS=N"
+  fi
+  chunks=$count
 fi
 
 # As many threads as CPUs the task was given (with task/none nothing else would hold it there).
