@@ -65,6 +65,21 @@ Shape check_structure(const Bvh& bvh, size_t n, int leaf_size) {
     for (uint32_t k : seen) in_one_leaf += k == 1;
     CHECK(orphans == 0);
     CHECK(in_one_leaf == n);
+    if (bad_order == 0 && bad_leaf == 0 && orphans == 0) {
+        // Every node's descendants fill the contiguous range that starts at its first child
+        // (what refit's parallel sweep relies on): sizes and index spans, bottom-up.
+        std::vector<uint32_t> below(bvh.nodes.size(), 0), last(bvh.nodes.size(), 0);
+        size_t scattered = 0;
+        for (size_t i = bvh.nodes.size(); i-- > 0;) {
+            const Node& node = bvh.nodes[i];
+            if (node.count > 0) continue;
+            const uint32_t a = node.first, b = node.first + 1;
+            below[i] = 2 + below[a] + below[b];
+            last[i] = std::max({b, below[a] ? last[a] : a, below[b] ? last[b] : b});
+            scattered += last[i] + 1 - node.first != below[i];
+        }
+        CHECK(scattered == 0);
+    }
     // A binary tree: leaves = interior + 1.
     CHECK(2 * size_t(s.leaves) - 1 == bvh.nodes.size());
     CHECK(s.leaves >= (n + leaf_size - 1) / leaf_size);
@@ -296,6 +311,28 @@ TEST_CASE("build: deterministic, also across thread counts", "[build]") {
             CHECK(a.prims == other->prims);
         }
     }
+}
+
+TEST_CASE("build: a reused workspace and tree give the tree of a fresh build", "[build]") {
+    // Sizes up and down, above and below the parallel grain, both builders: stale contents of
+    // the workspace or of the tree must never leak into the next build.
+    BuildWorkspace workspace;
+    Bvh reused;
+    for (const uint32_t count : {60000u, 7u, 20000u, 60000u, 1u}) {
+        const TriangleMesh m = make_triangle_soup(count, 0.02f, count);
+        for (const BuildOptions& o : drtest::option_sets({1, 4})) {
+            INFO(count << " triangles, " << drtest::name_of(o));
+            rebuild_bvh(reused, m, o, workspace);
+            const Bvh fresh = build_bvh(m, o);
+            REQUIRE(reused.nodes.size() == fresh.nodes.size());
+            CHECK(std::memcmp(reused.nodes.data(), fresh.nodes.data(),
+                              fresh.nodes.size() * sizeof(Node)) == 0);
+            CHECK(reused.prims == fresh.prims);
+        }
+    }
+    build_bvh(std::vector<Aabb>{}, BuildOptions{}, workspace, reused);
+    CHECK(reused.empty());
+    CHECK(reused.prims.empty());
 }
 
 TEST_CASE("build: options are checked", "[build]") {

@@ -1,5 +1,7 @@
 // Refit bounds equal rebuild bounds, bit for bit, for every node, under deformations of every
 // kind; and the validator that says so can itself fail.
+#include <tbb/global_control.h>
+
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
@@ -166,6 +168,54 @@ TEST_CASE("a chain of refits stays exact and refitting back to rest restores the
             REQUIRE(bvh.nodes.size() == built.nodes.size());
             CHECK(std::memcmp(bvh.nodes.data(), built.nodes.data(),
                               built.nodes.size() * sizeof(Node)) == 0);
+        }
+    }
+}
+
+namespace {
+
+// The same tree laid out breadth-first: children still after parents, in sibling pairs, but a
+// subtree's nodes no longer contiguous. Refit must stay exact on any layout the contract allows.
+Bvh breadth_first(const Bvh& tree) {
+    Bvh out;
+    out.prims = tree.prims;
+    out.nodes.push_back(tree.nodes[0]);
+    for (size_t k = 0; k < out.nodes.size(); ++k) {
+        Node node = out.nodes[k];  // `first` still indexes `tree`
+        if (node.is_leaf()) continue;
+        out.nodes.push_back(tree.nodes[node.first]);
+        out.nodes.push_back(tree.nodes[node.first + 1]);
+        node.first = uint32_t(out.nodes.size() - 2);
+        out.nodes[k] = node;
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST_CASE("refit of trees past the parallel threshold, in the builder's layout and breadth-first",
+          "[refit]") {
+    TriangleMesh mesh = make_icosphere(6);  // 81920 triangles
+    for (const BuildOptions& opt : drtest::option_sets({1, 4})) {
+        mesh.current = mesh.rest;
+        const Bvh built = build_bvh(mesh, opt);
+        REQUIRE(built.nodes.size() > refit_detail::kParallelNodes);
+        const Bvh wide_first = breadth_first(built);
+        REQUIRE(validate(wide_first, triangle_boxes(mesh)).empty());
+        for (const NamedDeformer& d : deformers()) {
+            INFO(drtest::name_of(opt) << ", deformation: " << d.name);
+            d.apply(mesh);
+            Bvh bvh = built, serial = built, other = wide_first;
+            refit(bvh, mesh);
+            {
+                tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+                refit(serial, mesh);
+            }
+            refit(other, mesh);
+            CHECK(count_inexact_nodes(bvh, mesh) == 0);
+            CHECK(count_inexact_nodes(other, mesh) == 0);
+            CHECK(std::memcmp(bvh.nodes.data(), serial.nodes.data(),
+                              bvh.nodes.size() * sizeof(Node)) == 0);
         }
     }
 }

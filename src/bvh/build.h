@@ -3,6 +3,7 @@
 // users, and return a Bvh whose node boxes are the exact unions of the primitive boxes.
 #include <span>
 #include <string>
+#include <vector>
 
 #include "bvh/bvh.h"
 
@@ -30,8 +31,30 @@ void check_build_options(const BuildOptions& options);
 SplitStrategy parse_split_strategy(const std::string& name);  // "midpoint" | "sah"
 const char* to_string(SplitStrategy s);
 
+// One primitive as the builder moves it around: its box, with its id in the padding, 32 bytes.
+struct PrimRef {
+    glm::vec3 min;
+    uint32_t id;
+    glm::vec3 max;
+    uint32_t unused;
+};
+
+// The memory a build needs besides the tree, kept between builds: a tree rebuilt every frame
+// reuses it rather than faulting in about 100 bytes per primitive of fresh pages each time.
+struct BuildWorkspace {
+    std::vector<PrimRef> refs;    // the primitives, partitioned in place node by node
+    std::vector<Node> slots;      // 2n - 1 node slots; every subtree owns a fixed range of them
+    std::vector<uint8_t> used;    // which slots hold a node
+    std::vector<uint32_t> remap;  // slot -> index in the compacted tree
+    std::vector<Aabb> boxes;      // room for the caller's primitive boxes, reused likewise
+};
+
 // Builds over prim_boxes[i], i = 0..n-1; centroids are the box centres. Deterministic: the same
-// boxes give the same tree for any thread count.
+// boxes give the same tree for any thread count. Every node's descendants fill one contiguous
+// range of the array, starting at its first child (what lets refit sweep subtrees in parallel).
 Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options = {});
+// The same tree, built into `out` (whose storage is reused) with the workspace's memory.
+void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
+               BuildWorkspace& workspace, Bvh& out);
 
 }  // namespace dr

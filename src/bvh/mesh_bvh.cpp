@@ -2,13 +2,30 @@
 
 #include <tbb/parallel_for.h>
 
+#include "base/huge_pages.h"
+
 namespace dr {
+
+namespace {
+
+void fill_triangle_boxes(const TriangleMesh& mesh, std::vector<Aabb>& boxes) {
+    tbb::parallel_for(size_t(0), boxes.size(),
+                      [&](size_t i) { boxes[i] = mesh.triangle_bounds(uint32_t(i)); });
+}
+
+}  // namespace
 
 std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh) {
     std::vector<Aabb> boxes(mesh.triangle_count());
-    tbb::parallel_for(size_t(0), boxes.size(),
-                      [&](size_t i) { boxes[i] = mesh.triangle_bounds(uint32_t(i)); });
+    fill_triangle_boxes(mesh, boxes);
     return boxes;
+}
+
+void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options,
+                 BuildWorkspace& workspace) {
+    resize_on_huge_pages(workspace.boxes, mesh.triangle_count());
+    fill_triangle_boxes(mesh, workspace.boxes);
+    build_bvh(workspace.boxes, options, workspace, bvh);
 }
 
 }  // namespace dr

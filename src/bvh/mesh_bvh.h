@@ -17,6 +17,11 @@ inline Bvh build_bvh(const TriangleMesh& mesh, const BuildOptions& options = {})
     return build_bvh(triangle_boxes(mesh), options);
 }
 
+// The same tree, built into `bvh` with its storage and the workspace's reused: what a tree
+// rebuilt every frame should call.
+void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options,
+                 BuildWorkspace& workspace);
+
 inline Aabb mesh_prims_bounds(const TriangleMesh& mesh, std::span<const uint32_t> prims) {
     Aabb box;
     for (uint32_t p : prims) box.grow(mesh.triangle_bounds(p));

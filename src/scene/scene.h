@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "anim/deformer.h"
+#include "bvh/build.h"
 #include "bvh/bvh.h"
 #include "bvh/metrics.h"
 #include "geom/mesh.h"
@@ -70,6 +71,9 @@ struct Scene {
     int64_t top_built_frame = -1;
     TreeCost top_cost;
     float scale = 1.f;  // the scene's diagonal: sets the shadow-ray offset
+    // Shared by every mesh's rebuilds (one at a time), so that a tree rebuilt every frame
+    // reuses memory instead of faulting in fresh pages; it stays at the largest mesh's size.
+    BuildWorkspace build_workspace;
 };
 
 // Fills in an instance's derived matrices from to_world.

@@ -142,7 +142,7 @@ TraceResult trace_image(const Bvh& bvh, const TriangleMesh& mesh, const Camera& 
 // One line of the table; a figure that does not apply to the line is absent.
 struct Row {
     std::string tree;
-    std::optional<double> build_ms, refit_ms;
+    std::optional<double> first_build_ms, build_ms, refit_ms;
     double sah_cost = 0, mrays = 0, boxes_per_ray = 0, tris_per_ray = 0, hit_percent = 0;
 };
 
@@ -164,20 +164,23 @@ void measure_tree(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, c
     row.sah_cost = compute_metrics(bvh).sah_cost;
 }
 
-// Builds `runs` times (the timed build includes the triangle boxes, as a rebuild per frame
-// would) and keeps the last tree.
+// Builds `runs` times and keeps the last tree. The timed build includes the triangle boxes and
+// reuses the tree's and a workspace's memory, as a tree rebuilt every frame does; the first
+// build (fresh memory, page faults included) is reported apart.
 Bvh measure_build(const TriangleMesh& mesh, BuildOptions options, SplitStrategy s, const Args& a,
                   Row& row) {
     options.strategy = s;
     row.tree = to_string(s);
     std::vector<double> ms;
     Bvh bvh;
+    BuildWorkspace workspace;
     for (int r = 0; r < a.runs; ++r) {
-        bvh = Bvh{};  // free the previous tree first so that a run never pays for two
         Stopwatch clock;
-        bvh = build_bvh(mesh, options);
+        rebuild_bvh(bvh, mesh, options, workspace);
         ms.push_back(clock.ms());
     }
+    row.first_build_ms = ms.front();
+    if (ms.size() > 1) ms.erase(ms.begin());
     row.build_ms = median(ms);
     return bvh;
 }
@@ -196,8 +199,8 @@ void measure_refit(Bvh& bvh, TriangleMesh& mesh, const Args& a, Row& row) {
 }
 
 void print_table_header() {
-    std::printf("%10s  %-10s %9s %9s %9s %8s %10s %9s %6s\n", "triangles", "tree", "build ms",
-                "refit ms", "SAH cost", "Mrays/s", "boxes/ray", "tris/ray", "hit %");
+    std::printf("%10s  %-10s %9s %9s %9s %9s %8s %10s %9s %6s\n", "triangles", "tree", "1st build",
+                "build ms", "refit ms", "SAH cost", "Mrays/s", "boxes/ray", "tris/ray", "hit %");
 }
 
 std::string cell(const std::optional<double>& v) {
@@ -210,9 +213,10 @@ std::string cell(const std::optional<double>& v) {
 }
 
 void print_row(size_t triangles, const Row& r) {
-    std::printf("%10zu  %-10s %9s %9s %9.2f %8.3f %10.1f %9.2f %6.1f\n", triangles, r.tree.c_str(),
-                cell(r.build_ms).c_str(), cell(r.refit_ms).c_str(), r.sah_cost, r.mrays,
-                r.boxes_per_ray, r.tris_per_ray, r.hit_percent);
+    std::printf("%10zu  %-10s %9s %9s %9s %9.2f %8.3f %10.1f %9.2f %6.1f\n", triangles,
+                r.tree.c_str(), cell(r.first_build_ms).c_str(), cell(r.build_ms).c_str(),
+                cell(r.refit_ms).c_str(), r.sah_cost, r.mrays, r.boxes_per_ray, r.tris_per_ray,
+                r.hit_percent);
     std::fflush(stdout);  // rows of large meshes take a while: show each as it is done
 }
 
@@ -246,7 +250,8 @@ int run(const Args& a) {
         tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
     std::printf(
         "deformray-bench: %zu threads (machine: %u cores), leaf size %d, %d SAH bins, "
-        "%dx%d primary rays, median of %d runs\n",
+        "%dx%d primary rays, median of %d runs (build ms: rebuilds reusing their memory; "
+        "1st build: fresh memory)\n",
         threads, std::thread::hardware_concurrency(), a.options.leaf_size, a.options.sah_bins,
         a.resolution, a.resolution, a.runs);
     print_table_header();

@@ -134,7 +134,7 @@ class DeformrayEngine {
     DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options)
         : mesh_(mesh), options_(options) {}
     void reset() { bvh_ = Bvh{}; }
-    void build() { bvh_ = build_bvh(mesh_, options_); }
+    void build() { rebuild_bvh(bvh_, mesh_, options_, workspace_); }
     void refit() { dr::refit(bvh_, mesh_); }
     const Bvh& tree() const { return bvh_; }
 
@@ -156,6 +156,7 @@ class DeformrayEngine {
     const TriangleMesh& mesh_;
     BuildOptions options_;
     Bvh bvh_;
+    BuildWorkspace workspace_;  // kept across rebuilds, as the renderer's scene keeps its own
 };
 
 // Embree device errors arrive through a callback; they are kept and thrown after the call.
