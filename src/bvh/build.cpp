@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <array>
+#include <cstddef>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -28,76 +30,118 @@ constexpr int kMaxBins = 256;
 // is deeper than 64 + 32 levels and traversal's fixed stack (kTraversalStack) always suffices.
 constexpr int kHeuristicDepth = 64;
 
-// The same expression as Aabb::center(), so that a centroid is the same float wherever computed.
-glm::vec3 centroid(const PrimRef& r) {
-    return 0.5f * (r.min + r.max);
+// Four floats in one register through the GCC/Clang vector extension (SSE on x86-64, NEON on
+// arm64): the builder's work per primitive is min, max and a few multiplies on whole boxes.
+// Lane 3 is kept at zero. vmin and vmax pick as glm::min and glm::max do, so that boxes are the
+// same bits as the scalar unions of the validator and of refit.
+using F4 = float __attribute__((vector_size(16)));
+using I4 = int32_t __attribute__((vector_size(16)));
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+F4 vmin(F4 a, F4 b) {
+    return b < a ? b : a;
+}
+F4 vmax(F4 a, F4 b) {
+    return a < b ? b : a;
+}
+F4 splat(float x) {
+    return F4{x, x, x, 0.f};
+}
+F4 to_f4(const glm::vec3& v) {
+    return F4{v.x, v.y, v.z, 0.f};
+}
+glm::vec3 to_vec3(F4 v) {
+    return {v[0], v[1], v[2]};
 }
 
+// A reference's box as two registers: 16 bytes from min (id masked out), 16 from max.
+struct Box4 {
+    F4 lo, hi;
+    explicit Box4(const PrimRef& r) {
+        static_assert(sizeof(PrimRef) == 32 && offsetof(PrimRef, max) == 16);
+        std::memcpy(&lo, &r, 16);
+        std::memcpy(&hi, reinterpret_cast<const char*>(&r) + 16, 16);
+        const I4 xyz{-1, -1, -1, 0};
+        lo = F4(I4(lo) & xyz);
+        hi = F4(I4(hi) & xyz);
+    }
+    // The same expression as Aabb::center(), so that a centroid is the same float wherever
+    // computed.
+    F4 centroid() const { return 0.5f * (lo + hi); }
+};
+
+struct Bounds4 {
+    F4 lo = splat(kInf), hi = splat(-kInf);
+    void grow(F4 l, F4 h) {
+        lo = vmin(lo, l);
+        hi = vmax(hi, h);
+    }
+    Aabb aabb() const { return {to_vec3(lo), to_vec3(hi)}; }
+};
+
 struct RangeBounds {
-    Aabb box;       // union of the primitive boxes
-    Aabb centroid;  // bounds of the centroids: what chooses the split planes
-    void grow(const PrimRef& r) {
-        box.min = glm::min(box.min, r.min);
-        box.max = glm::max(box.max, r.max);
-        centroid.grow(dr::centroid(r));
+    Bounds4 box;       // union of the primitive boxes
+    Bounds4 centroid;  // bounds of the centroids: what chooses the split planes
+    void grow(const Box4& b, F4 c) {
+        box.grow(b.lo, b.hi);
+        centroid.grow(c, c);
     }
     void grow(const RangeBounds& o) {
-        box.grow(o.box);
-        centroid.grow(o.centroid);
+        box.grow(o.box.lo, o.box.hi);
+        centroid.grow(o.centroid.lo, o.centroid.hi);
     }
 };
 
-// Maps a centroid coordinate to its bin on each axis. An axis without extent cannot be split and
-// gets scale 0 (everything in bin 0). The float is clamped before conversion, so huge or NaN
-// products (a subnormal extent makes the scale infinite) still give a bin in range.
+// Maps a centroid to its bin on each axis. An axis without extent cannot be split and gets scale
+// 0 (everything in bin 0). The floats are clamped before conversion, so huge or NaN products (a
+// subnormal extent makes the scale infinite) still give bins in range.
 struct BinMap {
-    glm::vec3 lo, scale;
-    float last;  // bins - 1
-    BinMap(const Aabb& centroid_box, int bins) : lo(centroid_box.min), last(float(bins - 1)) {
+    F4 lo, scale, last;
+    BinMap(const Aabb& centroid_box, int bins)
+        : lo(to_f4(centroid_box.min)), scale(splat(0.f)), last(splat(float(bins - 1))) {
         const glm::vec3 e = centroid_box.extent();
         for (int a = 0; a < 3; ++a) scale[a] = e[a] > 0.f ? float(bins) / e[a] : 0.f;
     }
-    int bin(int axis, float c) const {
-        return int(std::min(std::max(0.f, (c - lo[axis]) * scale[axis]), last));
+    I4 bins(F4 c) const {
+        return __builtin_convertvector(vmin(vmax(splat(0.f), (c - lo) * scale), last), I4);
     }
 };
 
-// A bin's box and primitive count. No initialisers: a node clears only the bins it uses.
-struct Bin {
-    glm::vec3 lo, hi;
-    uint32_t count;
-};
-
+// Per-axis bins: boxes and primitive counts. Only the first `size` bins of each axis are used,
+// and only those are cleared and merged.
 struct Bins {
-    int size = 0;  // bins per axis in use
-    Bin axis[3][kMaxBins];
+    int size = 0;
+    F4 lo[3][kMaxBins], hi[3][kMaxBins];
+    uint32_t count[3][kMaxBins];
 
     void clear(int bins) {
         size = bins;
-        for (auto& a : axis)
-            for (int k = 0; k < bins; ++k)
-                a[k] = {glm::vec3(std::numeric_limits<float>::infinity()),
-                        glm::vec3(-std::numeric_limits<float>::infinity()), 0};
+        for (int a = 0; a < 3; ++a)
+            for (int k = 0; k < bins; ++k) {
+                lo[a][k] = splat(kInf);
+                hi[a][k] = splat(-kInf);
+                count[a][k] = 0;
+            }
     }
     // One pass over the primitives bins all three axes.
     void add(const PrimRef* r, const PrimRef* end, const BinMap& map) {
         for (; r != end; ++r) {
-            const glm::vec3 c = centroid(*r);
+            const Box4 b(*r);
+            const I4 k = map.bins(b.centroid());
             for (int a = 0; a < 3; ++a) {
-                Bin& b = axis[a][map.bin(a, c[a])];
-                b.lo = glm::min(b.lo, r->min);
-                b.hi = glm::max(b.hi, r->max);
-                ++b.count;
+                lo[a][k[a]] = vmin(lo[a][k[a]], b.lo);
+                hi[a][k[a]] = vmax(hi[a][k[a]], b.hi);
+                ++count[a][k[a]];
             }
         }
     }
     void merge(const Bins& o) {
         for (int a = 0; a < 3; ++a)
             for (int k = 0; k < size; ++k) {
-                Bin& b = axis[a][k];
-                b.lo = glm::min(b.lo, o.axis[a][k].lo);
-                b.hi = glm::max(b.hi, o.axis[a][k].hi);
-                b.count += o.axis[a][k].count;
+                lo[a][k] = vmin(lo[a][k], o.lo[a][k]);
+                hi[a][k] = vmax(hi[a][k], o.hi[a][k]);
+                count[a][k] += o.count[a][k];
             }
     }
 };
@@ -108,6 +152,12 @@ struct Split {
     float cost = std::numeric_limits<float>::infinity();
 };
 
+// Aabb::area() of a non-empty box, the same expression.
+float area(const Bounds4& b) {
+    const F4 e = b.hi - b.lo;
+    return 2.f * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
+}
+
 // The plane minimising a1*n1 + a2*n2 over the axes that have extent.
 Split best_split(const Bins& bins, const Aabb& centroid_box) {
     const int nb = bins.size;
@@ -115,22 +165,30 @@ Split best_split(const Bins& bins, const Aabb& centroid_box) {
     std::array<float, kMaxBins> right_cost;
     for (int axis = 0; axis < 3; ++axis) {
         if (centroid_box.extent()[axis] <= 0.f) continue;
-        const Bin* b = bins.axis[axis];
-        Aabb acc;
+        const uint32_t* counts = bins.count[axis];
+        // An empty bin changes neither box nor count, so it reuses the cost before it.
+        Bounds4 acc;
         uint32_t count = 0;
+        float cost = -1.f;                  // nothing on this side yet
         for (int k = nb - 1; k > 0; --k) {  // right side of plane k: bins k..nb-1
-            acc.grow(Aabb{b[k].lo, b[k].hi});
-            count += b[k].count;
-            right_cost[k] = count ? acc.area() * float(count) : -1.f;
+            if (counts[k]) {
+                acc.grow(bins.lo[axis][k], bins.hi[axis][k]);
+                count += counts[k];
+                cost = area(acc) * float(count);
+            }
+            right_cost[k] = cost;
         }
-        acc = Aabb{};
+        acc = Bounds4{};
         count = 0;
         for (int k = 0; k < nb - 1; ++k) {  // left side: bins 0..k
-            acc.grow(Aabb{b[k].lo, b[k].hi});
-            count += b[k].count;
+            if (counts[k]) {
+                acc.grow(bins.lo[axis][k], bins.hi[axis][k]);
+                count += counts[k];
+                cost = area(acc) * float(count);
+            }
             if (count == 0 || right_cost[k + 1] < 0.f) continue;
-            const float cost = acc.area() * float(count) + right_cost[k + 1];
-            if (cost < best.cost) best = {axis, k, cost};
+            const float total = cost + right_cost[k + 1];
+            if (total < best.cost) best = {axis, k, total};
         }
     }
     return best;
@@ -154,7 +212,8 @@ class Builder {
             [&](const tbb::blocked_range<uint32_t>& r, RangeBounds acc) {
                 for (uint32_t i = r.begin(); i < r.end(); ++i) {
                     refs_[i] = {boxes[i].min, i, boxes[i].max, 0};
-                    acc.grow(refs_[i]);
+                    const Box4 b(refs_[i]);
+                    acc.grow(b, b.centroid());
                 }
                 const size_t slot_end = std::min(2 * size_t(r.end()), ws.used.size());
                 std::fill(ws.used.begin() + 2 * r.begin(), ws.used.begin() + slot_end, 0);
@@ -175,7 +234,10 @@ class Builder {
     RangeBounds bounds_of(uint32_t begin, uint32_t end) const {
         auto serial = [&](uint32_t b, uint32_t e) {
             RangeBounds r;
-            for (uint32_t i = b; i < e; ++i) r.grow(refs_[i]);
+            for (uint32_t i = b; i < e; ++i) {
+                const Box4 box(refs_[i]);
+                r.grow(box, box.centroid());
+            }
             return r;
         };
         if (end - begin < kParallelGrain) return serial(begin, end);
@@ -198,7 +260,7 @@ class Builder {
                const RangeBounds& rb, Bins* scratch) {
         const uint32_t n = end - begin;
         Node& node = ws_.slots[slot];
-        node.set_box(rb.box);
+        node.set_box(rb.box.aabb());
         ws_.used[slot] = 1;
         if (n <= uint32_t(opt_.leaf_size)) {
             node.first = begin;
@@ -211,7 +273,7 @@ class Builder {
             scratch = own.get();
         }
         RangeBounds left, right;
-        const uint32_t mid = partition(begin, end, depth, rb.centroid, scratch, left, right);
+        const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), scratch, left, right);
         node.first = desc;
         node.count = 0;
         const uint32_t nl = mid - begin;
@@ -235,13 +297,13 @@ class Builder {
             if (opt_.strategy == SplitStrategy::midpoint) {
                 const float plane = centroid_box.center()[axis];
                 cut = partition_by(begin, end, left, right,
-                                   [&](const PrimRef& r) { return centroid(r)[axis] < plane; });
+                                   [&](F4 centroid) { return centroid[axis] < plane; });
             } else {
                 const BinMap map(centroid_box, opt_.sah_bins);
                 const Split s = sah_split(begin, end, map, centroid_box, scratch);
                 if (s.axis >= 0)
-                    cut = partition_by(begin, end, left, right, [&](const PrimRef& r) {
-                        return map.bin(s.axis, centroid(r)[s.axis]) <= s.bin;
+                    cut = partition_by(begin, end, left, right, [&](F4 centroid) {
+                        return map.bins(centroid)[s.axis] <= s.bin;
                     });
             }
         }
@@ -286,22 +348,38 @@ class Builder {
         void join(const ParallelBins& o) { bins->merge(*o.bins); }
     };
 
-    // In-place partition that also gathers each side's bounds, so that children need no pass of
-    // their own to find them.
+    // In-place partition by goes_left(centroid) that also gathers each side's bounds, so that
+    // children need no pass of their own to find them.
     template <class GoesLeft>
-    uint32_t partition_by(uint32_t begin, uint32_t end, RangeBounds& left, RangeBounds& right,
-                          GoesLeft&& goes_left) {
+    uint32_t partition_by(uint32_t begin, uint32_t end, RangeBounds& left_out,
+                          RangeBounds& right_out, GoesLeft&& goes_left) {
         PrimRef* l = refs_ + begin;
         PrimRef* r = refs_ + end;
-        left = right = RangeBounds{};
+        RangeBounds left, right;  // locals, so that they stay in registers while refs move
+        auto take = [&](RangeBounds& side, const PrimRef& ref) {
+            const Box4 b(ref);
+            side.grow(b, b.centroid());
+        };
         for (;;) {
-            while (l < r && goes_left(*l)) left.grow(*l++);
-            while (l < r && !goes_left(r[-1])) right.grow(*--r);
+            for (; l < r; ++l) {
+                const Box4 b(*l);
+                const F4 c = b.centroid();
+                if (!goes_left(c)) break;
+                left.grow(b, c);
+            }
+            for (; l < r; --r) {
+                const Box4 b(r[-1]);
+                const F4 c = b.centroid();
+                if (goes_left(c)) break;
+                right.grow(b, c);
+            }
             if (l == r) break;
             std::swap(*l, r[-1]);
-            left.grow(*l++);
-            right.grow(*--r);
+            take(left, *l++);
+            take(right, *--r);
         }
+        left_out = left;
+        right_out = right;
         return uint32_t(l - refs_);
     }
 
@@ -311,7 +389,8 @@ class Builder {
         const uint32_t mid = begin + (end - begin) / 2;
         std::nth_element(refs_ + begin, refs_ + mid, refs_ + end,
                          [&](const PrimRef& a, const PrimRef& b) {
-                             const float ca = centroid(a)[axis], cb = centroid(b)[axis];
+                             const float ca = Box4(a).centroid()[axis];
+                             const float cb = Box4(b).centroid()[axis];
                              return ca < cb || (ca == cb && a.id < b.id);
                          });
         return mid;
