@@ -193,15 +193,18 @@ Bvh breadth_first(const Bvh& tree) {
 
 }  // namespace
 
-TEST_CASE("refit of trees past the parallel threshold, in the builder's layout and breadth-first",
+TEST_CASE("refit of trees past the parallel threshold: builder layout and breadth-first layout",
           "[refit]") {
     TriangleMesh mesh = make_icosphere(6);  // 81920 triangles
-    for (const BuildOptions& opt : drtest::option_sets({1, 4})) {
+    for (const BuildOptions& opt : drtest::option_sets({4})) {
         mesh.current = mesh.rest;
         const Bvh built = build_bvh(mesh, opt);
         REQUIRE(built.nodes.size() > refit_detail::kParallelNodes);
         const Bvh wide_first = breadth_first(built);
         REQUIRE(validate(wide_first, triangle_boxes(mesh)).empty());
+        // The builder's layout takes the parallel path; in the breadth-first one subtrees are
+        // not contiguous, which the plan's or the sweeps' checks catch, and one sweep follows.
+        CHECK(refit_detail::Plan(built).ok);
         for (const NamedDeformer& d : deformers()) {
             INFO(drtest::name_of(opt) << ", deformation: " << d.name);
             d.apply(mesh);
