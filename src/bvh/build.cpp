@@ -4,9 +4,17 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/parallel_scan.h>
 
 #include <algorithm>
 #include <array>
+#include <cstddef>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <memory>
+
+#include "base/huge_pages.h"
 
 #include "geom/mesh.h"
 
@@ -22,18 +30,120 @@ constexpr int kMaxBins = 256;
 // is deeper than 64 + 32 levels and traversal's fixed stack (kTraversalStack) always suffices.
 constexpr int kHeuristicDepth = 64;
 
+// Four floats in one register through the GCC/Clang vector extension (SSE on x86-64, NEON on
+// arm64): the builder's work per primitive is min, max and a few multiplies on whole boxes.
+// Lane 3 is kept at zero. vmin and vmax pick as glm::min and glm::max do, so that boxes are the
+// same bits as the scalar unions of the validator and of refit.
+using F4 = float __attribute__((vector_size(16)));
+using I4 = int32_t __attribute__((vector_size(16)));
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+F4 vmin(F4 a, F4 b) {
+    return b < a ? b : a;
+}
+F4 vmax(F4 a, F4 b) {
+    return a < b ? b : a;
+}
+F4 splat(float x) {
+    return F4{x, x, x, 0.f};
+}
+F4 to_f4(const glm::vec3& v) {
+    return F4{v.x, v.y, v.z, 0.f};
+}
+glm::vec3 to_vec3(F4 v) {
+    return {v[0], v[1], v[2]};
+}
+
+// A reference's box as two registers: 16 bytes from min (id masked out), 16 from max.
+struct Box4 {
+    F4 lo, hi;
+    explicit Box4(const PrimRef& r) {
+        static_assert(sizeof(PrimRef) == 32 && offsetof(PrimRef, max) == 16);
+        std::memcpy(&lo, &r, 16);
+        std::memcpy(&hi, reinterpret_cast<const char*>(&r) + 16, 16);
+        const I4 xyz{-1, -1, -1, 0};
+        lo = F4(I4(lo) & xyz);
+        hi = F4(I4(hi) & xyz);
+    }
+    // The same expression as Aabb::center(), so that a centroid is the same float wherever
+    // computed.
+    F4 centroid() const { return 0.5f * (lo + hi); }
+};
+
+struct Bounds4 {
+    F4 lo = splat(kInf), hi = splat(-kInf);
+    void grow(F4 l, F4 h) {
+        lo = vmin(lo, l);
+        hi = vmax(hi, h);
+    }
+    Aabb aabb() const { return {to_vec3(lo), to_vec3(hi)}; }
+};
+
 struct RangeBounds {
-    Aabb box;       // union of the primitive boxes
-    Aabb centroid;  // bounds of the centroids: what chooses the split planes
+    Bounds4 box;       // union of the primitive boxes
+    Bounds4 centroid;  // bounds of the centroids: what chooses the split planes
+    void grow(const Box4& b, F4 c) {
+        box.grow(b.lo, b.hi);
+        centroid.grow(c, c);
+    }
     void grow(const RangeBounds& o) {
-        box.grow(o.box);
-        centroid.grow(o.centroid);
+        box.grow(o.box.lo, o.box.hi);
+        centroid.grow(o.centroid.lo, o.centroid.hi);
     }
 };
 
-struct Bin {
-    Aabb box;
-    uint32_t count = 0;
+// Maps a centroid to its bin on each axis. An axis without extent cannot be split and gets scale
+// 0 (everything in bin 0). The floats are clamped before conversion, so huge or NaN products (a
+// subnormal extent makes the scale infinite) still give bins in range.
+struct BinMap {
+    F4 lo, scale, last;
+    BinMap(const Aabb& centroid_box, int bins)
+        : lo(to_f4(centroid_box.min)), scale(splat(0.f)), last(splat(float(bins - 1))) {
+        const glm::vec3 e = centroid_box.extent();
+        for (int a = 0; a < 3; ++a) scale[a] = e[a] > 0.f ? float(bins) / e[a] : 0.f;
+    }
+    I4 bins(F4 c) const {
+        return __builtin_convertvector(vmin(vmax(splat(0.f), (c - lo) * scale), last), I4);
+    }
+};
+
+// Per-axis bins: boxes and primitive counts. Only the first `size` bins of each axis are used,
+// and only those are cleared and merged.
+struct Bins {
+    int size = 0;
+    F4 lo[3][kMaxBins], hi[3][kMaxBins];
+    uint32_t count[3][kMaxBins];
+
+    void clear(int bins) {
+        size = bins;
+        for (int a = 0; a < 3; ++a)
+            for (int k = 0; k < bins; ++k) {
+                lo[a][k] = splat(kInf);
+                hi[a][k] = splat(-kInf);
+                count[a][k] = 0;
+            }
+    }
+    // One pass over the primitives bins all three axes.
+    void add(const PrimRef* r, const PrimRef* end, const BinMap& map) {
+        for (; r != end; ++r) {
+            const Box4 b(*r);
+            const I4 k = map.bins(b.centroid());
+            for (int a = 0; a < 3; ++a) {
+                lo[a][k[a]] = vmin(lo[a][k[a]], b.lo);
+                hi[a][k[a]] = vmax(hi[a][k[a]], b.hi);
+                ++count[a][k[a]];
+            }
+        }
+    }
+    void merge(const Bins& o) {
+        for (int a = 0; a < 3; ++a)
+            for (int k = 0; k < size; ++k) {
+                lo[a][k] = vmin(lo[a][k], o.lo[a][k]);
+                hi[a][k] = vmax(hi[a][k], o.hi[a][k]);
+                count[a][k] += o.count[a][k];
+            }
+    }
 };
 
 struct Split {
@@ -42,26 +152,82 @@ struct Split {
     float cost = std::numeric_limits<float>::infinity();
 };
 
+// Aabb::area() of a non-empty box, the same expression.
+float area(const Bounds4& b) {
+    const F4 e = b.hi - b.lo;
+    return 2.f * (e[0] * e[1] + e[1] * e[2] + e[2] * e[0]);
+}
+
+// The plane minimising a1*n1 + a2*n2 over the axes that have extent.
+Split best_split(const Bins& bins, const Aabb& centroid_box) {
+    const int nb = bins.size;
+    Split best;
+    std::array<float, kMaxBins> right_cost;
+    for (int axis = 0; axis < 3; ++axis) {
+        if (centroid_box.extent()[axis] <= 0.f) continue;
+        const uint32_t* counts = bins.count[axis];
+        // An empty bin changes neither box nor count, so it reuses the cost before it.
+        Bounds4 acc;
+        uint32_t count = 0;
+        float cost = -1.f;                  // nothing on this side yet
+        for (int k = nb - 1; k > 0; --k) {  // right side of plane k: bins k..nb-1
+            if (counts[k]) {
+                acc.grow(bins.lo[axis][k], bins.hi[axis][k]);
+                count += counts[k];
+                cost = area(acc) * float(count);
+            }
+            right_cost[k] = cost;
+        }
+        acc = Bounds4{};
+        count = 0;
+        for (int k = 0; k < nb - 1; ++k) {  // left side: bins 0..k
+            if (counts[k]) {
+                acc.grow(bins.lo[axis][k], bins.hi[axis][k]);
+                count += counts[k];
+                cost = area(acc) * float(count);
+            }
+            if (count == 0 || right_cost[k + 1] < 0.f) continue;
+            const float total = cost + right_cost[k + 1];
+            if (total < best.cost) best = {axis, k, total};
+        }
+    }
+    return best;
+}
+
 class Builder {
   public:
-    Builder(std::span<const Aabb> boxes, const BuildOptions& opt) : boxes_(boxes), opt_(opt) {
+    Builder(std::span<const Aabb> boxes, const BuildOptions& opt, BuildWorkspace& ws)
+        : opt_(opt), ws_(ws) {
         const uint32_t n = uint32_t(boxes.size());
-        centroids_.resize(n);
-        prims_.resize(n);
-        tbb::parallel_for(uint32_t(0), n, [&](uint32_t i) {
-            centroids_[i] = boxes[i].center();
-            prims_[i] = i;
-        });
+        resize_on_huge_pages(ws.refs, n);
         // A binary tree over n >= 1 leaves has at most 2n - 1 nodes. Every subtree gets a fixed
         // slot range up front, so parallel subtrees never share a counter and the layout does
         // not depend on scheduling; unused slots are squeezed out afterwards.
-        slots_.resize(2 * size_t(n) - 1);
-        used_.assign(slots_.size(), 0);
+        resize_on_huge_pages(ws.slots, 2 * size_t(n) - 1);
+        resize_on_huge_pages(ws.used, ws.slots.size());
+        resize_on_huge_pages(ws.remap, ws.slots.size());
+        refs_ = ws.refs.data();
+        root_ = tbb::parallel_reduce(
+            tbb::blocked_range<uint32_t>(0, n, kParallelGrain / 4), RangeBounds{},
+            [&](const tbb::blocked_range<uint32_t>& r, RangeBounds acc) {
+                for (uint32_t i = r.begin(); i < r.end(); ++i) {
+                    refs_[i] = {boxes[i].min, i, boxes[i].max, 0};
+                    const Box4 b(refs_[i]);
+                    acc.grow(b, b.centroid());
+                }
+                const size_t slot_end = std::min(2 * size_t(r.end()), ws.used.size());
+                std::fill(ws.used.begin() + 2 * r.begin(), ws.used.begin() + slot_end, 0);
+                return acc;
+            },
+            [](RangeBounds a, const RangeBounds& b) {
+                a.grow(b);
+                return a;
+            });
     }
 
-    Bvh run() {
-        build(0, 1, 0, uint32_t(prims_.size()), 0);
-        return compact();
+    void run(Bvh& out) {
+        build(0, 1, 0, uint32_t(ws_.refs.size()), 0, root_, nullptr);
+        compact(out);
     }
 
   private:
@@ -69,8 +235,8 @@ class Builder {
         auto serial = [&](uint32_t b, uint32_t e) {
             RangeBounds r;
             for (uint32_t i = b; i < e; ++i) {
-                r.box.grow(boxes_[prims_[i]]);
-                r.centroid.grow(centroids_[prims_[i]]);
+                const Box4 box(refs_[i]);
+                r.grow(box, box.centroid());
             }
             return r;
         };
@@ -88,170 +254,188 @@ class Builder {
     }
 
     // Recursion with explicit slots: `slot` holds this node, its descendants fill
-    // [desc, desc + 2n - 2).
-    void build(uint32_t slot, uint32_t desc, uint32_t begin, uint32_t end, int depth) {
+    // [desc, desc + 2n - 2). `rb` is the range's bounds, found by the parent's partition.
+    // `scratch` holds a serial subtree's bins (null until the subtree is small enough to be one).
+    void build(uint32_t slot, uint32_t desc, uint32_t begin, uint32_t end, int depth,
+               const RangeBounds& rb, Bins* scratch) {
         const uint32_t n = end - begin;
-        const RangeBounds rb = bounds_of(begin, end);
-        Node& node = slots_[slot];
-        node.set_box(rb.box);
-        used_[slot] = 1;
+        Node& node = ws_.slots[slot];
+        node.set_box(rb.box.aabb());
+        ws_.used[slot] = 1;
         if (n <= uint32_t(opt_.leaf_size)) {
             node.first = begin;
             node.count = n;
             return;
         }
-        const uint32_t mid = depth < kHeuristicDepth
-                                 ? partition(begin, end, rb.centroid)
-                                 : median_split(begin, end, rb.centroid.longest_axis());
+        std::unique_ptr<Bins> own;
+        if (!scratch && n < kParallelGrain && opt_.strategy == SplitStrategy::sah) {
+            own = std::make_unique<Bins>();
+            scratch = own.get();
+        }
+        RangeBounds left, right;
+        const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), scratch, left, right);
         node.first = desc;
         node.count = 0;
         const uint32_t nl = mid - begin;
-        auto left = [&] { build(desc, desc + 2, begin, mid, depth + 1); };
-        auto right = [&] { build(desc + 1, desc + 2 * nl, mid, end, depth + 1); };
         if (n >= kParallelGrain)
-            tbb::parallel_invoke(left, right);
+            tbb::parallel_invoke(
+                [&] { build(desc, desc + 2, begin, mid, depth + 1, left, nullptr); },
+                [&] { build(desc + 1, desc + 2 * nl, mid, end, depth + 1, right, nullptr); });
         else {
-            left();
-            right();
+            build(desc, desc + 2, begin, mid, depth + 1, left, scratch);
+            build(desc + 1, desc + 2 * nl, mid, end, depth + 1, right, scratch);
         }
     }
 
-    // Reorders prims_[begin, end) into two non-empty groups and returns where the second starts.
-    uint32_t partition(uint32_t begin, uint32_t end, const Aabb& centroid_box) {
+    // Reorders refs [begin, end) into two non-empty groups, returns where the second starts and
+    // fills in the bounds of each. `scratch`: bins for a small range (a big one bins in parallel).
+    uint32_t partition(uint32_t begin, uint32_t end, int depth, const Aabb& centroid_box,
+                       Bins* scratch, RangeBounds& left, RangeBounds& right) {
         const int axis = centroid_box.longest_axis();
-        if (centroid_box.extent()[axis] <= 0.f) return median_split(begin, end, axis);
-        uint32_t* first = prims_.data() + begin;
-        uint32_t* last = prims_.data() + end;
-        uint32_t* cut;
-        if (opt_.strategy == SplitStrategy::midpoint) {
-            const float plane = centroid_box.center()[axis];
-            cut = std::partition(first, last,
-                                 [&](uint32_t p) { return centroids_[p][axis] < plane; });
-        } else {
-            const Split s = best_sah_split(begin, end, centroid_box);
-            if (s.axis < 0) return median_split(begin, end, axis);
-            const BinMap map(centroid_box, s.axis, opt_.sah_bins);
-            cut = std::partition(
-                first, last, [&](uint32_t p) { return map.bin(centroids_[p][s.axis]) <= s.bin; });
+        uint32_t cut = begin;
+        if (depth < kHeuristicDepth && centroid_box.extent()[axis] > 0.f) {
+            if (opt_.strategy == SplitStrategy::midpoint) {
+                const float plane = centroid_box.center()[axis];
+                cut = partition_by(begin, end, left, right,
+                                   [&](F4 centroid) { return centroid[axis] < plane; });
+            } else {
+                const BinMap map(centroid_box, opt_.sah_bins);
+                const Split s = sah_split(begin, end, map, centroid_box, scratch);
+                if (s.axis >= 0)
+                    cut = partition_by(begin, end, left, right, [&](F4 centroid) {
+                        return map.bins(centroid)[s.axis] <= s.bin;
+                    });
+            }
         }
         // Rounding can leave a side empty (a plane at the very edge of the centroid bounds):
         // fall back to the object median so that each side gets at least one primitive.
-        if (cut == first || cut == last) return median_split(begin, end, axis);
-        return uint32_t(cut - prims_.data());
+        if (cut == begin || cut == end) {
+            cut = median_split(begin, end, axis);
+            left = bounds_of(begin, cut);
+            right = bounds_of(cut, end);
+        }
+        return cut;
+    }
+
+    Split sah_split(uint32_t begin, uint32_t end, const BinMap& map, const Aabb& centroid_box,
+                    Bins* scratch) const {
+        const int nb = opt_.sah_bins;
+        if (scratch) {
+            scratch->clear(nb);
+            scratch->add(refs_ + begin, refs_ + end, map);
+            return best_split(*scratch, centroid_box);
+        }
+        ParallelBins body(refs_, map, nb);
+        tbb::parallel_reduce(tbb::blocked_range<uint32_t>(begin, end, kParallelGrain / 2), body);
+        return best_split(*body.bins, centroid_box);
+    }
+
+    // Bins over a big range, split among threads. Bins merge by min, max and integer sums, so
+    // any grouping of the range gives the same bins.
+    struct ParallelBins {
+        const PrimRef* refs;
+        const BinMap& map;
+        int nb;
+        std::unique_ptr<Bins> bins = std::make_unique<Bins>();
+
+        ParallelBins(const PrimRef* r, const BinMap& m, int n) : refs(r), map(m), nb(n) {
+            bins->clear(nb);
+        }
+        ParallelBins(ParallelBins& o, tbb::split) : ParallelBins(o.refs, o.map, o.nb) {}
+        void operator()(const tbb::blocked_range<uint32_t>& r) {
+            bins->add(refs + r.begin(), refs + r.end(), map);
+        }
+        void join(const ParallelBins& o) { bins->merge(*o.bins); }
+    };
+
+    // In-place partition by goes_left(centroid) that also gathers each side's bounds, so that
+    // children need no pass of their own to find them.
+    template <class GoesLeft>
+    uint32_t partition_by(uint32_t begin, uint32_t end, RangeBounds& left_out,
+                          RangeBounds& right_out, GoesLeft&& goes_left) {
+        PrimRef* l = refs_ + begin;
+        PrimRef* r = refs_ + end;
+        RangeBounds left, right;  // locals, so that they stay in registers while refs move
+        auto take = [&](RangeBounds& side, const PrimRef& ref) {
+            const Box4 b(ref);
+            side.grow(b, b.centroid());
+        };
+        for (;;) {
+            for (; l < r; ++l) {
+                const Box4 b(*l);
+                const F4 c = b.centroid();
+                if (!goes_left(c)) break;
+                left.grow(b, c);
+            }
+            for (; l < r; --r) {
+                const Box4 b(r[-1]);
+                const F4 c = b.centroid();
+                if (goes_left(c)) break;
+                right.grow(b, c);
+            }
+            if (l == r) break;
+            std::swap(*l, r[-1]);
+            take(left, *l++);
+            take(right, *--r);
+        }
+        left_out = left;
+        right_out = right;
+        return uint32_t(l - refs_);
     }
 
     // The object median along `axis`, ties broken by primitive id, so that even identical
     // centroids split and the build terminates.
     uint32_t median_split(uint32_t begin, uint32_t end, int axis) {
         const uint32_t mid = begin + (end - begin) / 2;
-        std::nth_element(prims_.begin() + begin, prims_.begin() + mid, prims_.begin() + end,
-                         [&](uint32_t a, uint32_t b) {
-                             const float ca = centroids_[a][axis], cb = centroids_[b][axis];
-                             return ca < cb || (ca == cb && a < b);
+        std::nth_element(refs_ + begin, refs_ + mid, refs_ + end,
+                         [&](const PrimRef& a, const PrimRef& b) {
+                             const float ca = Box4(a).centroid()[axis];
+                             const float cb = Box4(b).centroid()[axis];
+                             return ca < cb || (ca == cb && a.id < b.id);
                          });
         return mid;
     }
 
-    struct BinMap {
-        float lo, scale;
-        int bins;
-        BinMap(const Aabb& cb, int axis, int nbins)
-            : lo(cb.min[axis]), scale(float(nbins) / cb.extent()[axis]), bins(nbins) {}
-        int bin(float c) const { return std::clamp(int((c - lo) * scale), 0, bins - 1); }
-    };
-
-    using Bins = std::array<std::array<Bin, kMaxBins>, 3>;
-
-    void fill_bins(uint32_t begin, uint32_t end, const Aabb& cb, Bins& bins) const {
-        const int nb = opt_.sah_bins;
-        auto serial = [&](uint32_t b, uint32_t e, Bins& out) {
-            for (int axis = 0; axis < 3; ++axis) {
-                if (cb.extent()[axis] <= 0.f) continue;
-                const BinMap map(cb, axis, nb);
-                for (uint32_t i = b; i < e; ++i) {
-                    const uint32_t p = prims_[i];
-                    Bin& bin = out[axis][map.bin(centroids_[p][axis])];
-                    bin.box.grow(boxes_[p]);
-                    ++bin.count;
+    // Squeezes out the unused slots, keeping the order (so children stay after parents and
+    // subtrees stay contiguous), and writes the tree into `out`.
+    void compact(Bvh& out) const {
+        const size_t slots = ws_.slots.size();
+        const uint8_t* used = ws_.used.data();
+        uint32_t* remap = ws_.remap.data();
+        const uint32_t count = tbb::parallel_scan(
+            tbb::blocked_range<size_t>(0, slots, 1 << 16), uint32_t(0),
+            [&](const tbb::blocked_range<size_t>& r, uint32_t sum, bool final) {
+                for (size_t i = r.begin(); i < r.end(); ++i) {
+                    if (final) remap[i] = sum;
+                    sum += used[i];
                 }
-            }
-        };
-        if (end - begin < kParallelGrain) return serial(begin, end, bins);
-        auto merge = [nb](Bins& into, const Bins& from) {
-            for (int a = 0; a < 3; ++a)
-                for (int k = 0; k < nb; ++k) {
-                    into[a][k].box.grow(from[a][k].box);
-                    into[a][k].count += from[a][k].count;
-                }
-        };
-        bins = tbb::parallel_reduce(
-            tbb::blocked_range<uint32_t>(begin, end, kParallelGrain / 2), Bins{},
-            [&](const tbb::blocked_range<uint32_t>& r, Bins acc) {
-                Bins local{};
-                serial(r.begin(), r.end(), local);
-                merge(acc, local);
-                return acc;
+                return sum;
             },
-            [&](Bins a, const Bins& b) {
-                merge(a, b);
-                return a;
-            });
+            std::plus<uint32_t>());
+        out.nodes.resize(count);  // reused storage: only a change in size touches memory
+        Node* nodes = out.nodes.data();
+        const Node* from = ws_.slots.data();
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, slots, 1 << 14),
+                          [&](const tbb::blocked_range<size_t>& r) {
+                              for (size_t i = r.begin(); i < r.end(); ++i) {
+                                  if (!used[i]) continue;
+                                  Node node = from[i];
+                                  if (!node.is_leaf()) node.first = remap[node.first];
+                                  nodes[remap[i]] = node;
+                              }
+                          });
+        out.prims.resize(ws_.refs.size());
+        uint32_t* prims = out.prims.data();
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
+                          [&](const tbb::blocked_range<size_t>& r) {
+                              for (size_t i = r.begin(); i < r.end(); ++i) prims[i] = refs_[i].id;
+                          });
     }
 
-    Split best_sah_split(uint32_t begin, uint32_t end, const Aabb& cb) const {
-        const int nb = opt_.sah_bins;
-        auto bins = std::make_unique<Bins>();
-        fill_bins(begin, end, cb, *bins);
-        Split best;
-        std::array<float, kMaxBins> right_cost;
-        for (int axis = 0; axis < 3; ++axis) {
-            if (cb.extent()[axis] <= 0.f) continue;
-            const auto& b = (*bins)[axis];
-            Aabb acc;
-            uint32_t count = 0;
-            for (int k = nb - 1; k > 0; --k) {  // right side of plane k: bins k..nb-1
-                acc.grow(b[k].box);
-                count += b[k].count;
-                right_cost[k] = count ? acc.area() * float(count) : -1.f;
-            }
-            acc = Aabb{};
-            count = 0;
-            for (int k = 0; k < nb - 1; ++k) {  // left side: bins 0..k
-                acc.grow(b[k].box);
-                count += b[k].count;
-                if (count == 0 || right_cost[k + 1] < 0.f) continue;
-                const float cost = acc.area() * float(count) + right_cost[k + 1];
-                if (cost < best.cost) best = {axis, k, cost};
-            }
-        }
-        return best;
-    }
-
-    Bvh compact() const {
-        Bvh bvh;
-        std::vector<uint32_t> remap(slots_.size());
-        uint32_t count = 0;
-        for (size_t i = 0; i < slots_.size(); ++i) {
-            remap[i] = count;
-            count += used_[i];
-        }
-        bvh.nodes.reserve(count);
-        for (size_t i = 0; i < slots_.size(); ++i) {
-            if (!used_[i]) continue;
-            Node node = slots_[i];
-            if (!node.is_leaf()) node.first = remap[node.first];
-            bvh.nodes.push_back(node);
-        }
-        bvh.prims = prims_;
-        return bvh;
-    }
-
-    std::span<const Aabb> boxes_;
     BuildOptions opt_;
-    std::vector<glm::vec3> centroids_;
-    std::vector<uint32_t> prims_;
-    std::vector<Node> slots_;
-    std::vector<uint8_t> used_;
+    BuildWorkspace& ws_;
+    PrimRef* refs_ = nullptr;
+    RangeBounds root_;
 };
 
 }  // namespace
@@ -274,10 +458,22 @@ const char* to_string(SplitStrategy s) {
     return s == SplitStrategy::sah ? "sah" : "midpoint";
 }
 
-Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {
+void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
+               BuildWorkspace& workspace, Bvh& out) {
     check_build_options(options);
-    if (prim_boxes.empty()) return {};
-    return Builder(prim_boxes, options).run();
+    if (prim_boxes.empty()) {
+        out.nodes.clear();
+        out.prims.clear();
+        return;
+    }
+    Builder(prim_boxes, options, workspace).run(out);
+}
+
+Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {
+    BuildWorkspace workspace;
+    Bvh bvh;
+    build_bvh(prim_boxes, options, workspace, bvh);
+    return bvh;
 }
 
 }  // namespace dr
