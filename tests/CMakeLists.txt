@@ -5,6 +5,7 @@ add_executable(deformray_tests
   main.cpp
   test_refit.cpp
   test_traverse.cpp
+  test_wide.cpp
   test_build.cpp
   test_mesh_io.cpp
   test_cli.cpp

@@ -169,15 +169,17 @@ void sine_deform(TriangleMesh& m) {
     }
 }
 
-// Compares a tree with brute force on every ray; returns the number of disagreements.
-size_t compare_with_brute_force(const Bvh& bvh, const TriangleMesh& mesh,
-                                const std::vector<Ray>& rays, const std::vector<Hit>& expect,
-                                const std::vector<uint8_t>& expect_any) {
+// Compares a tree (binary, or the wide trace tree) with brute force on every ray; returns the
+// number of disagreements.
+template <class Closest, class Any>
+size_t compare_tracer_with_brute_force(Closest&& closest, Any&& any_hit,
+                                       const std::vector<Ray>& rays, const std::vector<Hit>& expect,
+                                       const std::vector<uint8_t>& expect_any) {
     size_t bad = 0;
     TraceCounters counters;
     for (size_t i = 0; i < rays.size(); ++i) {
-        const Hit h = trace_closest(bvh, mesh, rays[i], counters);
-        const bool any = trace_any(bvh, mesh, rays[i], counters);
+        const Hit h = closest(rays[i], counters);
+        const bool any = any_hit(rays[i], counters);
         if (!same_hit(h, expect[i]) || any != bool(expect_any[i])) {
             if (bad < 5)
                 FAIL_CHECK("ray " << i << ": " << describe(rays[i]) << "\n  tree:  " << describe(h)
@@ -187,6 +189,24 @@ size_t compare_with_brute_force(const Bvh& bvh, const TriangleMesh& mesh,
         }
     }
     return bad;
+}
+
+size_t compare_with_brute_force(const Bvh& bvh, const TriangleMesh& mesh,
+                                const std::vector<Ray>& rays, const std::vector<Hit>& expect,
+                                const std::vector<uint8_t>& expect_any) {
+    return compare_tracer_with_brute_force(
+        [&](const Ray& r, TraceCounters& c) { return trace_closest(bvh, mesh, r, c); },
+        [&](const Ray& r, TraceCounters& c) { return trace_any(bvh, mesh, r, c); }, rays, expect,
+        expect_any);
+}
+
+size_t compare_with_brute_force(const MeshTraceTree& tree, const std::vector<Ray>& rays,
+                                const std::vector<Hit>& expect,
+                                const std::vector<uint8_t>& expect_any) {
+    return compare_tracer_with_brute_force(
+        [&](const Ray& r, TraceCounters& c) { return trace_closest(tree, r, c); },
+        [&](const Ray& r, TraceCounters& c) { return trace_any(tree, r, c); }, rays, expect,
+        expect_any);
 }
 
 }  // namespace
@@ -202,7 +222,11 @@ TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", 
             TriangleMesh& mesh = cs.mesh;
             mesh.current = mesh.rest;
             std::vector<Bvh> rest_trees;
-            for (const BuildOptions& o : options) rest_trees.push_back(build_bvh(mesh, o));
+            std::vector<MeshTraceTree> rest_trace_trees;
+            for (const BuildOptions& o : options) {
+                rest_trees.push_back(build_bvh(mesh, o));
+                rest_trace_trees.push_back(make_trace_tree(rest_trees.back(), mesh));
+            }
             if (pose == 1) sine_deform(mesh);
             const std::vector<Ray> rays = awkward_rays(mesh, 3000, seed++);
             std::vector<Hit> expect(rays.size());
@@ -223,7 +247,10 @@ TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", 
                              << drtest::name_of(options[k]));
                 {
                     INFO("fresh tree");
-                    CHECK(compare_with_brute_force(build_bvh(mesh, options[k]), mesh, rays, expect,
+                    const Bvh bvh = build_bvh(mesh, options[k]);
+                    CHECK(compare_with_brute_force(bvh, mesh, rays, expect, expect_any) == 0);
+                    INFO("its wide trace tree");
+                    CHECK(compare_with_brute_force(make_trace_tree(bvh, mesh), rays, expect,
                                                    expect_any) == 0);
                 }
                 if (pose == 1) {
@@ -231,6 +258,10 @@ TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", 
                     Bvh bvh = rest_trees[k];
                     refit(bvh, mesh);
                     CHECK(compare_with_brute_force(bvh, mesh, rays, expect, expect_any) == 0);
+                    INFO("its wide trace tree, collapsed at rest and refreshed");
+                    MeshTraceTree tree = rest_trace_trees[k];
+                    refresh_trace_tree(tree, bvh, mesh);
+                    CHECK(compare_with_brute_force(tree, rays, expect, expect_any) == 0);
                 }
             }
         }

@@ -83,12 +83,13 @@ std::string dir_name(const std::string& policy) {
     return s;
 }
 
-// Damages a tree so that it misses what it holds: the sweep's self-check must notice.
+// Damages the tree that rays walk so that it misses what it holds: the sweep's self-check must
+// notice.
 void break_tree(Scene& scene) {
     for (MeshObject& obj : scene.meshes) {
-        if (obj.bvh.nodes.size() < 2) continue;
-        Node& n = obj.bvh.nodes[1];
-        n.max = n.min;
+        if (obj.trace.empty()) continue;
+        WideNode& n = obj.trace.wide.nodes[0];
+        for (int a = 0; a < 3; ++a) n.hi[a][0] = n.lo[a][0];
         return;
     }
 }

@@ -1,5 +1,6 @@
 #include "bvh/mesh_bvh.h"
 
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 namespace dr {
@@ -9,6 +10,36 @@ std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh) {
     tbb::parallel_for(size_t(0), boxes.size(),
                       [&](size_t i) { boxes[i] = mesh.triangle_bounds(uint32_t(i)); });
     return boxes;
+}
+
+namespace {
+
+void gather_vertices(MeshTraceTree& tree, const TriangleMesh& mesh) {
+    const std::vector<uint32_t>& prims = tree.wide.prims;
+    tree.verts.resize(prims.size() * 3);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, prims.size(), 8192),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t i = r.begin(); i < r.end(); ++i) {
+                              const glm::uvec3 t = mesh.indices[prims[i]];
+                              tree.verts[3 * i + 0] = mesh.current[t.x];
+                              tree.verts[3 * i + 1] = mesh.current[t.y];
+                              tree.verts[3 * i + 2] = mesh.current[t.z];
+                          }
+                      });
+}
+
+}  // namespace
+
+MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh) {
+    MeshTraceTree tree;
+    tree.wide = collapse(bvh);
+    gather_vertices(tree, mesh);
+    return tree;
+}
+
+void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
+    refresh(tree.wide, bvh);
+    gather_vertices(tree, mesh);
 }
 
 }  // namespace dr

@@ -5,6 +5,7 @@
 #include "bvh/build.h"
 #include "bvh/refit.h"
 #include "bvh/traverse.h"
+#include "bvh/wide.h"
 #include "geom/mesh.h"
 #include "geom/triangle.h"
 
@@ -59,6 +60,56 @@ inline bool trace_any(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ray,
             TriangleHit th;
             return intersect_triangle(sr, mesh.current[t.x], mesh.current[t.y], mesh.current[t.z],
                                       ray.tmax, th);
+        },
+        counters);
+}
+
+// What rays walk: the wide tree of a mesh's binary tree, and each primitive's current vertices
+// copied in leaf order, so that a leaf reads one contiguous run of memory rather than three
+// scattered vertices per triangle through the index array.
+struct MeshTraceTree {
+    WideBvh wide;
+    std::vector<glm::vec3> verts;  // 3 per slot of wide.prims: its triangle's current positions
+
+    bool empty() const { return wide.empty(); }
+};
+
+// After a build of `bvh` over `mesh`: collapse it and gather the vertices.
+MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh);
+// After a refit of `bvh` (the same tree, new positions): refresh boxes and vertices in place.
+void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
+
+// The triangle at `slot` of the trace tree.
+inline bool intersect_slot(const MeshTraceTree& tree, const ShearedRay& sr, uint32_t slot,
+                           float tmax, TriangleHit& out) {
+    const glm::vec3* v = &tree.verts[size_t(slot) * 3];
+    return intersect_triangle(sr, v[0], v[1], v[2], tmax, out);
+}
+
+inline Hit trace_closest(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
+    const ShearedRay sr(ray);
+    Hit best;
+    best.t = ray.tmax;
+    closest_hit(
+        tree.wide, ray, best,
+        [&](uint32_t slot, Hit& h) {
+            TriangleHit th;
+            const uint32_t p = tree.wide.prims[slot];
+            if (intersect_slot(tree, sr, slot, h.t, th) && closer(th.t, p, h))
+                h = {th.t, p, th.u, th.v};
+        },
+        counters);
+    if (!best.found()) best.t = std::numeric_limits<float>::infinity();
+    return best;
+}
+
+inline bool trace_any(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
+    const ShearedRay sr(ray);
+    return any_hit(
+        tree.wide, ray,
+        [&](uint32_t slot) {
+            TriangleHit th;
+            return intersect_slot(tree, sr, slot, ray.tmax, th);
         },
         counters);
 }

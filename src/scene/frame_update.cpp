@@ -134,7 +134,14 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
         stats.deform_ms += deform_clock.ms();
         const TreeStep step = step_tree(
             obj.bvh, obj.metrics_at_build, obj.built_frame, obj.cost, frame, policy, new_topology,
-            [&] { refit(obj.bvh, obj.mesh); }, [&] { obj.bvh = build_bvh(obj.mesh, build); });
+            [&] {
+                refit(obj.bvh, obj.mesh);
+                refresh_trace_tree(obj.trace, obj.bvh, obj.mesh);
+            },
+            [&] {
+                obj.bvh = build_bvh(obj.mesh, build);
+                obj.trace = make_trace_tree(obj.bvh, obj.mesh);
+            });
         count(stats, step);
         if (!obj.animated()) continue;
         const TreeMetrics m = compute_metrics(obj.bvh);

@@ -9,6 +9,7 @@
 
 #include "anim/deformer.h"
 #include "bvh/bvh.h"
+#include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
 #include "geom/mesh.h"
 #include "policy/policy.h"
@@ -44,6 +45,7 @@ struct MeshObject {
     // frame whose faces differ from the last one's forces a rebuild.
     std::function<TriangleMesh(int frame)> frame_source;
     Bvh bvh;
+    MeshTraceTree trace;  // derived from bvh after every build and refit: what rays walk
     TreeMetrics metrics_at_build;
     int64_t built_frame = -1;
     TreeCost cost;  // measured build and render costs, for the auto policy

@@ -1,7 +1,9 @@
 #pragma once
-// Rays against a whole scene: the top-level tree over instances, then each instance's mesh tree
-// in object space. The object-space direction is not renormalised, so t means the same distance
-// along the ray in every instance and hits compare directly.
+// Rays against a whole scene: the top-level tree over instances, then each instance's mesh trace
+// tree (the wide tree derived from its binary one) in object space. The object-space direction is
+// not renormalised, so t means the same distance along the ray in every instance and hits compare
+// directly.
+#include "bvh/mesh_bvh.h"
 #include "bvh/traverse.h"
 #include "scene/scene.h"
 
@@ -39,13 +41,11 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
             const Ray local = to_object(inst, ray);
             const ShearedRay sr(local);
             closest_hit(
-                obj.bvh, local, h,
-                [&](uint32_t p, SceneHit& hh) {
-                    const glm::uvec3 t = obj.mesh.indices[p];
-                    const auto& pos = obj.mesh.current;
+                obj.trace.wide, local, h,
+                [&](uint32_t slot, SceneHit& hh) {
                     TriangleHit th;
-                    if (intersect_triangle(sr, pos[t.x], pos[t.y], pos[t.z], hh.t, th) &&
-                        closer(th.t, i, p, hh))
+                    const uint32_t p = obj.trace.wide.prims[slot];
+                    if (intersect_slot(obj.trace, sr, slot, hh.t, th) && closer(th.t, i, p, hh))
                         hh = {th.t, i, p, th.u, th.v};
                 },
                 counters);
@@ -64,12 +64,10 @@ inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters
             const Ray local = to_object(inst, ray);
             const ShearedRay sr(local);
             return any_hit(
-                obj.bvh, local,
-                [&](uint32_t p) {
-                    const glm::uvec3 t = obj.mesh.indices[p];
-                    const auto& pos = obj.mesh.current;
+                obj.trace.wide, local,
+                [&](uint32_t slot) {
                     TriangleHit th;
-                    return intersect_triangle(sr, pos[t.x], pos[t.y], pos[t.z], ray.tmax, th);
+                    return intersect_slot(obj.trace, sr, slot, ray.tmax, th);
                 },
                 counters);
         },

@@ -122,14 +122,14 @@ struct TraceResult {
 
 // One image of primary rays, rows in parallel; each thread tallies its own counters so that no
 // counter is shared (and contended) between threads.
-TraceResult trace_image(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, int res) {
+TraceResult trace_image(const MeshTraceTree& tree, const Camera& cam, int res) {
     tbb::enumerable_thread_specific<TraceTally> local;
     Stopwatch clock;
     tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& rows) {
         TraceTally& tally = local.local();
         for (int y = rows.begin(); y < rows.end(); ++y)
             for (int x = 0; x < res; ++x)
-                tally.hits += trace_closest(bvh, mesh, cam.ray(x, y), tally.counters).found();
+                tally.hits += trace_closest(tree, cam.ray(x, y), tally.counters).found();
     });
     TraceResult result{clock.ms(), {}};
     for (const TraceTally& t : local) {
@@ -146,13 +146,15 @@ struct Row {
     double sah_cost = 0, mrays = 0, boxes_per_ray = 0, tris_per_ray = 0, hit_percent = 0;
 };
 
-// A tree's SAH cost, and its tracing speed and work per ray over the camera's image.
+// A tree's SAH cost, and its tracing speed and work per ray over the camera's image, through the
+// trace tree derived from it (as the renderer traces; deriving it is not timed here).
 void measure_tree(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, const Args& a,
                   Row& row) {
+    const MeshTraceTree tree = make_trace_tree(bvh, mesh);
     std::vector<double> ms;
     TraceTally tally;  // the same rays every run, so any run's counts will do
     for (int r = 0; r < a.runs; ++r) {
-        const TraceResult t = trace_image(bvh, mesh, cam, a.resolution);
+        const TraceResult t = trace_image(tree, cam, a.resolution);
         ms.push_back(t.ms);
         tally = t.tally;
     }

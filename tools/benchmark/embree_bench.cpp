@@ -133,29 +133,46 @@ class DeformrayEngine {
   public:
     DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options)
         : mesh_(mesh), options_(options) {}
-    void reset() { bvh_ = Bvh{}; }
-    void build() { bvh_ = build_bvh(mesh_, options_); }
-    void refit() { dr::refit(bvh_, mesh_); }
+    void reset() {
+        bvh_ = Bvh{};
+        trace_ = MeshTraceTree{};
+    }
+    // Both include deriving the trace tree from the binary one, also timed apart.
+    void build() {
+        bvh_ = build_bvh(mesh_, options_);
+        Stopwatch clock;
+        trace_ = make_trace_tree(bvh_, mesh_);
+        collapse_ms.push_back(clock.ms());
+    }
+    void refit() {
+        dr::refit(bvh_, mesh_);
+        Stopwatch clock;
+        refresh_trace_tree(trace_, bvh_, mesh_);
+        refresh_ms.push_back(clock.ms());
+    }
     const Bvh& tree() const { return bvh_; }
+
+    std::vector<double> collapse_ms, refresh_ms;  // every build's and every refit's, all runs
 
     PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
         Ray r;
         r.origin = o;
         r.dir = d;
-        const Hit h = trace_closest(bvh_, mesh_, r, tc);
+        const Hit h = trace_closest(trace_, r, tc);
         return h.found() ? PixelHit{h.t, h.prim} : PixelHit{};
     }
     bool occluded(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
         Ray r;
         r.origin = o;
         r.dir = d;
-        return trace_any(bvh_, mesh_, r, tc);
+        return trace_any(trace_, r, tc);
     }
 
   private:
     const TriangleMesh& mesh_;
     BuildOptions options_;
     Bvh bvh_;
+    MeshTraceTree trace_;
 };
 
 // Embree device errors arrive through a callback; they are kept and thrown after the call.
@@ -562,6 +579,10 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     print_row("refit ms (refit | DYNAMIC LOW scene, REFIT)", median_or_none(drf.refit_ms),
               median_or_none(emf.refit_ms), "<= 0.6", &targets, "refit");
     print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
+    print_row("  of deformray's build: trace tree collapse ms", median(dr_engine.collapse_ms),
+              std::nullopt);
+    print_row("  of deformray's refit: trace tree refresh ms", median_or_none(dr_engine.refresh_ms),
+              std::nullopt);
     const int last = a.frames - 1;
     const std::string lf = " (frame " + std::to_string(last) + ")";
     print_row("primary Mrays/s, rebuilt tree" + lf, mrays(rays, median(drb.last_primary_ms)),

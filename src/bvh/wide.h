@@ -1,0 +1,189 @@
+#pragma once
+// A 4-wide tree for SIMD traversal, derived from the binary tree, which stays the contract
+// (DESIGN.md): it is what is built, refit exactly and validated. `collapse` derives the wide tree
+// once per build; every wide slot records the binary node it stands for, so after a refit
+// `refresh` copies those nodes' boxes back in one flat parallel gather, bit for bit the binary
+// boxes. The traversal is that of traverse.h four boxes at a time, with the same slab test in
+// SSE lanes (the same IEEE operations in the same order, so the same decisions per box).
+#include <xmmintrin.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+#include "bvh/bvh.h"
+#include "bvh/traverse.h"
+
+namespace dr {
+
+inline constexpr int kWidth = 4;
+inline constexpr uint32_t kNoSource = 0xffffffffu;
+
+// Four child boxes as rows, so that one SSE register holds one bound of all four. An unused slot
+// has the empty box (+inf .. -inf), which no ray enters (its entry is +inf, its exit -inf).
+struct alignas(64) WideNode {
+    float lo[3][kWidth];
+    float hi[3][kWidth];
+    uint32_t first[kWidth];  // interior slot: its wide node; leaf slot: its first index in prims
+    uint32_t count[kWidth];  // leaf slot: its number of primitives (> 0); otherwise 0
+};
+static_assert(sizeof(WideNode) == 128, "two cache lines per node");
+
+struct WideBvh {
+    std::vector<WideNode> nodes;  // nodes[0] holds the root's children (or the root leaf)
+    // kWidth per node: the binary node each slot's box is copied from (kNoSource: unused slot).
+    std::vector<uint32_t> source;
+    std::vector<uint32_t> prims;  // the binary tree's, in the same order
+    Aabb root_box;
+
+    bool empty() const { return nodes.empty(); }
+};
+
+// The wide tree of a binary one: each wide node takes a binary node and opens its interior
+// descendants, largest surface area first, until it has kWidth slots or only leaves.
+WideBvh collapse(const Bvh& bvh);
+// After `bvh` was refit: every slot's box becomes its source node's box again, bit for bit.
+void refresh(WideBvh& wide, const Bvh& bvh);
+
+namespace detail {
+
+// Per-ray constants of the four-lane slab test: traverse.h's BoxRay, broadcast.
+struct WideRay {
+    __m128 origin[3], inv_dir[3];
+    int near_row[3];  // 0: the near plane is lo (direction >= +0), 1: hi
+    __m128 tmin;
+    explicit WideRay(const BoxRay& r) : tmin(_mm_set1_ps(r.tmin)) {
+        for (int a = 0; a < 3; ++a) {
+            origin[a] = _mm_set1_ps(r.origin[a]);
+            inv_dir[a] = _mm_set1_ps(r.inv_dir[a]);
+            near_row[a] = r.neg[a] ? 1 : 0;
+        }
+    }
+};
+
+// slab_test of traverse.h on four boxes: _mm_max_ps(a, b) is `a > b ? a : b` and _mm_min_ps(a,
+// b) is `a < b ? a : b`, exactly the scalar selections, so NaN lanes are ignored the same way.
+// Returns the mask of lanes hit; entry distances go to `entry`.
+inline int slab_test4(const WideNode& n, const WideRay& r, float tmax, float entry[kWidth]) {
+    __m128 t0 = r.tmin, t1 = _mm_set1_ps(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const float* rows[2] = {n.lo[a], n.hi[a]};
+        const __m128 lo = _mm_load_ps(rows[r.near_row[a]]);
+        const __m128 hi = _mm_load_ps(rows[1 - r.near_row[a]]);
+        const __m128 tn = _mm_mul_ps(_mm_sub_ps(lo, r.origin[a]), r.inv_dir[a]);
+        const __m128 tf = _mm_mul_ps(_mm_sub_ps(hi, r.origin[a]), r.inv_dir[a]);
+        t0 = _mm_max_ps(tn, t0);
+        t1 = _mm_min_ps(tf, t1);
+    }
+    _mm_storeu_ps(entry, t0);
+    const __m128 exit = _mm_mul_ps(t1, _mm_set1_ps(1.f + 2.f * kGamma3));  // widen()
+    return _mm_movemask_ps(_mm_cmple_ps(t0, exit));
+}
+
+// Slots in use (unused ones have lo > hi): the box tests a node costs, for the counters.
+inline int used_slots(const WideNode& n) {
+    constexpr int kBits[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+    return kBits[_mm_movemask_ps(_mm_cmple_ps(_mm_load_ps(n.lo[0]), _mm_load_ps(n.hi[0])))];
+}
+
+struct WideEntry {
+    uint32_t first, count;  // a slot: count 0, wide node `first`; else prims [first, +count)
+    float entry;
+};
+
+// The slots of `hit` ordered far to near, so that pushing them in this order pops the nearest
+// first. Equal entries may come in any order: ties between hits are settled by the caller's
+// closer(), never by visiting order.
+inline int far_to_near(const WideNode& n, int hit, const float entry[kWidth],
+                       WideEntry out[kWidth]) {
+    int k = 0;
+    for (int s = 0; s < kWidth; ++s) {
+        if (!(hit & (1 << s))) continue;
+        WideEntry e{n.first[s], n.count[s], entry[s]};
+        int j = k++;
+        for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
+        out[j] = e;
+    }
+    return k;
+}
+
+// Depth of the wide tree is at most the binary tree's; each level pushes at most kWidth - 1.
+inline constexpr int kWideStack = kTraversalStack * (kWidth - 1);
+
+}  // namespace detail
+
+namespace detail {
+
+// The walk of both queries: slots nearest first, a subtree skipped when it starts beyond `tmax`
+// (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
+// leaves are tested; leaf(first, count) tests prims [first, first + count) and returns true to
+// end the walk. Box tests are counted here, in a local added once per ray.
+template <class Leaf>
+void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
+          TraceCounters& counters) {
+    if (tree.empty()) return;
+    const BoxRay br(ray);
+    float root_entry;
+    uint64_t boxes = 1;
+    const Node root{tree.root_box.min, 0, tree.root_box.max, 0};
+    if (slab_test(root, br, tmax, root_entry)) {
+        const WideRay wr(br);
+        WideEntry stack[kWideStack];
+        int top = 0;
+        stack[top++] = {0, 0, root_entry};
+        while (top > 0) {
+            const WideEntry e = stack[--top];
+            if (e.entry > widen(tmax)) continue;
+            if (e.count > 0) {
+                if (leaf(e.first, e.count)) break;
+                continue;
+            }
+            const WideNode& n = tree.nodes[e.first];
+            float entry[kWidth];
+            boxes += used_slots(n);
+            const int hit = slab_test4(n, wr, tmax, entry);
+            top += far_to_near(n, hit, entry, stack + top);
+        }
+    }
+    counters.box_tests += boxes;
+}
+
+}  // namespace detail
+
+// closest_hit of traverse.h on the wide tree. intersect(slot, best) tests the primitive at
+// prims[slot] (the slot, so that callers can keep per-primitive data in leaf order).
+template <class HitT, class Intersect>
+void closest_hit(const WideBvh& tree, const Ray& ray, HitT& best, Intersect&& intersect,
+                 TraceCounters& counters) {
+    uint64_t tris = 0;
+    detail::walk(
+        tree, ray, best.t,
+        [&](uint32_t first, uint32_t count) {
+            tris += count;
+            for (uint32_t i = first; i < first + count; ++i) intersect(i, best);
+            return false;
+        },
+        counters);
+    counters.tri_tests += tris;
+}
+
+// any_hit of traverse.h on the wide tree; occluded(slot) tests the primitive at prims[slot].
+template <class Occluded>
+bool any_hit(const WideBvh& tree, const Ray& ray, Occluded&& occluded, TraceCounters& counters) {
+    uint64_t tris = 0;
+    bool blocked = false;
+    detail::walk(
+        tree, ray, ray.tmax,
+        [&](uint32_t first, uint32_t count) {
+            for (uint32_t i = first; i < first + count && !blocked; ++i) {
+                ++tris;
+                blocked = occluded(i);
+            }
+            return blocked;
+        },
+        counters);
+    counters.tri_tests += tris;
+    return blocked;
+}
+
+}  // namespace dr

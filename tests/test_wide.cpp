@@ -1,0 +1,139 @@
+// The wide trace tree derived from the binary tree (bvh/wide.h): it holds every leaf of the binary
+// tree exactly once, each slot's box is its source node's box bit for bit (after a build and
+// after refits, checked against boxes recomputed from the triangles), and the vertices gathered
+// in leaf order are the mesh's. Rays through it are checked against brute force in
+// test_traverse.cpp.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <map>
+
+#include "test_support.h"
+
+using namespace dr;
+
+namespace {
+
+dr::Aabb slot_box(const WideNode& n, int k) {
+    dr::Aabb b;
+    for (int a = 0; a < 3; ++a) {
+        b.min[a] = n.lo[a][k];
+        b.max[a] = n.hi[a][k];
+    }
+    return b;
+}
+
+// Every rule of the derivation, against the binary tree and boxes recomputed from the triangles
+// (drtest::subtree_box). Returns the number of broken rules; the first few are reported.
+size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
+    size_t bad = 0;
+    auto fail = [&](const std::string& what) {
+        if (bad++ < 5) FAIL_CHECK(what);
+    };
+    const WideBvh& w = tree.wide;
+    if (w.source.size() != w.nodes.size() * kWidth) fail("source has the wrong size");
+    if (w.prims != bvh.prims) fail("prims differ from the binary tree's");
+    if (!drtest::same_bits(w.root_box, bvh.nodes[0].box())) fail("root box differs");
+    std::map<uint32_t, int> leaves_seen;  // binary leaf -> times it is a wide slot
+    std::vector<int> referenced(w.nodes.size(), 0);
+    for (uint32_t i = 0; i < w.nodes.size(); ++i) {
+        const WideNode& n = w.nodes[i];
+        for (int k = 0; k < kWidth; ++k) {
+            const std::string at = "node " + std::to_string(i) + " slot " + std::to_string(k);
+            const uint32_t s = w.source[size_t(i) * kWidth + k];
+            if (s == kNoSource) {
+                if (!slot_box(n, k).empty()) fail(at + ": unused slot with a box");
+                if (n.count[k] != 0) fail(at + ": unused slot with primitives");
+                continue;
+            }
+            const Node& b = bvh.nodes[s];
+            if (!drtest::same_bits(slot_box(n, k), b.box()))
+                fail(at + ": box differs from binary node " + std::to_string(s));
+            if (!drtest::same_bits(slot_box(n, k), drtest::subtree_box(bvh, mesh, s)))
+                fail(at + ": box differs from its triangles' " + drtest::describe(slot_box(n, k)));
+            if (b.is_leaf()) {
+                ++leaves_seen[s];
+                if (n.first[k] != b.first || n.count[k] != b.count)
+                    fail(at + ": leaf range differs from binary node " + std::to_string(s));
+            } else if (n.count[k] != 0 || n.first[k] <= i || n.first[k] >= w.nodes.size()) {
+                fail(at + ": interior slot does not point to a later wide node");
+            } else {
+                ++referenced[n.first[k]];
+                if (w.source[size_t(n.first[k]) * kWidth] == kNoSource)
+                    fail(at + ": its wide node is empty");
+            }
+        }
+    }
+    size_t binary_leaves = 0;
+    for (uint32_t i = 0; i < bvh.nodes.size(); ++i) {
+        if (!bvh.nodes[i].is_leaf()) continue;
+        ++binary_leaves;
+        if (leaves_seen[i] != 1)
+            fail("binary leaf " + std::to_string(i) + " is a wide slot " +
+                 std::to_string(leaves_seen[i]) + " times");
+    }
+    if (leaves_seen.size() != binary_leaves) fail("a wide leaf slot is no binary leaf");
+    for (uint32_t i = 1; i < w.nodes.size(); ++i)
+        if (referenced[i] != 1) fail("wide node " + std::to_string(i) + " referenced wrongly");
+    if (tree.verts.size() != 3 * bvh.prims.size()) fail("gathered vertices: wrong count");
+    for (size_t i = 0; i < bvh.prims.size() && 3 * i + 2 < tree.verts.size(); ++i) {
+        const glm::uvec3 t = mesh.indices[bvh.prims[i]];
+        const std::vector<glm::vec3> expect{mesh.current[t.x], mesh.current[t.y],
+                                            mesh.current[t.z]};
+        const std::vector<glm::vec3> got(tree.verts.begin() + 3 * i,
+                                         tree.verts.begin() + 3 * i + 3);
+        if (drtest::bit_differences(got, expect) != 0)
+            fail("gathered vertices of slot " + std::to_string(i) + " differ");
+    }
+    return bad;
+}
+
+void wave(TriangleMesh& m, float phase) {
+    for (size_t i = 0; i < m.rest.size(); ++i) {
+        const glm::vec3 p = m.rest[i];
+        m.current[i] = p + glm::vec3(0.2f * std::sin(3.f * p.y + phase), 0.1f * p.x * phase,
+                                     0.3f * std::cos(5.f * p.x - phase));
+    }
+}
+
+}  // namespace
+
+TEST_CASE("wide tree: every binary leaf once, slot boxes equal their sources bit for bit",
+          "[wide]") {
+    std::vector<std::pair<std::string, TriangleMesh>> meshes;
+    meshes.emplace_back("one triangle",
+                        drtest::from_arrays({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, {{0, 1, 2}}));
+    meshes.emplace_back("box", make_box(1.f, 2.f, 3.f));
+    meshes.emplace_back("icosphere(3)", make_icosphere(3));
+    meshes.emplace_back("soup 3000", make_triangle_soup(3000, 0.05f, 9));
+    for (auto& [name, mesh] : meshes)
+        for (const BuildOptions& o : drtest::option_sets({1, 3, 8})) {
+            INFO(name << ", " << drtest::name_of(o));
+            mesh.current = mesh.rest;
+            const Bvh bvh = build_bvh(mesh, o);
+            const MeshTraceTree tree = make_trace_tree(bvh, mesh);
+            CHECK(check_trace_tree(tree, bvh, mesh) == 0);
+            // Wide means wide: far fewer nodes than the binary tree's interior nodes.
+            if (bvh.nodes.size() > 64) CHECK(tree.wide.nodes.size() * 2 < bvh.nodes.size());
+        }
+}
+
+TEST_CASE("wide tree: refreshed after every refit, boxes and vertices equal the refit tree's",
+          "[wide]") {
+    for (const BuildOptions& o : drtest::option_sets({2, 4})) {
+        INFO(drtest::name_of(o));
+        TriangleMesh mesh = make_torus(1.f, 0.3f, 40, 20);
+        Bvh bvh = build_bvh(mesh, o);
+        MeshTraceTree tree = make_trace_tree(bvh, mesh);
+        const std::vector<WideNode> at_rest = tree.wide.nodes;
+        for (int frame = 1; frame <= 4; ++frame) {
+            INFO("frame " << frame);
+            wave(mesh, 0.7f * float(frame));
+            refit(bvh, mesh);
+            refresh_trace_tree(tree, bvh, mesh);
+            CHECK(check_trace_tree(tree, bvh, mesh) == 0);
+        }
+        // The refresh did change the boxes (the test above is not vacuous).
+        CHECK(std::memcmp(at_rest.data(), tree.wide.nodes.data(),
+                          at_rest.size() * sizeof(WideNode)) != 0);
+    }
+}
