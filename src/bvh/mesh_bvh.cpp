@@ -1,5 +1,6 @@
 #include "bvh/mesh_bvh.h"
 
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include "base/huge_pages.h"
@@ -26,6 +27,36 @@ void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options
     resize_on_huge_pages(workspace.boxes, mesh.triangle_count());
     fill_triangle_boxes(mesh, workspace.boxes);
     build_bvh(workspace.boxes, options, workspace, bvh);
+}
+
+namespace {
+
+void gather_vertices(MeshTraceTree& tree, const TriangleMesh& mesh) {
+    const std::vector<uint32_t>& prims = tree.wide.prims;
+    tree.verts.resize(prims.size() * 3);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, prims.size(), 8192),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t i = r.begin(); i < r.end(); ++i) {
+                              const glm::uvec3 t = mesh.indices[prims[i]];
+                              tree.verts[3 * i + 0] = mesh.current[t.x];
+                              tree.verts[3 * i + 1] = mesh.current[t.y];
+                              tree.verts[3 * i + 2] = mesh.current[t.z];
+                          }
+                      });
+}
+
+}  // namespace
+
+MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh) {
+    MeshTraceTree tree;
+    tree.wide = collapse(bvh);
+    gather_vertices(tree, mesh);
+    return tree;
+}
+
+void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
+    refresh(tree.wide, bvh);
+    gather_vertices(tree, mesh);
 }
 
 }  // namespace dr
