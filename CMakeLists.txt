@@ -45,6 +45,22 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   list(APPEND DR_WARNINGS -Wno-restrict)
 endif()
 
+# Checked builds, for every target: tools/ci-sanitizers.sh (address,undefined and thread) and
+# tools/ci-fuzz.sh (DEFORMRAY_FUZZ with clang: coverage for libFuzzer in every library).
+set(DEFORMRAY_SANITIZE "" CACHE STRING "sanitizers for every target, e.g. address,undefined")
+option(DEFORMRAY_FUZZ "also build the libFuzzer targets under tests/fuzz (clang only)" OFF)
+if(DEFORMRAY_SANITIZE)
+  add_compile_options(-fsanitize=${DEFORMRAY_SANITIZE} -fno-sanitize-recover=all
+    -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${DEFORMRAY_SANITIZE})
+endif()
+if(DEFORMRAY_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "DEFORMRAY_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 # Geometry alone: what both the deformers and the tree know.
 add_library(deformray_geom src/geom/mesh.cpp)
 target_include_directories(deformray_geom PUBLIC src)
@@ -60,6 +76,7 @@ add_library(deformray_core
   src/io/sequence.cpp
   src/io/file_checks.cpp
   src/io/mesh_text.cpp
+  src/io/mesh_binary.cpp
   src/io/deform_spec.cpp
   src/io/image_io.cpp
   src/io/frame_pattern.cpp
@@ -86,6 +103,15 @@ target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_anim PUBLIC deformray_geom TBB::tbb)
 
+# The frame loop and interrupt handling shared by `render` and `sweep`, in a library of their own
+# so the soak test drives the very loop the CLI runs.
+add_library(deformray_loop
+  src/app/frame_loop.cpp
+  src/app/interrupt.cpp
+)
+target_compile_options(deformray_loop PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray_loop PUBLIC deformray_core)
+
 add_executable(deformray
   src/app/main.cpp
   src/app/tree_flags.cpp
@@ -93,15 +119,18 @@ add_executable(deformray
   src/app/cmd_rays.cpp
   src/app/cmd_info.cpp
   src/app/cmd_render.cpp
-  src/app/frame_loop.cpp
   src/app/cmd_sweep.cpp
   src/app/cmd_bake.cpp
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})
-target_link_libraries(deformray PRIVATE deformray_core CLI11::CLI11)
+target_link_libraries(deformray PRIVATE deformray_loop CLI11::CLI11)
 
-add_subdirectory(tools/benchmark)
+option(DEFORMRAY_BENCHMARK "build tools/benchmark (links Embree)" ON)
+if(DEFORMRAY_BENCHMARK)
+  add_subdirectory(tools/benchmark)
+endif()
 include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)
+  add_subdirectory(tests/fuzz)
 endif()

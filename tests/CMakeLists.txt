@@ -17,9 +17,11 @@ add_executable(deformray_tests
   test_anim_sequences.cpp
   test_sweep.cpp
   test_auto_policy.cpp
+  test_soak.cpp
+  test_reliability_cli.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
-target_link_libraries(deformray_tests PRIVATE deformray_core Catch2::Catch2)
+target_link_libraries(deformray_tests PRIVATE deformray_loop Catch2::Catch2)
 target_compile_definitions(deformray_tests PRIVATE
   DEFORMRAY_BIN="$<TARGET_FILE:deformray>"
   DEFORMRAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -29,14 +29,15 @@ inline std::string sq(const std::string& s) {
 }
 
 // Runs `deformray ARGS` (ARGS already quoted where needed) in `cwd` (default: the current
-// directory), with stdout and stderr captured into files under `logs`.
+// directory), with stdout and stderr captured into files under `logs`. `shell` runs first in the
+// same shell (limits, traps) and so applies to deformray.
 inline CliResult run_deformray(const TempDir& logs, const std::string& args,
-                               const std::string& cwd = "") {
+                               const std::string& cwd = "", const std::string& shell = "") {
     static int counter = 0;
     const std::string tag = std::to_string(counter++);
     const std::string out = logs.file(".cli-out" + tag), err = logs.file(".cli-err" + tag);
-    std::string cmd;
-    if (!cwd.empty()) cmd = "cd " + sq(cwd) + " && ";
+    std::string cmd = shell.empty() ? "" : shell + "; ";
+    if (!cwd.empty()) cmd += "cd " + sq(cwd) + " && ";
     cmd += sq(DEFORMRAY_BIN) + " " + args + " >" + sq(out) + " 2>" + sq(err);
     const int status = std::system(cmd.c_str());
     CliResult r;

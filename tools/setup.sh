@@ -9,6 +9,7 @@ packages=(
   libglm-dev libopenmesh-dev libopenimageio-dev libtbb-dev libcli11-dev libtomlplusplus-dev
   catch2 libassimp-dev libembree-dev
   libcgal-demo assimp-testmodels python3-matplotlib
+  clang libclang-rt-14-dev
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -9,6 +9,7 @@
 
 #include "app/commands.h"
 #include "app/frame_loop.h"
+#include "app/interrupt.h"
 #include "base/stopwatch.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"
@@ -78,6 +79,7 @@ void check_output_dirs(const FramePattern& pattern, const std::vector<int>& fram
 }
 
 int run_render(const RenderArgs& a) {
+    catch_interrupts();
     Sequence seq = load_sequence(a.sequence);
     SequenceSettings& s = seq.settings;
     if (!a.pattern.empty()) s.pattern = a.pattern;
@@ -102,6 +104,7 @@ int run_render(const RenderArgs& a) {
     LoopOptions options;
     options.progress = !a.quiet && ::isatty(STDERR_FILENO);
     options.cost_aov = a.aov == "cost";
+    options.stop_requested = [] { return interrupt_signal() != 0; };
     const LoopTotals totals = run_frames(seq, policy, todo, options, [&](const FrameOutput& out) {
         const std::string path = pattern.path(out.frame);
         write_image(out.image, path);
@@ -109,6 +112,13 @@ int run_render(const RenderArgs& a) {
         if (stats) stats->add(out.row);
     });
     if (stats) stats->close();
+    if (totals.stopped) {
+        std::fprintf(stderr,
+                     "deformray: interrupted (signal %d) after %d of %zu frames; rerun with "
+                     "--resume to finish\n",
+                     interrupt_signal(), totals.frames, todo.size());
+        return exit_status_for_signal(interrupt_signal());
+    }
     if (!a.quiet) {
         if (int(todo.size()) < range.count())
             std::fprintf(stderr, "resume: %d frames already complete, skipped\n",

@@ -10,6 +10,7 @@
 
 #include "app/commands.h"
 #include "app/frame_loop.h"
+#include "app/interrupt.h"
 #include "base/stopwatch.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"
@@ -102,6 +103,7 @@ PolicyResult sweep_policy(const SweepArgs& a, const RebuildPolicy& policy,
         if (a.samples > 0) seq.settings.samples = a.samples;
         apply_resolution(a.resolution, seq.settings);
         LoopOptions options;
+        options.stop_requested = [] { return interrupt_signal() != 0; };
         if (!a.break_policy.empty() && a.break_policy == policy.spelling())
             options.after_update = break_tree;
         std::optional<FramePattern> pattern;
@@ -212,6 +214,7 @@ void write_json(const std::string& path, const SweepArgs& a,
 }
 
 int run_sweep(const SweepArgs& a) {
+    catch_interrupts();
     const std::vector<RebuildPolicy> policies = parse_policy_list(a.policies);
     Sequence probe = load_sequence(a.sequence);
     apply_resolution(a.resolution, probe.settings);
@@ -224,6 +227,12 @@ int run_sweep(const SweepArgs& a) {
     for (const RebuildPolicy& p : policies) {
         if (!a.quiet) std::fprintf(stderr, "sweep: %s\n", p.spelling().c_str());
         results.push_back(sweep_policy(a, p, todo));
+        // A comparison of cut-short runs would mislead, so an interrupted sweep reports nothing.
+        if (interrupt_signal() != 0) {
+            std::fprintf(stderr, "deformray: sweep interrupted (signal %d); nothing reported\n",
+                         interrupt_signal());
+            return exit_status_for_signal(interrupt_signal());
+        }
     }
     check_identical(results, todo);
     size_t best = 0;

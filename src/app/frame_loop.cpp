@@ -93,6 +93,10 @@ LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vec
     Stopwatch wall;
     std::vector<float> cost;
     for (size_t i = 0; i < frames.size(); ++i) {
+        if (options.stop_requested && options.stop_requested()) {
+            totals.stopped = true;
+            break;
+        }
         const int frame = frames[i];
         Stopwatch frame_clock;
         const TreeFrameStats tree =

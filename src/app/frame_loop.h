@@ -28,6 +28,7 @@ struct LoopTotals {
     double build_ms = 0, refit_ms = 0, render_ms = 0, wall_ms = 0;
     uint64_t rays = 0, box_tests = 0, tri_tests = 0;
     double sah_ratio_sum = 0;
+    bool stopped = false;  // LoopOptions::stop_requested ended the loop before the last frame
     void add(const FrameStats& row);
     double total_ms() const { return build_ms + refit_ms + render_ms; }
 };
@@ -44,6 +45,8 @@ struct LoopOptions {
     bool progress = false;  // a progress line on stderr
     // Runs after the trees are updated, before rendering: the sweep's test hook.
     std::function<void(Scene&)> after_update;
+    // Asked before each frame; true ends the loop there (an interrupt), so no frame is cut short.
+    std::function<bool()> stop_requested;
 };
 
 LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vector<int>& frames,

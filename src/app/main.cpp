@@ -1,5 +1,7 @@
-// deformray's command line. Exit status: 0 success, 1 an internal failure, 2 bad input (a flag,
-// a file or its contents); one line on stderr says what and where.
+// deformray's command line. Exit status (README, "Exit status"): 0 success, 1 an internal
+// failure, 2 bad input (a flag, a file or its contents), 3 a sweep's policies disagree, 4 output
+// could not be written (a full disk), 130 / 143 interrupted by SIGINT / SIGTERM. One line on
+// stderr says what and where.
 #include <cstdio>
 #include <map>
 
@@ -8,6 +10,10 @@
 
 int main(int argc, char** argv) {
     CLI::App app{"deformray: ray tracing of deforming triangle meshes with refit AABB trees"};
+    app.footer(
+        "Exit status: 0 success; 1 internal error; 2 bad input (a flag, a file or its contents); "
+        "3 sweep: policies disagree on an image; 4 output could not be written (disk full); "
+        "130 / 143 interrupted by SIGINT / SIGTERM (rerun with --resume).");
     app.require_subcommand(1);
     std::map<CLI::App*, dr::app::Action> actions;
     auto add = [&](dr::app::Action (*reg)(CLI::App&)) {
@@ -38,6 +44,9 @@ int main(int argc, char** argv) {
     } catch (const dr::InputError& e) {
         std::fprintf(stderr, "deformray: %s\n", e.what());
         return 2;
+    } catch (const dr::OutputError& e) {
+        std::fprintf(stderr, "deformray: %s\n", e.what());
+        return 4;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "deformray: internal error: %s\n", e.what());
         return 1;

@@ -16,6 +16,12 @@ struct InputError : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
 
+// Output that could not be written although its directory checked out: a full disk, an I/O
+// error. Also one line naming the file; main exits with its own status so scripts can retry.
+struct OutputError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
 struct TriangleMesh {
     std::vector<glm::uvec3> indices;
     std::vector<glm::vec3> rest;     // the pose the mesh was loaded or generated in

@@ -21,6 +21,8 @@ void check_readable_file(const std::string& path, const std::string& kind) {
     const fs::file_status st = fs::status(path, ec);
     if (!fs::exists(st)) throw InputError(path + ": no such file");
     if (fs::is_directory(st)) throw InputError(path + ": is a directory, not a " + kind);
+    // A device or a pipe (/dev/zero, a FIFO) could be read forever: only regular files.
+    if (!fs::is_regular_file(st)) throw InputError(path + ": is not a regular file");
     std::ifstream probe(path, std::ios::binary);
     if (!probe) throw InputError(path + ": cannot be opened for reading");
     if (probe.peek() == std::ifstream::traits_type::eof()) throw InputError(path + ": is empty");

@@ -1,10 +1,14 @@
 #include "io/image_io.h"
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 
 #include "geom/mesh.h"
@@ -27,20 +31,31 @@ uint8_t to_srgb8(float linear) {
     return uint8_t(std::lround(s * 255.f));
 }
 
+// OpenImageIO's messages may span lines; the user gets one.
+std::string one_line(std::string text) {
+    std::replace(text.begin(), text.end(), '\n', ' ');
+    while (!text.empty() && text.back() == ' ') text.pop_back();
+    return text;
+}
+
 fs::path temp_beside(const fs::path& target) {
     // Keeps the extension last, because OpenImageIO chooses the format from it.
     return target.parent_path() / ("." + target.stem().string() + ".partial-" +
                                    std::to_string(::getpid()) + target.extension().string());
 }
 
-void write_file(const Image& img, const std::string& file, const std::string& shown) {
+// Encodes `img` with OpenImageIO into `proxy`, or into `file` when proxy is null.
+void encode(const Image& img, const std::string& file, OIIO::Filesystem::IOProxy* proxy,
+            const std::string& shown) {
     auto out = OIIO::ImageOutput::create(file);
     if (!out) throw InputError(shown + ": OpenImageIO cannot write this format");
+    if (proxy) out->set_ioproxy(proxy);
     const bool as_float = keeps_float(file);
     OIIO::ImageSpec spec(img.width, img.height, 3,
                          as_float ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::UINT8);
     if (!as_float) spec.attribute("oiio:ColorSpace", "sRGB");
-    if (!out->open(file, spec)) throw InputError(shown + ": cannot write: " + out->geterror());
+    if (!out->open(file, spec))
+        throw OutputError(shown + ": cannot write: " + one_line(out->geterror()));
     bool ok;
     if (as_float) {
         ok = out->write_image(OIIO::TypeDesc::FLOAT, img.rgb.data());
@@ -50,7 +65,46 @@ void write_file(const Image& img, const std::string& file, const std::string& sh
         ok = out->write_image(OIIO::TypeDesc::UINT8, bytes.data());
     }
     const bool closed = out->close();
-    if (!ok || !closed) throw InputError(shown + ": write failed: " + out->geterror());
+    if (!ok || !closed) throw OutputError(shown + ": write failed: " + one_line(out->geterror()));
+}
+
+// Writes `bytes` to a new `file`, seeing every error (ENOSPC, EFBIG, EIO) of write and close
+// before the file could be renamed into place. (No fsync: an interrupted or failed run is what
+// this guards against, not a power cut, and a sync per frame would cost more than small frames.)
+void write_bytes(const std::vector<unsigned char>& bytes, const std::string& file,
+                 const std::string& shown) {
+    const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) throw OutputError(shown + ": cannot write: " + std::strerror(errno));
+    size_t done = 0;
+    int error = 0;
+    while (done < bytes.size() && error == 0) {
+        const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+        if (n > 0)
+            done += size_t(n);
+        else if (n == 0)
+            error = ENOSPC;
+        else if (errno != EINTR)
+            error = errno;
+    }
+    if (::close(fd) != 0 && error == 0) error = errno;
+    if (error) throw OutputError(shown + ": write failed: " + std::strerror(error));
+}
+
+// The frame in `temp`, complete. OpenImageIO's own file writers report success when the disk
+// fills up (measured: under a 1 kB file size limit its PNG and EXR writers leave a 1 kB file and
+// return true), so the image is encoded in memory and written with checked system calls; a
+// format whose writer cannot encode to memory is read back whole instead.
+void write_complete_file(const Image& img, const std::string& temp, const std::string& shown) {
+    const auto writer = OIIO::ImageOutput::create(temp);
+    if (writer && writer->supports("ioproxy")) {
+        OIIO::Filesystem::IOVecOutput memory;
+        encode(img, temp, &memory, shown);
+        write_bytes(memory.buffer(), temp, shown);
+    } else {
+        encode(img, temp, nullptr, shown);
+        if (!image_complete(temp, img.width, img.height))
+            throw OutputError(shown + ": the written frame does not read back whole (disk full?)");
+    }
 }
 
 }  // namespace
@@ -66,11 +120,12 @@ void write_image(const Image& img, const std::string& path) {
     const fs::path target(path);
     const fs::path temp = temp_beside(target);
     try {
-        write_file(img, temp.string(), path);
+        write_complete_file(img, temp.string(), path);
         std::error_code ec;
         fs::rename(temp, target, ec);
         if (ec)
-            throw InputError(path + ": cannot move the finished frame into place: " + ec.message());
+            throw OutputError(path +
+                              ": cannot move the finished frame into place: " + ec.message());
     } catch (...) {
         std::error_code ignore;
         fs::remove(temp, ignore);

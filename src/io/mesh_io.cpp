@@ -1,6 +1,7 @@
 #include "io/mesh_io.h"
 
 #include "io/file_checks.h"
+#include "io/mesh_binary.h"
 #include "io/mesh_text.h"
 
 #include <OpenMesh/Core/IO/IOManager.hh>
@@ -74,6 +75,8 @@ TriangleMesh load_mesh(const std::string& path) {
     OpenMesh::IO::Options options;
     const std::string ext = lower_extension(path);
     if (ext == ".obj") check_obj_text(path);
+    if (ext == ".ply") check_ply_file(path);
+    if (ext == ".stl") check_stl_file(path);
     const std::string off_text = ext == ".off" ? checked_off_text(path) : "";
     bool read_ok;
     if (!off_text.empty()) {

@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "geom/mesh.h"
+#include "io/file_checks.h"
 
 namespace dr {
 
@@ -37,9 +38,8 @@ std::vector<float> parse_numbers(const std::string& line, const std::string& whe
 }  // namespace
 
 std::vector<Ray> load_rays(const std::string& path) {
-    if (std::filesystem::is_directory(path)) throw InputError(path + ": is a directory");
+    check_readable_file(path, "rays file");
     std::ifstream in(path);
-    if (!in) throw InputError(path + ": cannot be opened for reading");
     std::vector<Ray> rays;
     std::string line;
     for (size_t number = 1; std::getline(in, line); ++number) {

@@ -1,5 +1,7 @@
 #include "io/sequence.h"
 
+#include "io/file_checks.h"
+
 #include <filesystem>
 #include <glm/gtc/matrix_transform.hpp>
 #include <map>
@@ -291,8 +293,7 @@ void read_instances(Fields& root, Scene& scene) {
 }  // namespace
 
 Sequence load_sequence(const std::string& path) {
-    if (!fs::exists(path)) throw InputError(path + ": no such sequence file");
-    if (fs::is_directory(path)) throw InputError(path + ": is a directory, not a sequence file");
+    check_readable_file(path, "sequence file");
     toml::table doc;
     try {
         doc = toml::parse_file(path);

@@ -107,7 +107,12 @@ StatsWriter::StatsWriter(const std::string& path) : path_(path) {
 }
 
 StatsWriter::~StatsWriter() {
-    close();
+    // When a run ends on an error, the rows so far are still written; the error that ended the
+    // run is the one reported, and a destructor must not throw.
+    try {
+        close();
+    } catch (const OutputError&) {
+    }
 }
 
 void StatsWriter::add(const FrameStats& row) {
@@ -116,7 +121,14 @@ void StatsWriter::add(const FrameStats& row) {
         return;
     }
     std::fputs(csv_row(row).c_str(), file_);
-    std::fflush(file_);
+    // Flushed per row, so an interrupted run keeps every finished frame's row.
+    if (std::fflush(file_) != 0) fail_write();
+}
+
+void StatsWriter::fail_write() {
+    std::fclose(file_);
+    file_ = nullptr;
+    throw OutputError("--stats " + path_ + ": write failed (disk full?)");
 }
 
 void StatsWriter::close() {
@@ -128,8 +140,10 @@ void StatsWriter::close() {
                          i + 1 == rows_.size() ? "" : ",");
         std::fputs("]\n", file_);
     }
-    std::fclose(file_);
+    if (std::ferror(file_) || std::fflush(file_) != 0) fail_write();
+    const bool closed = std::fclose(file_) == 0;
     file_ = nullptr;
+    if (!closed) throw OutputError("--stats " + path_ + ": write failed (disk full?)");
 }
 
 }  // namespace dr

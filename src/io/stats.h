@@ -29,10 +29,13 @@ class StatsWriter {
     ~StatsWriter();
     StatsWriter(const StatsWriter&) = delete;
     StatsWriter& operator=(const StatsWriter&) = delete;
+    // Both throw OutputError when the file cannot be written (a full disk).
     void add(const FrameStats& row);
     void close();
 
   private:
+    [[noreturn]] void fail_write();
+
     std::string path_;
     bool json_ = false;
     std::FILE* file_ = nullptr;

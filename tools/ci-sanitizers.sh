@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# CI: the whole test suite under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/),
+# then the parallel build, refit and render tests under ThreadSanitizer (build-tsan/). The first
+# report of either stops its test with a failure, so a green run means zero findings.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs="$(nproc)"
+
+tools/checked-build.sh asan
+ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:abort_on_error=1 \
+UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+  ctest --test-dir build-asan --output-on-failure -j"$jobs"
+
+tools/checked-build.sh tsan
+TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tools/tsan.supp" \
+  build-tsan/tests/deformray_tests "[build],[refit],[render]"
+echo "ci-sanitizers: no findings"
