@@ -106,6 +106,8 @@ PlyHeader parse_ply_header(const std::string& path, const std::string& bytes) {
                 h.format = PlyFormat::BigEndian;
             else
                 fail(where, "unknown PLY format '" + w[1] + "'");
+            // OpenMesh reads the version as a number and loops forever when it is not one.
+            if (w[2] != "1.0") fail(where, "PLY version '" + w[2] + "', expected 1.0");
             has_format = true;
         } else if (w[0] == "element") {
             Element e;
@@ -161,8 +163,9 @@ void check_coordinate(const std::string& where, const std::string& record, const
 
 void check_index(const std::string& where, double index, uint64_t vertices) {
     if (!(index >= 0 && index < double(vertices)))
-        fail(where, "vertex index " + std::to_string(int64_t(index)) + " is not in 0.." +
-                        std::to_string(int64_t(vertices) - 1));
+        fail(where, "vertex index " + std::to_string(int64_t(index)) +
+                        " is out of range (the file has " + std::to_string(vertices) +
+                        " vertices)");
 }
 
 // ASCII data: tokens separated by blanks and newlines, read in declaration order.

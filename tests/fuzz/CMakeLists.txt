@@ -11,6 +11,8 @@ foreach(name sequence rays mesh)
     list(APPEND inputs ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
   endif()
   add_test(NAME fuzz_replay_${name} COMMAND fuzz_replay_${name} ${inputs})
+  # A regression may be a hang: fail it in bounded time.
+  set_tests_properties(fuzz_replay_${name} PROPERTIES TIMEOUT 120)
   if(DEFORMRAY_FUZZ)
     add_executable(fuzz_${name} fuzz_${name}.cpp)
     target_link_libraries(fuzz_${name} PRIVATE deformray_core)
