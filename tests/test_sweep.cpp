@@ -22,12 +22,15 @@ struct Json {
     bool b = false;
     double n = 0;
     std::string s;
-    std::vector<Json> items;                           // array
-    std::vector<std::pair<std::string, Json>> fields;  // object, in file order
+    std::vector<Json> items;  // array
+    // An object, in file order, as two lists: a pair holding the incomplete Json does not compile
+    // under clang's libstdc++ checks (the sanitizer builds).
+    std::vector<std::string> keys;
+    std::vector<Json> values;
 
     const Json& at(const std::string& key) const {
-        for (const auto& [k, v] : fields)
-            if (k == key) return v;
+        for (size_t i = 0; i < keys.size(); ++i)
+            if (keys[i] == key) return values[i];
         throw std::runtime_error("no key '" + key + "'");
     }
 };
@@ -157,7 +160,8 @@ class JsonReader {
                 space();
                 std::string key = string_body();
                 expect(':');
-                v.fields.emplace_back(std::move(key), value());
+                v.keys.push_back(std::move(key));
+                v.values.push_back(value());
             } while (eat(','));
             expect('}');
         } else if (c == '[') {
