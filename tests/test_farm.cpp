@@ -111,7 +111,7 @@ TEST_CASE("verify: names missing and cut-short frames and the chunks to resubmit
     const std::string bytes = read_text(seven);
     d.write("out/" + frame_name("f", 7, ".png"), bytes.substr(0, bytes.size() / 3));
     r = run_deformray(d, verify);
-    CHECK(r.code == 4);
+    CHECK(r.code == 5);
     CHECK_THAT(r.out, Catch::Contains("chunk 0 (frames 0:1): 1 missing (1)\n"));
     CHECK_THAT(r.out, Catch::Contains("chunk 3 (frames 6:7): 1 incomplete (7)\n"));
     CHECK_THAT(r.out, Catch::Contains("6 complete, 1 missing, 1 incomplete"));
@@ -119,7 +119,7 @@ TEST_CASE("verify: names missing and cut-short frames and the chunks to resubmit
 
     // Every frame checked against another size: all four chunks, as one Slurm range.
     r = run_deformray(d, verify + " --resolution 16x12");
-    CHECK(r.code == 4);
+    CHECK(r.code == 5);
     CHECK_THAT(r.out, Catch::EndsWith("resubmit: --array=0-3\n"));
 
     // Resuming only the named chunks completes the sequence.
@@ -188,7 +188,7 @@ TEST_CASE("render: a finished frame removes the temporaries killed writers left 
     d.write("out/.f.0004.partial-4242.png", "cut short");
     d.write("out/.f.0003.partial-notapid.png", "someone else's");
     CliResult r = run_deformray(d, "verify " + sq(seq) + " --chunks 2");
-    CHECK(r.code == 4);
+    CHECK(r.code == 5);
     CHECK_THAT(r.out, Catch::Contains("0 complete, 6 missing") &&
                           Catch::Contains("2 temporary files of killed writers"));
     r = run_deformray(d, "render " + sq(seq) + " -q --frames 3");

@@ -10,6 +10,7 @@ packages=(
   catch2 libassimp-dev libembree-dev
   libcgal-demo assimp-testmodels python3-matplotlib
   slurm-wlm munge
+  clang libclang-rt-14-dev
 )
 missing=()
 for p in "${packages[@]}"; do

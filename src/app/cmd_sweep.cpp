@@ -10,6 +10,7 @@
 
 #include "app/commands.h"
 #include "app/frame_loop.h"
+#include "app/interrupt.h"
 #include "base/stopwatch.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"
@@ -102,6 +103,7 @@ void sweep_once(const SweepArgs& a, const RebuildPolicy& policy, const std::vect
     if (a.samples > 0) seq.settings.samples = a.samples;
     apply_resolution(a.resolution, seq.settings);
     LoopOptions options;
+    options.stop_requested = [] { return interrupt_signal() != 0; };
     if (!a.break_policy.empty() && a.break_policy == policy.spelling())
         options.after_update = break_tree;
     std::optional<FramePattern> pattern;
@@ -131,6 +133,7 @@ std::vector<PolicyResult> sweep_all(const SweepArgs& a, const std::vector<Rebuil
                 std::fprintf(stderr, "sweep: run %d/%d: %s\n", run + 1, a.repeat,
                              policies[i].spelling().c_str());
             sweep_once(a, policies[i], todo, run, results[i]);
+            if (interrupt_signal() != 0) return {};
         }
     return results;
 }
@@ -231,6 +234,7 @@ void write_json(const std::string& path, const SweepArgs& a,
 }
 
 int run_sweep(const SweepArgs& a) {
+    catch_interrupts();
     const std::vector<RebuildPolicy> policies = parse_policy_list(a.policies);
     Sequence probe = load_sequence(a.sequence);
     apply_resolution(a.resolution, probe.settings);
@@ -241,6 +245,12 @@ int run_sweep(const SweepArgs& a) {
     if (a.threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, a.threads);
     if (a.clock == "cpu") measure_clock() = MeasureClock::process_cpu;
     std::vector<PolicyResult> results = sweep_all(a, policies, todo);
+    // A comparison of cut-short runs would mislead, so an interrupted sweep reports nothing.
+    if (interrupt_signal() != 0) {
+        std::fprintf(stderr, "deformray: sweep interrupted (signal %d); nothing reported\n",
+                     interrupt_signal());
+        return exit_status_for_signal(interrupt_signal());
+    }
     check_identical(results, todo);
     size_t best = 0;
     for (size_t i = 1; i < results.size(); ++i)

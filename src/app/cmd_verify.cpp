@@ -16,7 +16,7 @@ namespace {
 namespace fs = std::filesystem;
 
 // Exit status when frames are missing or incomplete: the sequence is not finished.
-constexpr int kUnfinishedExit = 4;
+constexpr int kUnfinishedExit = 5;
 
 struct VerifyArgs {
     std::string sequence, frames;

@@ -103,7 +103,7 @@ rm farm/f.0002.png
 head -c 200 ref/f.0007.png >farm/f.0007.png
 code=0
 "$bin" verify anim.toml --chunks 4 -o farm/f.####.png >verify.txt || code=$?
-[ "$code" -eq 4 ] || fail "verify with a frame missing exited $code, not 4: $(cat verify.txt)"
+[ "$code" -eq 5 ] || fail "verify with a frame missing exited $code, not 5: $(cat verify.txt)"
 grep -qx "resubmit: --array=1,3" verify.txt || fail "verify named the wrong chunks: $(cat verify.txt)"
 array=$(sed -n 's/^resubmit: //p' verify.txt)
 "$submit" anim.toml 4 "$array" --wait -o "logs/%A_%a.log" -- -o farm/f.####.png >/dev/null ||
@@ -132,7 +132,7 @@ inode=$(stat -c %i slow/f.0004.png)
 head -c 300 slow/f.0004.png >slow/.f.0005.partial-99999.png
 code=0
 "$bin" verify anim.toml --chunks 4 -o slow/f.####.png --resolution 800x600 >verify.txt || code=$?
-[ "$code" -eq 4 ] || fail "verify with frame 5 missing exited $code, not 4: $(cat verify.txt)"
+[ "$code" -eq 5 ] || fail "verify with frame 5 missing exited $code, not 5: $(cat verify.txt)"
 grep -qx "chunk 2 (frames 4:5): 1 missing (5)" verify.txt ||
   fail "verify did not report frame 5 of chunk 2 missing: $(cat verify.txt)"
 grep -q "1 temporary files of killed writers" verify.txt ||
