@@ -2,7 +2,9 @@
 
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
+#include <regex>
 #include <sstream>
 #include <vector>
 
@@ -67,11 +69,40 @@ void check_vertex(const std::string& path, const Line& l, size_t first) {
     }
 }
 
+// The OFF flavours OpenMesh reads besides plain OFF: [ST][C][N][4][n]OFF, e.g. COFF, NOFF.
+bool is_off_flavour(const std::string& magic) {
+    static const std::regex kFlavour("(ST)?C?N?4?n?OFF");
+    return std::regex_match(magic, kFlavour);
+}
+
+// A flavoured OFF is left to OpenMesh, which allocates what the header's counts say: they must
+// at least fit in the file (a vertex or face takes two bytes or more).
+void check_off_flavour(const std::string& path, const std::vector<Line>& lines) {
+    const Line& first = lines[0];
+    if (!is_off_flavour(first.tokens[0]))
+        fail(path, first.number, "not an OFF file: the header is '" + first.tokens[0] + "'");
+    for (const std::string& t : first.tokens)
+        if (t == "BINARY") fail(path, first.number, "binary OFF files are not supported");
+    const std::vector<std::string>& counts =
+        first.tokens.size() > 1 || lines.size() < 2 ? first.tokens : lines[1].tokens;
+    const size_t skip = &counts == &first.tokens ? 1 : 0;
+    const auto size = long(std::filesystem::file_size(path));
+    long nv = -1, nf = -1;
+    if (counts.size() < skip + 2 || !parse_long(counts[skip], nv) ||
+        !parse_long(counts[skip + 1], nf) || nv < 0 || nf < 0 || nv > size / 2 || nf > size / 2)
+        fail(path, first.number,
+             "the vertex and face counts are missing or larger than the file can hold");
+}
+
 }  // namespace
 
 std::string checked_off_text(const std::string& path) {
     std::vector<Line> lines = content_lines(path);
-    if (lines.empty() || lines[0].tokens[0] != "OFF") return "";
+    if (lines.empty()) return "";
+    if (lines[0].tokens[0] != "OFF") {
+        check_off_flavour(path, lines);
+        return "";
+    }
     // The counts may follow "OFF" on the same line.
     std::vector<std::string> counts(lines[0].tokens.begin() + 1, lines[0].tokens.end());
     size_t next = 1;
