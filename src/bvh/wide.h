@@ -110,10 +110,6 @@ inline int far_to_near(const WideNode& n, int hit, const float entry[kWidth],
 // Depth of the wide tree is at most the binary tree's; each level pushes at most kWidth - 1.
 inline constexpr int kWideStack = kTraversalStack * (kWidth - 1);
 
-}  // namespace detail
-
-namespace detail {
-
 // The walk of both queries: slots nearest first, a subtree skipped when it starts beyond `tmax`
 // (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
 // leaves are tested; leaf(first, count) tests prims [first, first + count) and returns true to
@@ -130,19 +126,31 @@ void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
         const WideRay wr(br);
         WideEntry stack[kWideStack];
         int top = 0;
-        stack[top++] = {0, 0, root_entry};
-        while (top > 0) {
-            const WideEntry e = stack[--top];
-            if (e.entry > widen(tmax)) continue;
-            if (e.count > 0) {
-                if (leaf(e.first, e.count)) break;
-                continue;
+        WideEntry cur{0, 0, root_entry};
+        for (bool more = true; more;) {
+            if (cur.count > 0) {
+                if (leaf(cur.first, cur.count)) break;
+            } else {
+                const WideNode& n = tree.nodes[cur.first];
+                // The slab test reads the first cache line, the slots' targets the second:
+                // fetch both at once rather than one miss after the other.
+                _mm_prefetch(reinterpret_cast<const char*>(&n) + 64, _MM_HINT_T0);
+                float entry[kWidth];
+                boxes += used_slots(n);
+                const int hit = slab_test4(n, wr, tmax, entry);
+                if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
+                    const int s = __builtin_ctz(unsigned(hit));
+                    cur = {n.first[s], n.count[s], entry[s]};
+                    continue;
+                }
+                top += far_to_near(n, hit, entry, stack + top);
             }
-            const WideNode& n = tree.nodes[e.first];
-            float entry[kWidth];
-            boxes += used_slots(n);
-            const int hit = slab_test4(n, wr, tmax, entry);
-            top += far_to_near(n, hit, entry, stack + top);
+            // The nearest slot left that does not start beyond tmax.
+            more = false;
+            while (top > 0 && !more) {
+                cur = stack[--top];
+                more = cur.entry <= widen(tmax);
+            }
         }
     }
     counters.box_tests += boxes;

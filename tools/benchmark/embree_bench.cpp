@@ -74,7 +74,7 @@ struct Frame {
 struct PassTimes {
     double primary_ms = 0, shadow_ms = 0;
     uint64_t shadow_rays = 0;
-    TraceCounters primary_work;  // deformray only
+    TraceCounters primary_work, shadow_work;  // deformray only
 };
 
 // Engine: closest(origin, dir, counters) -> PixelHit; occluded(origin, dir, counters) -> bool.
@@ -123,6 +123,7 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
         });
         pt.shadow_ms = clock.ms();
         for (uint64_t n : rays) pt.shadow_rays += n;
+        for (const TraceCounters& tc : work) pt.shadow_work += tc;
     }
     return pt;
 }
@@ -343,9 +344,9 @@ struct PolicyResult {
     std::vector<double> frame_ms;            // per run: the sequence's mean frame time
     std::vector<double> last_primary_ms, last_shadow_ms;  // the last frame's passes, every run
     uint64_t last_shadow_rays = 0;
-    TraceCounters last_work;               // the last frame's primary rays (deformray)
-    std::optional<TreeMetrics> last_tree;  // deformray's tree at the last frame
-    std::vector<Frame> recorded;           // the last run's frames at sample_frames
+    TraceCounters last_work, last_shadow_work;  // the last frame's rays (deformray)
+    std::optional<TreeMetrics> last_tree;       // deformray's tree at the last frame
+    std::vector<Frame> recorded;                // the last run's frames at sample_frames
 };
 
 struct Setup {
@@ -393,6 +394,7 @@ void run_sequence(Engine& engine, int every, const Setup& s, bool record, Policy
             out.last_shadow_ms.push_back(pt.shadow_ms);
             out.last_shadow_rays = pt.shadow_rays;
             out.last_work = pt.primary_work;
+            out.last_shadow_work = pt.shadow_work;
             Frame again;
             for (int k = 1; k < s.trace_repeats; ++k) {
                 const PassTimes more =
@@ -624,6 +626,17 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
         last, mb.sah_cost, double(drb.last_work.box_tests) / rays,
         double(drb.last_work.tri_tests) / rays, mf.sah_cost, double(drf.last_work.box_tests) / rays,
         double(drf.last_work.tri_tests) / rays);
+    auto per_shadow_ray = [](const PolicyResult& r, uint64_t TraceCounters::*field) {
+        return r.last_shadow_rays ? double(r.last_shadow_work.*field) / double(r.last_shadow_rays)
+                                  : 0.0;
+    };
+    std::printf(
+        "  deformray shadow rays at frame %d: rebuilt tree %.1f boxes + %.2f tris per ray; refit "
+        "tree %.1f boxes + %.2f tris per ray\n",
+        last, per_shadow_ray(drb, &TraceCounters::box_tests),
+        per_shadow_ray(drb, &TraceCounters::tri_tests),
+        per_shadow_ray(drf, &TraceCounters::box_tests),
+        per_shadow_ray(drf, &TraceCounters::tri_tests));
     std::printf("  primary hits at frame %d: %.1f%% of pixels (shadow rays: %llu)\n", last,
                 100.0 * shadow_rays_dr_b / rays,
                 static_cast<unsigned long long>(drb.last_shadow_rays));
