@@ -113,16 +113,16 @@ array=$(sed -n 's/^resubmit: //p' verify.txt)
 same_frames ref farm 0 7
 
 # Chunk 2 (frames 4:5) again, at a size where a frame takes seconds, killed once frame 4 is out.
-slow=(--resolution 800x600 --samples 4)
+slow=(--resolution 800x600 --samples 128)
 step "a task killed mid-frame leaves no partial frame"
 "$bin" render anim.toml -q -o slowref/f.####.png --frames 4:5 "${slow[@]}"
 job=$("$submit" anim.toml 4 --array=2 -o "logs/%A_%a.log" -- -o slow/f.####.png "${slow[@]}")
-for _ in $(seq 1 600); do
+for _ in $(seq 1 1200); do
   [ -e slow/f.0004.png ] && break
   [ -n "$(squeue -h -j "$job")" ] || fail "chunk 2 ended before its first frame: $(cat logs/"$job"_2.log)"
   sleep 0.1
 done
-[ -e slow/f.0004.png ] || fail "chunk 2 wrote no frame in 60 s"
+[ -e slow/f.0004.png ] || fail "chunk 2 wrote no frame in 120 s"
 scancel --full --signal=KILL "${job}_2"
 wait_gone "$job"
 [ ! -e slow/f.0005.png ] || fail "frame 5 finished before the kill: the test needs a slower frame"
