@@ -52,8 +52,6 @@ Points run_list(const anim::DeformerList& list, const Points& rest, const anim::
     return out;
 }
 
-
-
 float max_error(const glm::vec3& a, const glm::vec3& b) {
     const glm::vec3 d = glm::abs(a - b);
     return std::max({d.x, d.y, d.z});

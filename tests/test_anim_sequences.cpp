@@ -42,8 +42,6 @@ std::string obj_text(const Points& v, const std::vector<glm::uvec3>& faces) {
     return s;
 }
 
-
-
 Points deformed(const MeshObject& obj, float t) {
     Points out(obj.mesh.rest.size());
     anim::deform(obj.mesh.rest, obj.rest_info, obj.deformers, t, out);
@@ -452,8 +450,7 @@ TEST_CASE("a mesh sequence with size is mapped through the first frame's fit",
 // Deformers that keep per-vertex data fixed when made (a skinning rig's weights, morph shapes)
 // cannot follow a mesh sequence whose frames may change vertex count or order: loading refuses
 // them with an InputError naming the deformer, never skinning past the end of the weights.
-TEST_CASE("chain on a mesh sequence is refused when loading",
-          "[anim_seq][sequence]") {
+TEST_CASE("chain on a mesh sequence is refused when loading", "[anim_seq][sequence]") {
     drtest::TempDir dir;
     write_grid_frames(dir, 3, 2);
     const std::string path =

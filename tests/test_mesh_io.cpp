@@ -194,8 +194,7 @@ TEST_CASE("bad mesh files are InputErrors naming the file", "[io]") {
     }
 }
 
-TEST_CASE("malformed ASCII meshes are InputErrors, never silently wrong geometry",
-          "[io]") {
+TEST_CASE("malformed ASCII meshes are InputErrors, never silently wrong geometry", "[io]") {
     // OpenMesh's ASCII OFF reader ignores stream failures: after a bad number it keeps going with
     // stale or uninitialised values (its result then depends on what was loaded before), and
     // its OBJ reader drops a vertex line it cannot parse, shifting the ids of later vertices.

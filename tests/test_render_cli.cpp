@@ -440,8 +440,7 @@ TEST_CASE("render: sequence paths are relative to the sequence file, -o to the w
     CHECK(p.data[centre] != p.data[corner]);
 }
 
-TEST_CASE("render: a frame field in a directory name writes every frame or none",
-          "[render_cli]") {
+TEST_CASE("render: a frame field in a directory name writes every frame or none", "[render_cli]") {
     // A frame field in a directory name: every frame's directory must be made (and checked)
     // before rendering, not only the first one's, or the run would stop part-way.
     TempDir d;

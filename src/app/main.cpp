@@ -1,7 +1,7 @@
 // deformray's command line. Exit status (README, "Exit status"): 0 success, 1 an internal
 // failure, 2 bad input (a flag, a file or its contents), 3 a sweep's policies disagree, 4 output
-// could not be written (a full disk), 5 `verify` found frames missing or incomplete, 130 / 143 interrupted by SIGINT / SIGTERM. One line on
-// stderr says what and where.
+// could not be written (a full disk), 5 `verify` found frames missing or incomplete, 130 / 143
+// interrupted by SIGINT / SIGTERM. One line on stderr says what and where.
 #include <cstdio>
 #include <map>
 
@@ -12,7 +12,8 @@ int main(int argc, char** argv) {
     CLI::App app{"deformray: ray tracing of deforming triangle meshes with refit AABB trees"};
     app.footer(
         "Exit status: 0 success; 1 internal error; 2 bad input (a flag, a file or its contents); "
-        "3 sweep: policies disagree on an image; 4 output could not be written (disk full); 5 verify: frames missing or "
+        "3 sweep: policies disagree on an image; 4 output could not be written (disk full); 5 "
+        "verify: frames missing or "
         "incomplete; "
         "130 / 143 interrupted by SIGINT / SIGTERM (rerun with --resume).");
     app.require_subcommand(1);
