@@ -49,9 +49,13 @@ void gather_vertices(MeshTraceTree& tree, const TriangleMesh& mesh) {
 
 MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh) {
     MeshTraceTree tree;
-    tree.wide = collapse(bvh);
-    gather_vertices(tree, mesh);
+    remake_trace_tree(tree, bvh, mesh);
     return tree;
+}
+
+void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
+    collapse_into(bvh, tree.wide);
+    gather_vertices(tree, mesh);
 }
 
 void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {

@@ -81,6 +81,8 @@ struct MeshTraceTree {
 
 // After a build of `bvh` over `mesh`: collapse it and gather the vertices.
 MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh);
+// The same into `tree`, reusing its storage (for rebuilds during an animation).
+void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
 // After a refit of `bvh` (the same tree, new positions): refresh boxes and vertices in place.
 void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
 

@@ -47,9 +47,21 @@ void set_slot_box(WideNode& w, int k, const Aabb& box) {
 
 WideBvh collapse(const Bvh& bvh) {
     WideBvh wide;
-    if (bvh.empty()) return wide;
-    wide.prims = bvh.prims;
+    collapse_into(bvh, wide);
+    return wide;
+}
+
+void collapse_into(const Bvh& bvh, WideBvh& wide) {
+    wide.nodes.clear();
+    wide.source.clear();
+    wide.prims.clear();
+    if (bvh.empty()) return;
+    wide.prims.assign(bvh.prims.begin(), bvh.prims.end());
     wide.root_box = bvh.nodes[0].box();
+    // A wide node takes at least one interior binary node, so this bounds the growth.
+    const size_t most = bvh.nodes.size() / 2 + 1;
+    wide.nodes.reserve(most);
+    wide.source.reserve(most * kWidth);
     // (binary node to open, wide node that receives its slots)
     std::vector<std::pair<uint32_t, uint32_t>> todo{{0, 0}};
     wide.nodes.emplace_back();
@@ -80,7 +92,6 @@ WideBvh collapse(const Bvh& bvh) {
         std::copy(source, source + kWidth, wide.source.begin() + size_t(w) * kWidth);
     }
     wide.source.resize(wide.nodes.size() * kWidth, kNoSource);
-    return wide;
 }
 
 void refresh(WideBvh& wide, const Bvh& bvh) {

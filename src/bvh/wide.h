@@ -42,6 +42,9 @@ struct WideBvh {
 // The wide tree of a binary one: each wide node takes a binary node and opens its interior
 // descendants, largest surface area first, until it has kWidth slots or only leaves.
 WideBvh collapse(const Bvh& bvh);
+// The same into `wide`, keeping its storage: an animation rebuilds often, and fresh memory for
+// every rebuild costs page faults comparable to the collapse itself.
+void collapse_into(const Bvh& bvh, WideBvh& wide);
 // After `bvh` was refit: every slot's box becomes its source node's box again, bit for bit.
 void refresh(WideBvh& wide, const Bvh& bvh);
 

@@ -140,7 +140,7 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
             },
             [&] {
                 rebuild_bvh(obj.bvh, obj.mesh, build, scene.build_workspace);
-                obj.trace = make_trace_tree(obj.bvh, obj.mesh);
+                remake_trace_tree(obj.trace, obj.bvh, obj.mesh);
             });
         count(stats, step);
         if (!obj.animated()) continue;

@@ -142,7 +142,7 @@ class DeformrayEngine {
     void build() {
         rebuild_bvh(bvh_, mesh_, options_, workspace_);
         Stopwatch clock;
-        trace_ = make_trace_tree(bvh_, mesh_);
+        remake_trace_tree(trace_, bvh_, mesh_);
         collapse_ms.push_back(clock.ms());
     }
     void refit() {
