@@ -10,6 +10,7 @@ namespace {
 struct TreeStep {
     bool built = false;
     double ms = 0;
+    TreeMetrics metrics;  // the tree's, after this step
 };
 
 // Chooses refit or rebuild for one tree. `refit_tree` and `build_tree` do the work; metrics are
@@ -25,6 +26,7 @@ TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, TreeCo
         build_tree();
         cost.on_build(build_clock.ms());
         at_build = compute_metrics(bvh);
+        step.metrics = at_build;
         built_frame = frame;
         step.built = true;
     };
@@ -36,7 +38,8 @@ TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, TreeCo
     } else {
         refit_tree();
         if (policy.measures_tree()) {
-            const TreeMetrics m = compute_metrics(bvh);
+            step.metrics = compute_metrics(bvh);
+            const TreeMetrics& m = step.metrics;
             // A flat mesh (a sheet) has no volume; its boxes' summed area measures it instead.
             h.volume_ratio = at_build.total_volume > 0 ? m.total_volume / at_build.total_volume
                              : at_build.total_area > 0 ? m.total_area / at_build.total_area
@@ -46,6 +49,9 @@ TreeStep step_tree(Bvh& bvh, TreeMetrics& at_build, int64_t& built_frame, TreeCo
         }
     }
     step.ms = clock.ms();
+    // Outside the timed part, as before: only volume:G and sah:G need the refit tree's metrics
+    // to decide, but the caller always needs them.
+    if (!step.built && !policy.measures_tree()) step.metrics = compute_metrics(bvh);
     return step;
 }
 
@@ -80,7 +86,7 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
         },
         [&] { scene.top = build_bvh(world_boxes(), build); });
     count(stats, step);
-    scene.top_cost.degraded = changed_since_build(compute_metrics(scene.top), at_build);
+    scene.top_cost.degraded = changed_since_build(step.metrics, at_build);
 }
 
 // Replaces the rest pose with this frame's file; true when its faces differ from the last ones.
@@ -144,7 +150,7 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
             });
         count(stats, step);
         if (!obj.animated()) continue;
-        const TreeMetrics m = compute_metrics(obj.bvh);
+        const TreeMetrics& m = step.metrics;
         obj.cost.degraded = changed_since_build(m, obj.metrics_at_build);
         stats.sah_cost += m.sah_cost;
         stats.volume += m.total_volume;
