@@ -66,6 +66,12 @@ inline bool same_bits(const dr::Aabb& a, const dr::Aabb& b) {
     return std::memcmp(&a, &b, sizeof(dr::Aabb)) == 0;
 }
 
+// The same nodes and primitive order, bit for bit.
+inline bool same_bits(const dr::Bvh& a, const dr::Bvh& b) {
+    return a.prims == b.prims && a.nodes.size() == b.nodes.size() &&
+           std::memcmp(a.nodes.data(), b.nodes.data(), a.nodes.size() * sizeof(dr::Node)) == 0;
+}
+
 inline std::string describe(const dr::Aabb& b) {
     std::ostringstream s;
     s.precision(9);

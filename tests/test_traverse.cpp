@@ -258,9 +258,11 @@ TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", 
                     Bvh bvh = rest_trees[k];
                     refit(bvh, mesh);
                     CHECK(compare_with_brute_force(bvh, mesh, rays, expect, expect_any) == 0);
-                    INFO("its wide trace tree, collapsed at rest and refreshed");
+                    INFO("its wide trace tree, collapsed at rest and refit with the tree");
+                    Bvh with_trace = rest_trees[k];
                     MeshTraceTree tree = rest_trace_trees[k];
-                    refresh_trace_tree(tree, bvh, mesh);
+                    refit_mesh_tree(with_trace, tree, mesh);
+                    CHECK(drtest::same_bits(with_trace, bvh));
                     CHECK(compare_with_brute_force(tree, rays, expect, expect_any) == 0);
                 }
             }

@@ -3,6 +3,8 @@
 // after refits, checked against boxes recomputed from the triangles), and the vertices gathered
 // in leaf order are the mesh's. Rays through it are checked against brute force in
 // test_traverse.cpp.
+#include <tbb/global_control.h>
+
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <map>
@@ -30,7 +32,17 @@ size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const Triangl
         if (bad++ < 5) FAIL_CHECK(what);
     };
     const WideBvh& w = tree.wide;
-    if (w.source.size() != w.nodes.size() * kWidth) fail("source has the wrong size");
+    if (w.slot_of.size() != bvh.nodes.size()) fail("slot_of has the wrong size");
+    // Inverted: the binary node of every wide slot, each slot claimed at most once.
+    std::vector<uint32_t> source(w.nodes.size() * kWidth, kNoSource);
+    for (uint32_t b = 0; b < w.slot_of.size(); ++b) {
+        const uint32_t s = w.slot_of[b];
+        if (s == kNoSource) continue;
+        if (s >= source.size() || source[s] != kNoSource)
+            fail("binary node " + std::to_string(b) + " has a bad or shared slot");
+        else
+            source[s] = b;
+    }
     if (w.prims != bvh.prims) fail("prims differ from the binary tree's");
     if (!drtest::same_bits(w.root_box, bvh.nodes[0].box())) fail("root box differs");
     std::map<uint32_t, int> leaves_seen;  // binary leaf -> times it is a wide slot
@@ -39,7 +51,7 @@ size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const Triangl
         const WideNode& n = w.nodes[i];
         for (int k = 0; k < kWidth; ++k) {
             const std::string at = "node " + std::to_string(i) + " slot " + std::to_string(k);
-            const uint32_t s = w.source[size_t(i) * kWidth + k];
+            const uint32_t s = source[size_t(i) * kWidth + k];
             if (s == kNoSource) {
                 if (!slot_box(n, k).empty()) fail(at + ": unused slot with a box");
                 if (n.count[k] != 0) fail(at + ": unused slot with primitives");
@@ -58,7 +70,7 @@ size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const Triangl
                 fail(at + ": interior slot does not point to a later wide node");
             } else {
                 ++referenced[n.first[k]];
-                if (w.source[size_t(n.first[k]) * kWidth] == kNoSource)
+                if (source[size_t(n.first[k]) * kWidth] == kNoSource)
                     fail(at + ": its wide node is empty");
             }
         }
@@ -117,7 +129,7 @@ TEST_CASE("wide tree: every binary leaf once, slot boxes equal their sources bit
         }
 }
 
-TEST_CASE("wide tree: refreshed after every refit, boxes and vertices equal the refit tree's",
+TEST_CASE("wide tree: refit with the binary tree, boxes and vertices equal a plain refit's",
           "[wide]") {
     for (const BuildOptions& o : drtest::option_sets({2, 4})) {
         INFO(drtest::name_of(o));
@@ -128,12 +140,39 @@ TEST_CASE("wide tree: refreshed after every refit, boxes and vertices equal the 
         for (int frame = 1; frame <= 4; ++frame) {
             INFO("frame " << frame);
             wave(mesh, 0.7f * float(frame));
-            refit(bvh, mesh);
-            refresh_trace_tree(tree, bvh, mesh);
+            Bvh plain = bvh;
+            refit(plain, mesh);
+            refit_mesh_tree(bvh, tree, mesh);
+            CHECK(drtest::same_bits(bvh, plain));
             CHECK(check_trace_tree(tree, bvh, mesh) == 0);
         }
         // The refresh did change the boxes (the test above is not vacuous).
         CHECK(std::memcmp(at_rest.data(), tree.wide.nodes.data(),
                           at_rest.size() * sizeof(WideNode)) != 0);
     }
+}
+
+TEST_CASE("wide tree: collapse and refit give the same bits on one thread and on all", "[wide]") {
+    // Large enough for the parallel paths: marking tasks, fill chunks and refit subtrees.
+    TriangleMesh mesh = make_triangle_soup(120000, 0.01f, 4);
+    Bvh bvh = build_bvh(mesh, {});
+    auto collapse_and_refit = [&](int threads) {
+        tbb::global_control gc(tbb::global_control::max_allowed_parallelism, size_t(threads));
+        Bvh b = bvh;
+        MeshTraceTree tree = make_trace_tree(b, mesh);
+        wave(mesh, 1.3f);
+        refit_mesh_tree(b, tree, mesh);
+        mesh.current = mesh.rest;
+        return std::make_pair(b, tree);
+    };
+    const auto [bvh1, one] = collapse_and_refit(1);
+    const auto [bvhn, all] = collapse_and_refit(8);
+    CHECK(drtest::same_bits(bvh1, bvhn));
+    REQUIRE(one.wide.nodes.size() == all.wide.nodes.size());
+    CHECK(std::memcmp(one.wide.nodes.data(), all.wide.nodes.data(),
+                      one.wide.nodes.size() * sizeof(WideNode)) == 0);
+    CHECK(one.wide.slot_of == all.wide.slot_of);
+    CHECK(drtest::bit_differences(one.verts, all.verts) == 0);
+    wave(mesh, 1.3f);
+    CHECK(check_trace_tree(all, bvhn, mesh) == 0);
 }

@@ -3,6 +3,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <cassert>
+
 #include "base/huge_pages.h"
 
 namespace dr {
@@ -58,9 +60,28 @@ void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& 
     gather_vertices(tree, mesh);
 }
 
-void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
-    refresh(tree.wide, bvh);
-    gather_vertices(tree, mesh);
+void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {
+    assert(tree.verts.size() == 3 * bvh.prims.size() &&
+           tree.wide.slot_of.size() == bvh.nodes.size());
+    const uint32_t* all_prims = bvh.prims.data();
+    glm::vec3* verts = tree.verts.data();
+    refit_with_leaf_bounds(
+        bvh,
+        [&](std::span<const uint32_t> prims) {
+            glm::vec3* v = verts + 3 * size_t(prims.data() - all_prims);
+            Aabb box;
+            for (uint32_t p : prims) {
+                const glm::uvec3 t = mesh.indices[p];
+                v[0] = mesh.current[t.x];
+                v[1] = mesh.current[t.y];
+                v[2] = mesh.current[t.z];
+                box.grow(triangle_box(v[0], v[1], v[2]));  // as mesh.triangle_bounds(p)
+                v += 3;
+            }
+            return box;
+        },
+        [&](size_t i, const Aabb& box) { update_slot(tree.wide, i, box); });
+    if (!bvh.empty()) tree.wide.root_box = bvh.nodes[0].box();
 }
 
 }  // namespace dr

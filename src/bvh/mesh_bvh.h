@@ -83,8 +83,10 @@ struct MeshTraceTree {
 MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh);
 // The same into `tree`, reusing its storage (for rebuilds during an animation).
 void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
-// After a refit of `bvh` (the same tree, new positions): refresh boxes and vertices in place.
-void refresh_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
+// refit(bvh, mesh) with its trace tree (made from this bvh) in the same pass: each leaf gathers
+// its triangles' vertices and bounds those, and each new box also goes to its wide slot. One pass
+// over the mesh and the nodes rather than three.
+void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh);
 
 // The triangle at `slot` of the trace tree.
 inline bool intersect_slot(const MeshTraceTree& tree, const ShearedRay& sr, uint32_t slot,

@@ -25,27 +25,32 @@ constexpr size_t kTopNodes = (size_t(1) << (kTaskDepth + 1)) - 1;
 // Below this many nodes one thread sweeps the whole tree.
 constexpr size_t kParallelNodes = size_t(1) << 15;
 
-// A node's box from its primitives (a leaf) or its two children (already refit).
-template <class LeafBounds>
-void refit_node(Node* nodes, const uint32_t* prims, size_t i, LeafBounds& leaf_bounds) {
+// A node's box from its primitives (a leaf) or its two children (already refit), also handed to
+// on_box(i, box).
+template <class LeafBounds, class OnBox>
+void refit_node(Node* nodes, const uint32_t* prims, size_t i, LeafBounds& leaf_bounds,
+                OnBox& on_box) {
     Node& node = nodes[i];
+    Aabb box;
     if (node.is_leaf()) {
-        node.set_box(leaf_bounds(std::span<const uint32_t>(prims + node.first, node.count)));
-        return;
+        box = leaf_bounds(std::span<const uint32_t>(prims + node.first, node.count));
+    } else {
+        box = nodes[node.first].box();
+        box.grow(nodes[node.first + 1].box());
     }
-    Aabb box = nodes[node.first].box();
-    box.grow(nodes[node.first + 1].box());
     node.set_box(box);
+    on_box(i, box);
 }
 
 // Refits nodes [lo, hi) bottom-up, leaves and interior in one pass. Returns false, having read
 // nothing outside the range, at an interior node whose children are not after it in the range.
-template <class LeafBounds>
-bool sweep(Node* nodes, const uint32_t* prims, size_t lo, size_t hi, LeafBounds& leaf_bounds) {
+template <class LeafBounds, class OnBox>
+bool sweep(Node* nodes, const uint32_t* prims, size_t lo, size_t hi, LeafBounds& leaf_bounds,
+           OnBox& on_box) {
     for (size_t i = hi; i-- > lo;) {
         const Node& node = nodes[i];
         if (!node.is_leaf() && (node.first <= i || size_t(node.first) + 1 >= hi)) return false;
-        refit_node(nodes, prims, i, leaf_bounds);
+        refit_node(nodes, prims, i, leaf_bounds, on_box);
     }
     return true;
 }
@@ -107,15 +112,16 @@ struct Plan {
 }  // namespace refit_detail
 
 // leaf_bounds(std::span<const uint32_t> prims) -> Aabb over those primitives, exactly as a fresh
-// build would compute it (so that refit bounds equal rebuild bounds bit for bit).
-template <class LeafBounds>
-void refit_with_leaf_bounds(Bvh& bvh, LeafBounds&& leaf_bounds) {
+// build would compute it (so that refit bounds equal rebuild bounds bit for bit). on_box(i, box)
+// sees every node's new box as it is set, from a worker thread: for trees derived from this one.
+template <class LeafBounds, class OnBox>
+void refit_with_leaf_bounds(Bvh& bvh, LeafBounds&& leaf_bounds, OnBox&& on_box) {
     using namespace refit_detail;
     Node* nodes = bvh.nodes.data();
     const uint32_t* prims = bvh.prims.data();
     const size_t n = bvh.nodes.size();
     auto serial = [&] {
-        [[maybe_unused]] const bool ok = sweep(nodes, prims, 0, n, leaf_bounds);
+        [[maybe_unused]] const bool ok = sweep(nodes, prims, 0, n, leaf_bounds, on_box);
         assert(ok && "children must come after their parent");
     };
     if (n < kParallelNodes) return serial();
@@ -126,12 +132,18 @@ void refit_with_leaf_bounds(Bvh& bvh, LeafBounds&& leaf_bounds) {
         tbb::blocked_range<size_t>(0, plan.task_count, 1),
         [&](const tbb::blocked_range<size_t>& r) {
             for (size_t t = r.begin(); t < r.end(); ++t)
-                if (!sweep(nodes, prims, plan.task_lo[t], plan.task_hi[t], leaf_bounds))
+                if (!sweep(nodes, prims, plan.task_lo[t], plan.task_hi[t], leaf_bounds, on_box))
                     all_ok = false;
         });
     if (!all_ok) return serial();
     // The top nodes, deepest index first: their children are top nodes or refit task roots.
-    for (size_t k = plan.top_count; k-- > 0;) refit_node(nodes, prims, plan.top[k], leaf_bounds);
+    for (size_t k = plan.top_count; k-- > 0;)
+        refit_node(nodes, prims, plan.top[k], leaf_bounds, on_box);
+}
+
+template <class LeafBounds>
+void refit_with_leaf_bounds(Bvh& bvh, LeafBounds&& leaf_bounds) {
+    refit_with_leaf_bounds(bvh, leaf_bounds, [](size_t, const Aabb&) {});
 }
 
 }  // namespace dr

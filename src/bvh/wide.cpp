@@ -2,6 +2,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_for_each.h>
 
 #include <cassert>
 #include <utility>
@@ -36,11 +37,60 @@ int open_slots(const Bvh& bvh, uint32_t b, uint32_t slots[kWidth]) {
     return n;
 }
 
-void set_slot_box(WideNode& w, int k, const Aabb& box) {
-    for (int a = 0; a < 3; ++a) {
-        w.lo[a][k] = box.min[a];
-        w.hi[a][k] = box.max[a];
+// Below this depth of the wide tree the marking hands subtrees to other threads; beyond it each
+// thread walks its subtree alone (4^6 tasks at most, plenty for a few cores).
+constexpr int kTaskDepth = 6;
+
+// Sets marks[b] = 1 for every binary node that a wide node takes. Which nodes those are depends
+// only on the tree, so the marks come out the same in any order of work.
+void mark_wide_roots(const Bvh& bvh, std::vector<uint32_t>& marks) {
+    struct Pending {
+        uint32_t node;
+        int depth;
+    };
+    auto mark_subtree = [&](uint32_t root) {
+        uint32_t stack[detail::kWideStack];
+        int top = 0;
+        stack[top++] = root;
+        while (top > 0) {
+            const uint32_t b = stack[--top];
+            marks[b] = 1;
+            uint32_t slots[kWidth];
+            const int n = open_slots(bvh, b, slots);
+            for (int k = 0; k < n; ++k)
+                if (!bvh.nodes[slots[k]].is_leaf()) stack[top++] = slots[k];
+        }
+    };
+    const Pending root{0, 0};
+    tbb::parallel_for_each(&root, &root + 1, [&](Pending p, tbb::feeder<Pending>& feeder) {
+        if (p.depth >= kTaskDepth) return mark_subtree(p.node);
+        marks[p.node] = 1;
+        uint32_t slots[kWidth];
+        const int n = open_slots(bvh, p.node, slots);
+        for (int k = 0; k < n; ++k)
+            if (!bvh.nodes[slots[k]].is_leaf()) feeder.add({slots[k], p.depth + 1});
+    });
+}
+
+// The wide node of binary node `b` (a marked one); `rank` numbers the marked nodes.
+WideNode wide_node_of(const Bvh& bvh, uint32_t b, const std::vector<uint32_t>& rank,
+                      WideBvh& wide) {
+    uint32_t slots[kWidth];
+    const int n = open_slots(bvh, b, slots);
+    WideNode node{};
+    const uint32_t w = rank[b];
+    for (int k = 0; k < kWidth; ++k) {
+        if (k >= n) {
+            set_slot_box(node, k, Aabb{});
+            continue;
+        }
+        const Node& child = bvh.nodes[slots[k]];
+        set_slot_box(node, k, child.box());
+        node.first[k] = child.is_leaf() ? child.first : rank[slots[k]];
+        node.count[k] = child.count;
+        wide.slot_of[slots[k]] = w * kWidth + uint32_t(k);
     }
+    return node;
 }
 
 }  // namespace
@@ -52,60 +102,28 @@ WideBvh collapse(const Bvh& bvh) {
 }
 
 void collapse_into(const Bvh& bvh, WideBvh& wide) {
-    wide.nodes.clear();
-    wide.source.clear();
-    wide.prims.clear();
-    if (bvh.empty()) return;
+    if (bvh.empty()) {
+        wide.nodes.clear();
+        wide.slot_of.clear();
+        wide.prims.clear();
+        return;
+    }
+    const size_t n = bvh.nodes.size();
     wide.prims.assign(bvh.prims.begin(), bvh.prims.end());
     wide.root_box = bvh.nodes[0].box();
-    // A wide node takes at least one interior binary node, so this bounds the growth.
-    const size_t most = bvh.nodes.size() / 2 + 1;
-    wide.nodes.reserve(most);
-    wide.source.reserve(most * kWidth);
-    // (binary node to open, wide node that receives its slots)
-    std::vector<std::pair<uint32_t, uint32_t>> todo{{0, 0}};
-    wide.nodes.emplace_back();
-    while (!todo.empty()) {
-        const auto [b, w] = todo.back();
-        todo.pop_back();
-        uint32_t slots[kWidth];
-        const int n = open_slots(bvh, b, slots);
-        WideNode node{};
-        uint32_t source[kWidth];
-        for (int k = 0; k < kWidth; ++k) {
-            source[k] = k < n ? slots[k] : kNoSource;
-            set_slot_box(node, k, k < n ? bvh.nodes[slots[k]].box() : Aabb{});
-            if (k >= n) continue;
-            const Node& child = bvh.nodes[slots[k]];
-            if (child.is_leaf()) {
-                node.first[k] = child.first;
-                node.count[k] = child.count;
-            } else {
-                node.first[k] = uint32_t(wide.nodes.size());
-                wide.nodes.emplace_back();
-                todo.emplace_back(slots[k], node.first[k]);
-            }
-        }
-        wide.nodes[w] = node;
-        if (wide.source.size() < wide.nodes.size() * kWidth)
-            wide.source.resize(wide.nodes.size() * kWidth, kNoSource);
-        std::copy(source, source + kWidth, wide.source.begin() + size_t(w) * kWidth);
-    }
-    wide.source.resize(wide.nodes.size() * kWidth, kNoSource);
-}
-
-void refresh(WideBvh& wide, const Bvh& bvh) {
-    assert(wide.source.size() == wide.nodes.size() * kWidth);
-    if (wide.empty()) return;
-    wide.root_box = bvh.nodes[0].box();
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, wide.nodes.size(), 4096),
+    // Mark, number the marks in binary order (an exclusive scan: rank[n] is the count), fill.
+    std::vector<uint32_t>& rank = wide.rank_scratch;
+    rank.assign(n + 1, 0);
+    wide.slot_of.assign(n, kNoSource);
+    mark_wide_roots(bvh, rank);
+    uint32_t count = 0;
+    for (size_t b = 0; b <= n; ++b) count += std::exchange(rank[b], count);
+    wide.nodes.resize(count);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096),
                       [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i < r.end(); ++i)
-                              for (int k = 0; k < kWidth; ++k) {
-                                  const uint32_t s = wide.source[i * kWidth + k];
-                                  if (s != kNoSource)
-                                      set_slot_box(wide.nodes[i], k, bvh.nodes[s].box());
-                              }
+                          for (size_t b = r.begin(); b < r.end(); ++b)
+                              if (rank[b + 1] != rank[b])
+                                  wide.nodes[rank[b]] = wide_node_of(bvh, uint32_t(b), rank, wide);
                       });
 }
 

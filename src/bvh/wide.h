@@ -1,10 +1,11 @@
 #pragma once
 // A 4-wide tree for SIMD traversal, derived from the binary tree, which stays the contract
 // (DESIGN.md): it is what is built, refit exactly and validated. `collapse` derives the wide tree
-// once per build; every wide slot records the binary node it stands for, so after a refit
-// `refresh` copies those nodes' boxes back in one flat parallel gather, bit for bit the binary
-// boxes. The traversal is that of traverse.h four boxes at a time, with the same slab test in
-// SSE lanes (the same IEEE operations in the same order, so the same decisions per box).
+// once per build; every binary node that became a wide slot knows that slot, so a refit writes
+// each box it recomputes straight into the wide tree too (refit_mesh_tree in mesh_bvh.h), bit for
+// bit the binary box. The traversal is that of traverse.h four boxes at a time, with the same
+// slab test in SSE lanes (the same IEEE operations in the same order, so the same decisions per
+// box).
 #include <xmmintrin.h>
 
 #include <algorithm>
@@ -31,22 +32,38 @@ static_assert(sizeof(WideNode) == 128, "two cache lines per node");
 
 struct WideBvh {
     std::vector<WideNode> nodes;  // nodes[0] holds the root's children (or the root leaf)
-    // kWidth per node: the binary node each slot's box is copied from (kNoSource: unused slot).
-    std::vector<uint32_t> source;
+    // Per binary node: the wide slot (node * kWidth + slot) that holds its box, or kNoSource for
+    // the binary nodes opened inside a wide node.
+    std::vector<uint32_t> slot_of;
     std::vector<uint32_t> prims;  // the binary tree's, in the same order
     Aabb root_box;
+    // The collapse's own scratch (per binary node, plus one), kept to spare rebuilds page faults.
+    std::vector<uint32_t> rank_scratch;
 
     bool empty() const { return nodes.empty(); }
 };
 
 // The wide tree of a binary one: each wide node takes a binary node and opens its interior
-// descendants, largest surface area first, until it has kWidth slots or only leaves.
+// descendants, largest surface area first, until it has kWidth slots or only leaves. Wide nodes
+// are numbered in the order of the binary nodes they take, so children follow their parent and
+// the result does not depend on the number of threads.
 WideBvh collapse(const Bvh& bvh);
 // The same into `wide`, keeping its storage: an animation rebuilds often, and fresh memory for
 // every rebuild costs page faults comparable to the collapse itself.
 void collapse_into(const Bvh& bvh, WideBvh& wide);
-// After `bvh` was refit: every slot's box becomes its source node's box again, bit for bit.
-void refresh(WideBvh& wide, const Bvh& bvh);
+
+inline void set_slot_box(WideNode& w, int k, const Aabb& box) {
+    for (int a = 0; a < 3; ++a) {
+        w.lo[a][k] = box.min[a];
+        w.hi[a][k] = box.max[a];
+    }
+}
+
+// The box of binary node `b` after it changed (for refits that write both trees at once).
+inline void update_slot(WideBvh& wide, size_t b, const Aabb& box) {
+    const uint32_t s = wide.slot_of[b];
+    if (s != kNoSource) set_slot_box(wide.nodes[s / kWidth], int(s % kWidth), box);
+}
 
 namespace detail {
 

@@ -140,10 +140,7 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
         stats.deform_ms += deform_clock.ms();
         const TreeStep step = step_tree(
             obj.bvh, obj.metrics_at_build, obj.built_frame, obj.cost, frame, policy, new_topology,
-            [&] {
-                refit(obj.bvh, obj.mesh);
-                refresh_trace_tree(obj.trace, obj.bvh, obj.mesh);
-            },
+            [&] { refit_mesh_tree(obj.bvh, obj.trace, obj.mesh); },
             [&] {
                 rebuild_bvh(obj.bvh, obj.mesh, build, scene.build_workspace);
                 remake_trace_tree(obj.trace, obj.bvh, obj.mesh);

@@ -138,22 +138,18 @@ class DeformrayEngine {
         bvh_ = Bvh{};
         trace_ = MeshTraceTree{};
     }
-    // Both include deriving the trace tree from the binary one, also timed apart.
+    // Includes deriving the trace tree from the binary one, also timed apart.
     void build() {
         rebuild_bvh(bvh_, mesh_, options_, workspace_);
         Stopwatch clock;
         remake_trace_tree(trace_, bvh_, mesh_);
         collapse_ms.push_back(clock.ms());
     }
-    void refit() {
-        dr::refit(bvh_, mesh_);
-        Stopwatch clock;
-        refresh_trace_tree(trace_, bvh_, mesh_);
-        refresh_ms.push_back(clock.ms());
-    }
+    // The binary tree and the trace tree together, as the renderer refits them.
+    void refit() { refit_mesh_tree(bvh_, trace_, mesh_); }
     const Bvh& tree() const { return bvh_; }
 
-    std::vector<double> collapse_ms, refresh_ms;  // every build's and every refit's, all runs
+    std::vector<double> collapse_ms;  // every build's, all runs
 
     PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
         Ray r;
@@ -583,8 +579,6 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
               median_or_none(emf.refit_ms), "<= 0.6", &targets, "refit");
     print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
     print_row("  of deformray's build: trace tree collapse ms", median(dr_engine.collapse_ms),
-              std::nullopt);
-    print_row("  of deformray's refit: trace tree refresh ms", median_or_none(dr_engine.refresh_ms),
               std::nullopt);
     const int last = a.frames - 1;
     const std::string lf = " (frame " + std::to_string(last) + ")";
