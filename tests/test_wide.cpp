@@ -24,6 +24,29 @@ dr::Aabb slot_box(const WideNode& n, int k) {
     return b;
 }
 
+// The packets of binary leaf `b` from packet `first`: its triangles in leaf order with their
+// current vertices, unused lanes zero.
+template <class Fail>
+void check_packets(const MeshTraceTree& tree, uint32_t first, const Bvh& bvh,
+                   const TriangleMesh& mesh, const Node& b, std::vector<int>& uses, Fail& fail) {
+    for (uint32_t j = 0; j < packets_for(b.count) * kPacketLanes; ++j) {
+        const TrianglePacket& p = tree.packets[first + j / kPacketLanes];
+        if (j % kPacketLanes == 0) ++uses[first + j / kPacketLanes];
+        const int lane = int(j % kPacketLanes);
+        std::vector<glm::vec3> got{p.vertex(0, lane), p.vertex(1, lane), p.vertex(2, lane)};
+        std::vector<glm::vec3> expect(3, glm::vec3(0.f));
+        uint32_t id = 0;
+        if (j < b.count) {
+            id = bvh.prims[b.first + j];
+            const glm::uvec3 t = mesh.indices[id];
+            expect = {mesh.current[t.x], mesh.current[t.y], mesh.current[t.z]};
+        }
+        if (p.prim[lane] != id || drtest::bit_differences(got, expect) != 0)
+            fail("packet " + std::to_string(first + j / kPacketLanes) + " lane " +
+                 std::to_string(lane) + " differs from the leaf's triangle");
+    }
+}
+
 // Every rule of the derivation, against the binary tree and boxes recomputed from the triangles
 // (drtest::subtree_box). Returns the number of broken rules; the first few are reported.
 size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
@@ -43,7 +66,7 @@ size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const Triangl
         else
             source[s] = b;
     }
-    if (w.prims != bvh.prims) fail("prims differ from the binary tree's");
+    std::vector<int> packet_uses(tree.packets.size(), 0);
     if (!drtest::same_bits(w.root_box, bvh.nodes[0].box())) fail("root box differs");
     std::map<uint32_t, int> leaves_seen;  // binary leaf -> times it is a wide slot
     std::vector<int> referenced(w.nodes.size(), 0);
@@ -64,8 +87,12 @@ size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const Triangl
                 fail(at + ": box differs from its triangles' " + drtest::describe(slot_box(n, k)));
             if (b.is_leaf()) {
                 ++leaves_seen[s];
-                if (n.first[k] != b.first || n.count[k] != b.count)
-                    fail(at + ": leaf range differs from binary node " + std::to_string(s));
+                if (n.count[k] != b.count)
+                    fail(at + ": leaf count differs from binary node " + std::to_string(s));
+                else if (size_t(n.first[k]) + packets_for(b.count) > tree.packets.size())
+                    fail(at + ": packets past the end");
+                else
+                    check_packets(tree, n.first[k], bvh, mesh, b, packet_uses, fail);
             } else if (n.count[k] != 0 || n.first[k] <= i || n.first[k] >= w.nodes.size()) {
                 fail(at + ": interior slot does not point to a later wide node");
             } else {
@@ -86,16 +113,8 @@ size_t check_trace_tree(const MeshTraceTree& tree, const Bvh& bvh, const Triangl
     if (leaves_seen.size() != binary_leaves) fail("a wide leaf slot is no binary leaf");
     for (uint32_t i = 1; i < w.nodes.size(); ++i)
         if (referenced[i] != 1) fail("wide node " + std::to_string(i) + " referenced wrongly");
-    if (tree.verts.size() != 3 * bvh.prims.size()) fail("gathered vertices: wrong count");
-    for (size_t i = 0; i < bvh.prims.size() && 3 * i + 2 < tree.verts.size(); ++i) {
-        const glm::uvec3 t = mesh.indices[bvh.prims[i]];
-        const std::vector<glm::vec3> expect{mesh.current[t.x], mesh.current[t.y],
-                                            mesh.current[t.z]};
-        const std::vector<glm::vec3> got(tree.verts.begin() + 3 * i,
-                                         tree.verts.begin() + 3 * i + 3);
-        if (drtest::bit_differences(got, expect) != 0)
-            fail("gathered vertices of slot " + std::to_string(i) + " differ");
-    }
+    for (size_t i = 0; i < packet_uses.size(); ++i)
+        if (packet_uses[i] != 1) fail("packet " + std::to_string(i) + " is not one leaf's");
     return bad;
 }
 
@@ -172,7 +191,9 @@ TEST_CASE("wide tree: collapse and refit give the same bits on one thread and on
     CHECK(std::memcmp(one.wide.nodes.data(), all.wide.nodes.data(),
                       one.wide.nodes.size() * sizeof(WideNode)) == 0);
     CHECK(one.wide.slot_of == all.wide.slot_of);
-    CHECK(drtest::bit_differences(one.verts, all.verts) == 0);
+    REQUIRE(one.packets.size() == all.packets.size());
+    CHECK(std::memcmp(one.packets.data(), all.packets.data(),
+                      one.packets.size() * sizeof(TrianglePacket)) == 0);
     wave(mesh, 1.3f);
     CHECK(check_trace_tree(all, bvhn, mesh) == 0);
 }

@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 
 #include <cassert>
+#include <utility>
 
 #include "base/huge_pages.h"
 
@@ -33,17 +34,51 @@ void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options
 
 namespace {
 
-void gather_vertices(MeshTraceTree& tree, const TriangleMesh& mesh) {
-    const std::vector<uint32_t>& prims = tree.wide.prims;
-    tree.verts.resize(prims.size() * 3);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, prims.size(), 8192),
+// The packets of a leaf holding `prims` (their index triples in `tris`), from the mesh's current
+// positions; returns their box, the same as mesh_prims_bounds.
+Aabb gather_leaf(const TriangleMesh& mesh, std::span<const uint32_t> prims, const glm::uvec3* tris,
+                 TrianglePacket* out) {
+    Aabb box;
+    for (size_t i = 0; i < prims.size(); ++i) {
+        const glm::uvec3 t = tris[i];
+        const glm::vec3 p0 = mesh.current[t.x], p1 = mesh.current[t.y], p2 = mesh.current[t.z];
+        out[i / kPacketLanes].set(int(i % kPacketLanes), prims[i], p0, p1, p2);
+        box.grow(triangle_box(p0, p1, p2));  // as mesh.triangle_bounds
+    }
+    return box;
+}
+
+// Gives every wide leaf slot its run of packets, in the order of the wide nodes, and fills them.
+void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
+    resize_on_huge_pages(tree.leaf_tris, bvh.prims.size());
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, bvh.prims.size(), 8192),
                       [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i < r.end(); ++i) {
-                              const glm::uvec3 t = mesh.indices[prims[i]];
-                              tree.verts[3 * i + 0] = mesh.current[t.x];
-                              tree.verts[3 * i + 1] = mesh.current[t.y];
-                              tree.verts[3 * i + 2] = mesh.current[t.z];
-                          }
+                          for (size_t i = r.begin(); i < r.end(); ++i)
+                              tree.leaf_tris[i] = mesh.indices[bvh.prims[i]];
+                      });
+    std::vector<WideNode>& nodes = tree.wide.nodes;
+    // Until it is rewritten here, a leaf slot's `first` is the binary leaf's, into bvh.prims.
+    std::vector<uint32_t>& prims_first = tree.wide.rank_scratch;
+    resize_on_huge_pages(prims_first, nodes.size() * kWidth);
+    uint32_t packets = 0;
+    for (size_t i = 0; i < nodes.size(); ++i)
+        for (int k = 0; k < kWidth; ++k) {
+            if (nodes[i].count[k] == 0) continue;
+            prims_first[i * kWidth + k] = std::exchange(nodes[i].first[k], packets);
+            packets += packets_for(nodes[i].count[k]);
+        }
+    resize_on_huge_pages(tree.packets, packets);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes.size(), 1024),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t i = r.begin(); i < r.end(); ++i)
+                              for (int k = 0; k < kWidth; ++k) {
+                                  const uint32_t n = nodes[i].count[k];
+                                  if (n == 0) continue;
+                                  TrianglePacket* out = &tree.packets[nodes[i].first[k]];
+                                  for (uint32_t j = 0; j < packets_for(n); ++j) out[j] = {};
+                                  const uint32_t at = prims_first[i * kWidth + k];
+                                  gather_leaf(mesh, {&bvh.prims[at], n}, &tree.leaf_tris[at], out);
+                              }
                       });
 }
 
@@ -57,31 +92,22 @@ MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh) {
 
 void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
     collapse_into(bvh, tree.wide);
-    gather_vertices(tree, mesh);
+    lay_out_packets(tree, bvh, mesh);
 }
 
 void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {
-    assert(tree.verts.size() == 3 * bvh.prims.size() &&
-           tree.wide.slot_of.size() == bvh.nodes.size());
+    assert(tree.wide.slot_of.size() == bvh.nodes.size());
+    WideBvh& wide = tree.wide;
     const uint32_t* all_prims = bvh.prims.data();
-    glm::vec3* verts = tree.verts.data();
     refit_with_leaf_bounds(
         bvh,
-        [&](std::span<const uint32_t> prims) {
-            glm::vec3* v = verts + 3 * size_t(prims.data() - all_prims);
-            Aabb box;
-            for (uint32_t p : prims) {
-                const glm::uvec3 t = mesh.indices[p];
-                v[0] = mesh.current[t.x];
-                v[1] = mesh.current[t.y];
-                v[2] = mesh.current[t.z];
-                box.grow(triangle_box(v[0], v[1], v[2]));  // as mesh.triangle_bounds(p)
-                v += 3;
-            }
-            return box;
+        [&](std::span<const uint32_t> prims, size_t leaf) {
+            const uint32_t s = wide.slot_of[leaf];  // every binary leaf is a wide slot
+            return gather_leaf(mesh, prims, &tree.leaf_tris[size_t(prims.data() - all_prims)],
+                               &tree.packets[wide.nodes[s / kWidth].first[s % kWidth]]);
         },
-        [&](size_t i, const Aabb& box) { update_slot(tree.wide, i, box); });
-    if (!bvh.empty()) tree.wide.root_box = bvh.nodes[0].box();
+        [&](size_t i, const Aabb& box) { update_slot(wide, i, box); });
+    if (!bvh.empty()) wide.root_box = bvh.nodes[0].box();
 }
 
 }  // namespace dr

@@ -8,6 +8,7 @@
 #include "bvh/wide.h"
 #include "geom/mesh.h"
 #include "geom/triangle.h"
+#include "geom/triangle_packet.h"
 
 namespace dr {
 
@@ -30,8 +31,9 @@ inline Aabb mesh_prims_bounds(const TriangleMesh& mesh, std::span<const uint32_t
 }
 
 inline void refit(Bvh& bvh, const TriangleMesh& mesh) {
-    refit_with_leaf_bounds(
-        bvh, [&](std::span<const uint32_t> prims) { return mesh_prims_bounds(mesh, prims); });
+    refit_with_leaf_bounds(bvh, [&](std::span<const uint32_t> prims, size_t) {
+        return mesh_prims_bounds(mesh, prims);
+    });
 }
 
 // A mesh's triangles as the primitives of a tree built over them.
@@ -69,43 +71,109 @@ inline bool trace_any(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ray,
         counters);
 }
 
-// What rays walk: the wide tree of a mesh's binary tree, and each primitive's current vertices
-// copied in leaf order, so that a leaf reads one contiguous run of memory rather than three
-// scattered vertices per triangle through the index array.
+// What rays walk: the wide tree of a mesh's binary tree, with each leaf's triangles copied into
+// packets of four (their current vertices and ids, in leaf order), so that a leaf is one or two
+// runs of memory tested a packet at a time rather than scattered vertices through the index
+// array. A wide leaf slot's `first` is its first packet; its count is still its triangles.
 struct MeshTraceTree {
     WideBvh wide;
-    std::vector<glm::vec3> verts;  // 3 per slot of wide.prims: its triangle's current positions
+    std::vector<TrianglePacket> packets;
+    // mesh.indices[bvh.prims[i]]: a refit reads each leaf's triangles in order, rather than
+    // scattered across the mesh's index array (the refit's main cost, in cache misses).
+    std::vector<glm::uvec3> leaf_tris;
 
     bool empty() const { return wide.empty(); }
 };
 
-// After a build of `bvh` over `mesh`: collapse it and gather the vertices.
+// After a build of `bvh` over `mesh`: collapse it and gather the triangles.
 MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh);
 // The same into `tree`, reusing its storage (for rebuilds during an animation).
 void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
 // refit(bvh, mesh) with its trace tree (made from this bvh) in the same pass: each leaf gathers
-// its triangles' vertices and bounds those, and each new box also goes to its wide slot. One pass
-// over the mesh and the nodes rather than three.
+// its triangles' vertices into its packets and bounds those, and each new box also goes to its
+// wide slot. One pass over the mesh and the nodes rather than three.
 void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh);
 
-// The triangle at `slot` of the trace tree.
-inline bool intersect_slot(const MeshTraceTree& tree, const ShearedRay& sr, uint32_t slot,
-                           float tmax, TriangleHit& out) {
-    const glm::vec3* v = &tree.verts[size_t(slot) * 3];
-    return intersect_triangle(sr, v[0], v[1], v[2], tmax, out);
+namespace detail {
+
+// The lanes in use of packet k of a leaf of `count` triangles.
+inline int valid_lanes(uint32_t k, uint32_t count) {
+    const uint32_t left = count - k * kPacketLanes;
+    return left >= uint32_t(kPacketLanes) ? (1 << kPacketLanes) - 1 : (1 << left) - 1;
+}
+
+// on_lane(packet, lane) for every lane of the leaf's packets that may be hit, in leaf order;
+// stops when it returns true. Returns whether it did.
+template <class OnLane>
+bool for_candidates(const MeshTraceTree& tree, const PacketRay& pr, uint32_t first, uint32_t count,
+                    OnLane&& on_lane) {
+    for (uint32_t k = 0; k < packets_for(count); ++k) {
+        const TrianglePacket& p = tree.packets[first + k];
+        for (int m = candidate_lanes(p, pr, valid_lanes(k, count)); m != 0; m &= m - 1)
+            if (on_lane(p, __builtin_ctz(unsigned(m)))) return true;
+    }
+    return false;
+}
+
+}  // namespace detail
+
+// closest_hit of traverse.h on a trace tree. take(prim, triangle_hit, best) is offered every
+// triangle hit within best.t and keeps it if it is closer; the walk then culls by best.t.
+template <class HitT, class Take>
+void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& take,
+                 TraceCounters& counters) {
+    const ShearedRay sr(ray);
+    const PacketRay pr(sr);
+    uint64_t tris = 0;
+    detail::walk(
+        tree.wide, ray, best.t,
+        [&](uint32_t first, uint32_t count) {
+            tris += count;
+            return detail::for_candidates(tree, pr, first, count,
+                                          [&](const TrianglePacket& p, int lane) {
+                                              TriangleHit th;
+                                              if (intersect_lane(sr, p, lane, best.t, th))
+                                                  take(p.prim[lane], th, best);
+                                              return false;
+                                          });
+        },
+        counters);
+    counters.tri_tests += tris;
+}
+
+// any_hit of traverse.h on a trace tree: whether any triangle is hit within ray.tmax. Counts the
+// triangles of a leaf up to the one that blocks, as the scalar walk does.
+inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
+    const ShearedRay sr(ray);
+    const PacketRay pr(sr);
+    uint64_t tris = 0;
+    bool blocked = false;
+    detail::walk(
+        tree.wide, ray, ray.tmax,
+        [&](uint32_t first, uint32_t count) {
+            uint32_t at = count;
+            blocked = detail::for_candidates(
+                tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
+                    TriangleHit th;
+                    if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;
+                    at = uint32_t(&p - &tree.packets[first]) * kPacketLanes + uint32_t(lane) + 1;
+                    return true;
+                });
+            tris += at;
+            return blocked;
+        },
+        counters);
+    counters.tri_tests += tris;
+    return blocked;
 }
 
 inline Hit trace_closest(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
-    const ShearedRay sr(ray);
     Hit best;
     best.t = ray.tmax;
     closest_hit(
-        tree.wide, ray, best,
-        [&](uint32_t slot, Hit& h) {
-            TriangleHit th;
-            const uint32_t p = tree.wide.prims[slot];
-            if (intersect_slot(tree, sr, slot, h.t, th) && closer(th.t, p, h))
-                h = {th.t, p, th.u, th.v};
+        tree, ray, best,
+        [](uint32_t p, const TriangleHit& th, Hit& h) {
+            if (closer(th.t, p, h)) h = {th.t, p, th.u, th.v};
         },
         counters);
     if (!best.found()) best.t = std::numeric_limits<float>::infinity();
@@ -113,14 +181,7 @@ inline Hit trace_closest(const MeshTraceTree& tree, const Ray& ray, TraceCounter
 }
 
 inline bool trace_any(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
-    const ShearedRay sr(ray);
-    return any_hit(
-        tree.wide, ray,
-        [&](uint32_t slot) {
-            TriangleHit th;
-            return intersect_slot(tree, sr, slot, ray.tmax, th);
-        },
-        counters);
+    return any_hit(tree, ray, counters);
 }
 
 }  // namespace dr

@@ -33,7 +33,7 @@ void refit_node(Node* nodes, const uint32_t* prims, size_t i, LeafBounds& leaf_b
     Node& node = nodes[i];
     Aabb box;
     if (node.is_leaf()) {
-        box = leaf_bounds(std::span<const uint32_t>(prims + node.first, node.count));
+        box = leaf_bounds(std::span<const uint32_t>(prims + node.first, node.count), i);
     } else {
         box = nodes[node.first].box();
         box.grow(nodes[node.first + 1].box());
@@ -111,9 +111,10 @@ struct Plan {
 
 }  // namespace refit_detail
 
-// leaf_bounds(std::span<const uint32_t> prims) -> Aabb over those primitives, exactly as a fresh
-// build would compute it (so that refit bounds equal rebuild bounds bit for bit). on_box(i, box)
-// sees every node's new box as it is set, from a worker thread: for trees derived from this one.
+// leaf_bounds(std::span<const uint32_t> prims, size_t leaf) -> Aabb over the primitives of node
+// `leaf`, exactly as a fresh build would compute it (so that refit bounds equal rebuild bounds bit
+// for bit). on_box(i, box) sees every node's new box as it is set, from a worker thread: for trees
+// derived from this one.
 template <class LeafBounds, class OnBox>
 void refit_with_leaf_bounds(Bvh& bvh, LeafBounds&& leaf_bounds, OnBox&& on_box) {
     using namespace refit_detail;

@@ -4,8 +4,11 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_for_each.h>
 
+#include <algorithm>
 #include <cassert>
 #include <utility>
+
+#include "base/huge_pages.h"
 
 namespace dr {
 
@@ -105,20 +108,20 @@ void collapse_into(const Bvh& bvh, WideBvh& wide) {
     if (bvh.empty()) {
         wide.nodes.clear();
         wide.slot_of.clear();
-        wide.prims.clear();
         return;
     }
     const size_t n = bvh.nodes.size();
-    wide.prims.assign(bvh.prims.begin(), bvh.prims.end());
     wide.root_box = bvh.nodes[0].box();
     // Mark, number the marks in binary order (an exclusive scan: rank[n] is the count), fill.
     std::vector<uint32_t>& rank = wide.rank_scratch;
-    rank.assign(n + 1, 0);
-    wide.slot_of.assign(n, kNoSource);
+    resize_on_huge_pages(rank, n + 1);
+    std::fill(rank.begin(), rank.end(), 0);
+    resize_on_huge_pages(wide.slot_of, n);
+    std::fill(wide.slot_of.begin(), wide.slot_of.end(), kNoSource);
     mark_wide_roots(bvh, rank);
     uint32_t count = 0;
     for (size_t b = 0; b <= n; ++b) count += std::exchange(rank[b], count);
-    wide.nodes.resize(count);
+    resize_on_huge_pages(wide.nodes, count);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096),
                       [&](const tbb::blocked_range<size_t>& r) {
                           for (size_t b = r.begin(); b < r.end(); ++b)

@@ -25,7 +25,9 @@ inline constexpr uint32_t kNoSource = 0xffffffffu;
 struct alignas(64) WideNode {
     float lo[3][kWidth];
     float hi[3][kWidth];
-    uint32_t first[kWidth];  // interior slot: its wide node; leaf slot: its first index in prims
+    // Interior slot: its wide node. Leaf slot: where its primitives start, as the tree's owner
+    // lays them out (collapse leaves the binary leaf's `first`, an index into its prims).
+    uint32_t first[kWidth];
     uint32_t count[kWidth];  // leaf slot: its number of primitives (> 0); otherwise 0
 };
 static_assert(sizeof(WideNode) == 128, "two cache lines per node");
@@ -35,7 +37,6 @@ struct WideBvh {
     // Per binary node: the wide slot (node * kWidth + slot) that holds its box, or kNoSource for
     // the binary nodes opened inside a wide node.
     std::vector<uint32_t> slot_of;
-    std::vector<uint32_t> prims;  // the binary tree's, in the same order
     Aabb root_box;
     // The collapse's own scratch (per binary node, plus one), kept to spare rebuilds page faults.
     std::vector<uint32_t> rank_scratch;
@@ -132,8 +133,8 @@ inline constexpr int kWideStack = kTraversalStack * (kWidth - 1);
 
 // The walk of both queries: slots nearest first, a subtree skipped when it starts beyond `tmax`
 // (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
-// leaves are tested; leaf(first, count) tests prims [first, first + count) and returns true to
-// end the walk. Box tests are counted here, in a local added once per ray.
+// leaves are tested; leaf(first, count) tests a leaf slot's primitives and returns true to end
+// the walk. Box tests are counted here, in a local added once per ray.
 template <class Leaf>
 void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
           TraceCounters& counters) {
@@ -177,41 +178,5 @@ void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
 }
 
 }  // namespace detail
-
-// closest_hit of traverse.h on the wide tree. intersect(slot, best) tests the primitive at
-// prims[slot] (the slot, so that callers can keep per-primitive data in leaf order).
-template <class HitT, class Intersect>
-void closest_hit(const WideBvh& tree, const Ray& ray, HitT& best, Intersect&& intersect,
-                 TraceCounters& counters) {
-    uint64_t tris = 0;
-    detail::walk(
-        tree, ray, best.t,
-        [&](uint32_t first, uint32_t count) {
-            tris += count;
-            for (uint32_t i = first; i < first + count; ++i) intersect(i, best);
-            return false;
-        },
-        counters);
-    counters.tri_tests += tris;
-}
-
-// any_hit of traverse.h on the wide tree; occluded(slot) tests the primitive at prims[slot].
-template <class Occluded>
-bool any_hit(const WideBvh& tree, const Ray& ray, Occluded&& occluded, TraceCounters& counters) {
-    uint64_t tris = 0;
-    bool blocked = false;
-    detail::walk(
-        tree, ray, ray.tmax,
-        [&](uint32_t first, uint32_t count) {
-            for (uint32_t i = first; i < first + count && !blocked; ++i) {
-                ++tris;
-                blocked = occluded(i);
-            }
-            return blocked;
-        },
-        counters);
-    counters.tri_tests += tris;
-    return blocked;
-}
 
 }  // namespace dr

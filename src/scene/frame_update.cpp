@@ -78,7 +78,7 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
     const TreeStep step = step_tree(
         scene.top, at_build, built_frame, scene.top_cost, frame, policy, false,
         [&] {
-            refit_with_leaf_bounds(scene.top, [&](std::span<const uint32_t> ids) {
+            refit_with_leaf_bounds(scene.top, [&](std::span<const uint32_t> ids, size_t) {
                 Aabb box;
                 for (uint32_t i : ids) box.grow(instance_world_box(scene, i));
                 return box;

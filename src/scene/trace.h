@@ -38,15 +38,10 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
         [&](uint32_t i, SceneHit& h) {
             const Instance& inst = scene.instances[i];
             const MeshObject& obj = scene.meshes[inst.mesh];
-            const Ray local = to_object(inst, ray);
-            const ShearedRay sr(local);
             closest_hit(
-                obj.trace.wide, local, h,
-                [&](uint32_t slot, SceneHit& hh) {
-                    TriangleHit th;
-                    const uint32_t p = obj.trace.wide.prims[slot];
-                    if (intersect_slot(obj.trace, sr, slot, hh.t, th) && closer(th.t, i, p, hh))
-                        hh = {th.t, i, p, th.u, th.v};
+                obj.trace, to_object(inst, ray), h,
+                [&](uint32_t p, const TriangleHit& th, SceneHit& hh) {
+                    if (closer(th.t, i, p, hh)) hh = {th.t, i, p, th.u, th.v};
                 },
                 counters);
         },
@@ -61,15 +56,7 @@ inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters
         [&](uint32_t i) {
             const Instance& inst = scene.instances[i];
             const MeshObject& obj = scene.meshes[inst.mesh];
-            const Ray local = to_object(inst, ray);
-            const ShearedRay sr(local);
-            return any_hit(
-                obj.trace.wide, local,
-                [&](uint32_t slot) {
-                    TriangleHit th;
-                    return intersect_slot(obj.trace, sr, slot, ray.tmax, th);
-                },
-                counters);
+            return any_hit(obj.trace, to_object(inst, ray), counters);
         },
         counters);
 }

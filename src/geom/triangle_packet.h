@@ -1,0 +1,82 @@
+#pragma once
+// Four triangles in SSE lanes, for a leaf's triangles to be tested at once. The packet test is a
+// filter in front of intersect_triangle, never a second definition of a hit: it forms the edge
+// functions of the watertight test with the same float operations in the same order, and drops
+// only the lanes where all three are non-zero and of mixed sign. intersect_triangle rejects
+// exactly those lanes on its float path, so every hit, tie and miss is decided by the scalar test
+// alone, and a tree with packets agrees with brute force bit for bit.
+#include <xmmintrin.h>
+
+#include <cstdint>
+#include <glm/glm.hpp>
+
+#include "geom/triangle.h"
+
+namespace dr {
+
+inline constexpr int kPacketLanes = 4;
+
+struct alignas(16) TrianglePacket {
+    float p[3][3][kPacketLanes];  // [vertex][axis][lane]
+    uint32_t prim[kPacketLanes];  // the triangles' ids; lanes past a leaf's end are unused
+
+    glm::vec3 vertex(int v, int lane) const {
+        return {p[v][0][lane], p[v][1][lane], p[v][2][lane]};
+    }
+    void set(int lane, uint32_t id, const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2) {
+        const glm::vec3* v[3] = {&p0, &p1, &p2};
+        for (int k = 0; k < 3; ++k)
+            for (int a = 0; a < 3; ++a) p[k][a][lane] = (*v[k])[a];
+        prim[lane] = id;
+    }
+};
+
+// Packets a leaf of `count` triangles takes.
+inline uint32_t packets_for(uint32_t count) {
+    return (count + kPacketLanes - 1) / kPacketLanes;
+}
+
+// ShearedRay broadcast to the lanes.
+struct PacketRay {
+    __m128 origin[3];  // indexed by ShearedRay's kx, ky, kz
+    __m128 sx, sy;
+    int kx, ky, kz;
+    explicit PacketRay(const ShearedRay& r) : kx(r.kx), ky(r.ky), kz(r.kz) {
+        for (int a = 0; a < 3; ++a) origin[a] = _mm_set1_ps(r.origin[a]);
+        sx = _mm_set1_ps(r.sx);
+        sy = _mm_set1_ps(r.sy);
+    }
+};
+
+// The lanes of `p` among `valid` (a bit per lane) that intersect_triangle might hit.
+inline int candidate_lanes(const TrianglePacket& p, const PacketRay& r, int valid) {
+    __m128 ex[3], ey[3];  // a, b, c of intersect_triangle, sheared: (ax, ay), (bx, by), (cx, cy)
+    for (int v = 0; v < 3; ++v) {
+        const __m128 dx = _mm_sub_ps(_mm_load_ps(p.p[v][r.kx]), r.origin[r.kx]);
+        const __m128 dy = _mm_sub_ps(_mm_load_ps(p.p[v][r.ky]), r.origin[r.ky]);
+        const __m128 dz = _mm_sub_ps(_mm_load_ps(p.p[v][r.kz]), r.origin[r.kz]);
+        ex[v] = _mm_sub_ps(dx, _mm_mul_ps(r.sx, dz));
+        ey[v] = _mm_sub_ps(dy, _mm_mul_ps(r.sy, dz));
+    }
+    const __m128 u = _mm_sub_ps(_mm_mul_ps(ex[2], ey[1]), _mm_mul_ps(ey[2], ex[1]));
+    const __m128 v = _mm_sub_ps(_mm_mul_ps(ex[0], ey[2]), _mm_mul_ps(ey[0], ex[2]));
+    const __m128 w = _mm_sub_ps(_mm_mul_ps(ex[1], ey[0]), _mm_mul_ps(ey[1], ex[0]));
+    const __m128 zero = _mm_setzero_ps();
+    const __m128 any_zero =
+        _mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero));
+    const __m128 any_neg =
+        _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
+    const __m128 any_pos =
+        _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
+    const int mixed = _mm_movemask_ps(_mm_andnot_ps(any_zero, _mm_and_ps(any_neg, any_pos)));
+    return valid & ~mixed;
+}
+
+// intersect_triangle on one lane of a packet.
+inline bool intersect_lane(const ShearedRay& r, const TrianglePacket& p, int lane, float tmax,
+                           TriangleHit& out) {
+    return intersect_triangle(r, p.vertex(0, lane), p.vertex(1, lane), p.vertex(2, lane), tmax,
+                              out);
+}
+
+}  // namespace dr
