@@ -51,11 +51,6 @@ Aabb gather_leaf(const TriangleMesh& mesh, std::span<const uint32_t> prims, cons
 // Gives every wide leaf slot its run of packets, in the order of the wide nodes, and fills them.
 void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
     resize_on_huge_pages(tree.leaf_tris, bvh.prims.size());
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, bvh.prims.size(), 8192),
-                      [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i < r.end(); ++i)
-                              tree.leaf_tris[i] = mesh.indices[bvh.prims[i]];
-                      });
     std::vector<WideNode>& nodes = tree.wide.nodes;
     // Until it is rewritten here, a leaf slot's `first` is the binary leaf's, into bvh.prims.
     std::vector<uint32_t>& prims_first = tree.wide.rank_scratch;
@@ -77,6 +72,8 @@ void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& me
                                   TrianglePacket* out = &tree.packets[nodes[i].first[k]];
                                   for (uint32_t j = 0; j < packets_for(n); ++j) out[j] = {};
                                   const uint32_t at = prims_first[i * kWidth + k];
+                                  for (uint32_t j = at; j < at + n; ++j)
+                                      tree.leaf_tris[j] = mesh.indices[bvh.prims[j]];
                                   gather_leaf(mesh, {&bvh.prims[at], n}, &tree.leaf_tris[at], out);
                               }
                       });

@@ -115,6 +115,13 @@ bool for_candidates(const MeshTraceTree& tree, const PacketRay& pr, uint32_t fir
     return false;
 }
 
+// Asks for the packets of a leaf (usually one) ahead of their test.
+inline auto leaf_prefetcher(const MeshTraceTree& tree) {
+    return [&tree](uint32_t first, uint32_t count) {
+        for (uint32_t k = 0; k < packets_for(count); ++k) prefetch_lines(&tree.packets[first + k]);
+    };
+}
+
 }  // namespace detail
 
 // closest_hit of traverse.h on a trace tree. take(prim, triangle_hit, best) is offered every
@@ -137,7 +144,7 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
                                               return false;
                                           });
         },
-        counters);
+        detail::leaf_prefetcher(tree), counters);
     counters.tri_tests += tris;
 }
 
@@ -162,7 +169,7 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
             tris += at;
             return blocked;
         },
-        counters);
+        detail::leaf_prefetcher(tree), counters);
     counters.tri_tests += tris;
     return blocked;
 }
