@@ -131,7 +131,7 @@ TEST_CASE("sequence defaults and contents", "[sequence]") {
         CHECK(s.samples == 1);
         CHECK(s.policy == "volume:1.5+every:20");
         CHECK(s.build.strategy == SplitStrategy::sah);
-        CHECK(s.build.leaf_size == 4);
+        CHECK(s.build.leaf_size == 16);
         CHECK(s.build.sah_bins == 10);
         // The default pattern, relative to the sequence file's directory.
         CHECK(s.pattern == (dir.path() / "out/frame.####.png").lexically_normal().string());

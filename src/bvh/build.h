@@ -20,10 +20,12 @@ struct BuildOptions {
     // Measured on a 1M-triangle torus: 8, 10, 16 and 32 bins trace within noise of each other
     // (SAH cost 51.0, 50.8, 50.7, 50.5) while the build takes 0.96, 0.98, 1.32 and 1.79 s.
     int sah_bins = 10;
-    // A node with at most this many primitives becomes a leaf. Measured on 1M triangles: leaf
-    // sizes 1, 2, 4 and 8 trace at 2.32, 2.40, 2.26, 2.24 Mrays/s on a loaded machine and build
-    // in 1.64, 1.48, 1.33, 0.84 s; 4 keeps both close to the best.
-    int leaf_size = 4;
+    // A node with at most this many primitives becomes a leaf. Since the trace tree tests a
+    // leaf's triangles four at a time, big leaves trace faster: W1 frame 19 (832k triangles),
+    // one thread, primary / shadow Mrays/s for leaf sizes 4, 8, 16: 12.4 / 1.70, 14.2 / 2.05,
+    // 15.1 / 2.19; the twist and explode workloads rank them the same. Fewer nodes also make
+    // builds and refits cheaper.
+    int leaf_size = 16;
 };
 
 // Throws InputError for a bad option (names the option); never for bad geometry.
