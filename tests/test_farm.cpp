@@ -116,6 +116,9 @@ TEST_CASE("verify: names missing and cut-short frames and the chunks to resubmit
     CHECK_THAT(r.out, Catch::Contains("chunk 3 (frames 6:7): 1 incomplete (7)\n"));
     CHECK_THAT(r.out, Catch::Contains("6 complete, 1 missing, 1 incomplete"));
     CHECK_THAT(r.out, Catch::EndsWith("resubmit: --array=0,3\n"));
+    // The report is ours alone: libpng, left to decode the cut frame, would print its own
+    // "libpng error: ..." line to stderr.
+    CHECK(r.err.empty());
 
     // Every frame checked against another size: all four chunks, as one Slurm range.
     r = run_deformray(d, verify + " --resolution 16x12");

@@ -318,6 +318,9 @@ TEST_CASE("render --resume renders only missing or incomplete frames, identicall
     r = render(d, seq, "-q --resume");
     REQUIRE(r.code == 0);
     check_redone({"f.0001.png", "f.0003.png", "f.0004.png", "f.0005.png"});
+    // Judging a frame is no error: libpng's own "libpng error: ..." line about the cut frame
+    // must not reach the user.
+    CHECK_THAT(r.err, !Catch::Contains("libpng"));
 
     // Nothing to do.
     age_all(out, t_old);

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "geom/mesh.h"
 #include "io/file_checks.h"
@@ -116,6 +117,31 @@ void write_complete_file(const Image& img, const std::string& temp, const std::s
     }
 }
 
+// Whether the PNG file at `path` holds its whole chunk structure: the signature, then chunks
+// whose declared lengths all fit, up to IEND. A frame cut short (a copy interrupted, a full disk)
+// fails this. It is checked before libpng sees the file because libpng meets a short read by
+// printing "libpng error: ..." to stderr and longjmp-ing out of OpenImageIO's read callback,
+// past the destructor of the message string it was building (a leak LeakSanitizer reports).
+bool png_chunks_complete(const std::string& path) {
+    std::error_code ec;
+    const uint64_t size = fs::file_size(path, ec);
+    std::ifstream in(path, std::ios::binary);
+    unsigned char head[8];
+    static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+    if (ec || !in.read(reinterpret_cast<char*>(head), 8) || std::memcmp(head, kSignature, 8) != 0)
+        return false;
+    for (uint64_t at = 8;;) {
+        unsigned char chunk[8];  // data length (big-endian), then type; data and CRC follow
+        if (!in.seekg(std::streamoff(at)) || !in.read(reinterpret_cast<char*>(chunk), 8))
+            return false;
+        const uint64_t length = uint64_t(chunk[0]) << 24 | uint64_t(chunk[1]) << 16 |
+                                uint64_t(chunk[2]) << 8 | uint64_t(chunk[3]);
+        at += 12 + length;
+        if (at > size) return false;
+        if (std::memcmp(chunk + 4, "IEND", 4) == 0) return true;
+    }
+}
+
 }  // namespace
 
 void check_image_format(const std::string& path) {
@@ -161,14 +187,25 @@ std::vector<std::string> partial_files(const std::string& path) {
 }
 
 bool image_complete(const std::string& path, int width, int height) {
+    if (lower_extension(path) == ".png" && !png_chunks_complete(path)) return false;
+    // A frame that does not decode is an answer here, not an error, so OpenImageIO's error
+    // messages are taken and dropped. They must be taken: OpenImageIO keeps each one in a
+    // thread-local table until retrieved, even after the ImageInput is gone, so a `verify` of
+    // many bad frames would otherwise pile them up.
     auto in = OIIO::ImageInput::open(path);
-    if (!in) return false;
+    if (!in) {
+        (void)OIIO::geterror();
+        return false;
+    }
     const OIIO::ImageSpec& spec = in->spec();
-    if (spec.width != width || spec.height != height) return false;
-    // A header alone proves nothing (a copy cut short keeps it): decode every pixel.
-    std::vector<float> pixels(size_t(spec.width) * spec.height * spec.nchannels);
-    const bool ok = in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data());
+    bool ok = spec.width == width && spec.height == height;
+    if (ok) {
+        // A header alone proves nothing (a copy cut short keeps it): decode every pixel.
+        std::vector<float> pixels(size_t(spec.width) * spec.height * spec.nchannels);
+        ok = in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data());
+    }
     in->close();
+    (void)in->geterror();
     return ok;
 }
 
