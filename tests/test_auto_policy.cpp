@@ -26,11 +26,14 @@ TreeHistory with_cost(double build_ms, double lost_ms, uint32_t since = 1) {
     return h;
 }
 
-// A sequence file: 48x36, one sun, the given [[meshes]] / [[instances]] tables.
-std::string small_sequence(int count, const std::string& meshes) {
+// A sequence file: width x height (48x36 by default), one sun, the given [[meshes]] /
+// [[instances]] tables.
+std::string small_sequence(int count, const std::string& meshes, int width = 48, int height = 36) {
     return "frames = { count = " + std::to_string(count) +
            ", fps = 24 }\n"
-           "output = { pattern = \"out/f.####.png\", width = 48, height = 36, samples = 1 }\n"
+           "output = { pattern = \"out/f.####.png\", width = " +
+           std::to_string(width) + ", height = " + std::to_string(height) +
+           ", samples = 1 }\n"
            "camera = { fov = 50, from = [0, 0.8, 4], at = [0, 0, 0] }\n"
            "bvh = { builder = \"sah\", leaf_size = 2, policy = \"auto\" }\n"
            "[[lights]]\n"
@@ -174,6 +177,11 @@ TEST_CASE("the auto rule fires exactly when lost time exceeds the build time", "
 
 TEST_CASE("auto rebuilds an exploding mesh and leaves a mesh without deformers alone",
           "[policy][auto][scene]") {
+    // Whether auto rebuilds at all rests on measured times: the render time lost must outgrow
+    // the time of a build. At 48x36 pixels the first rebuild came after five frames with 20%
+    // to spare, and under AddressSanitizer (builds slowed more than renders) sometimes never.
+    // 192x144 traces 16 times the rays over the same 1280 triangles, so the loss passes the
+    // build time within a frame or two (measured: one frame, under ASan too).
     TempDir d;
     const std::string path = d.write(
         "explode.toml",
@@ -181,7 +189,8 @@ TEST_CASE("auto rebuilds an exploding mesh and leaves a mesh without deformers a
                        "[[meshes]]\n"
                        "name = \"bomb\"\n"
                        "icosphere = { level = 3, radius = 0.7 }\n"
-                       "deform = [{ type = \"explode\", speed = 2.5, spin = 8, seed = 3 }]\n"));
+                       "deform = [{ type = \"explode\", speed = 2.5, spin = 8, seed = 3 }]\n",
+                       192, 144));
     Sequence seq = load_sequence(path);
     const RebuildPolicy policy = RebuildPolicy::parse("auto");
     const int first = 2, last = 21;

@@ -279,7 +279,7 @@ class BackgroundRender {
 
 }  // namespace
 
-TEST_CASE("SIGINT and SIGTERM stop a render between frames; --resume finishes it identically",
+TEST_CASE("SIGINT and SIGTERM stop a render between frames, and --resume finishes it identically",
           "[reliability]") {
     constexpr int kFrames = 120;
     TempDir d;
