@@ -113,7 +113,9 @@ array=$(sed -n 's/^resubmit: //p' verify.txt)
 same_frames ref farm 0 7
 
 # Chunk 2 (frames 4:5) again, at a size where a frame takes seconds, killed once frame 4 is out.
-slow=(--resolution 800x600 --samples 128)
+# DEFORMRAY_SLURM_SLOW_SAMPLES: fewer samples for a build whose frames are slow anyway (a
+# sanitizer build, tests/CMakeLists.txt), so that the step stays seconds, not minutes.
+slow=(--resolution 800x600 --samples "${DEFORMRAY_SLURM_SLOW_SAMPLES:-128}")
 step "a task killed mid-frame leaves no partial frame"
 "$bin" render anim.toml -q -o slowref/f.####.png --frames 4:5 "${slow[@]}"
 job=$("$submit" anim.toml 4 --array=2 -o "logs/%A_%a.log" -- -o slow/f.####.png "${slow[@]}")
