@@ -95,7 +95,11 @@ struct RangeBounds {
 
 // Maps a centroid to its bin on each axis. An axis without extent cannot be split and gets scale
 // 0 (everything in bin 0). The floats are clamped before conversion, so huge or NaN products (a
-// subnormal extent makes the scale infinite) still give bins in range.
+// subnormal extent makes the scale infinite; an extent past the float range makes it 0 and
+// inf * 0 NaN) still give bins in range: NaN goes to bin 0, since vmax keeps its first operand
+// when the comparison is false. Only this clamp guards the conversion: UBSan does not check
+// __builtin_convertvector (measured: an inf lane converts silently to INT_MIN under
+// -fsanitize=undefined), and an out-of-range bin indexes far outside Bins.
 struct BinMap {
     F4 lo, scale, last;
     BinMap(const Aabb& centroid_box, int bins)
