@@ -1,6 +1,7 @@
 // deformray-bench: build, refit and primary-ray figures for procedural tori of given sizes; with
 // the `embree` subcommand, deformray against Embree on deforming meshes (embree_bench.cpp). It
 // prints figures (the median of --runs runs) and asserts nothing; tests assert behaviour.
+#include <sys/resource.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/global_control.h>
@@ -146,11 +147,10 @@ struct Row {
     double sah_cost = 0, mrays = 0, boxes_per_ray = 0, tris_per_ray = 0, hit_percent = 0;
 };
 
-// A tree's SAH cost, and its tracing speed and work per ray over the camera's image, through the
-// trace tree derived from it (as the renderer traces; deriving it is not timed here).
-void measure_tree(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, const Args& a,
+// A tree's SAH cost, and its tracing speed and work per ray over the camera's image, through its
+// trace tree (as the renderer traces).
+void measure_tree(const Bvh& bvh, const MeshTraceTree& tree, const Camera& cam, const Args& a,
                   Row& row) {
-    const MeshTraceTree tree = make_trace_tree(bvh, mesh);
     std::vector<double> ms;
     TraceTally tally;  // the same rays every run, so any run's counts will do
     for (int r = 0; r < a.runs; ++r) {
@@ -166,11 +166,12 @@ void measure_tree(const Bvh& bvh, const TriangleMesh& mesh, const Camera& cam, c
     row.sah_cost = compute_metrics(bvh).sah_cost;
 }
 
-// Builds `runs` times and keeps the last tree. The timed build includes the triangle boxes and
-// reuses the tree's and a workspace's memory, as a tree rebuilt every frame does; the first
-// build (fresh memory, page faults included) is reported apart.
+// Builds `runs` times and keeps the last tree. The timed build is the renderer's: the triangle
+// boxes, the binary tree and the trace tree derived from it, reusing their memory and a
+// workspace's, as a tree rebuilt every frame does; the first build (fresh memory, page faults
+// included) is reported apart.
 Bvh measure_build(const TriangleMesh& mesh, BuildOptions options, SplitStrategy s, const Args& a,
-                  Row& row) {
+                  Row& row, MeshTraceTree& trace) {
     options.strategy = s;
     row.tree = to_string(s);
     std::vector<double> ms;
@@ -179,6 +180,7 @@ Bvh measure_build(const TriangleMesh& mesh, BuildOptions options, SplitStrategy 
     for (int r = 0; r < a.runs; ++r) {
         Stopwatch clock;
         rebuild_bvh(bvh, mesh, options, workspace);
+        remake_trace_tree(trace, bvh, mesh);
         ms.push_back(clock.ms());
     }
     row.first_build_ms = ms.front();
@@ -187,14 +189,15 @@ Bvh measure_build(const TriangleMesh& mesh, BuildOptions options, SplitStrategy 
     return bvh;
 }
 
-// Deforms with a new phase each run, then refits; only the refit is timed.
-void measure_refit(Bvh& bvh, TriangleMesh& mesh, const Args& a, Row& row) {
+// Deforms with a new phase each run, then refits both trees as the renderer does; only the
+// refit is timed.
+void measure_refit(Bvh& bvh, MeshTraceTree& trace, TriangleMesh& mesh, const Args& a, Row& row) {
     row.tree = "sah+refit";
     std::vector<double> ms;
     for (int r = 0; r < a.runs; ++r) {
         apply_wave(mesh, 0.7f * float(r + 1));
         Stopwatch clock;
-        refit(bvh, mesh);
+        refit_mesh_tree(bvh, trace, mesh);
         ms.push_back(clock.ms());
     }
     row.refit_ms = median(ms);
@@ -224,21 +227,35 @@ void print_row(size_t triangles, const Row& r) {
 
 // midpoint and SAH trees traced on the rest pose, then the SAH tree refit to a wave and traced
 // on the deformed pose (what a refit-only policy traces).
-void bench_size(uint64_t target, const Args& a) {
+// Returns the mesh's triangle count.
+size_t bench_size(uint64_t target, const Args& a) {
     TriangleMesh mesh = make_bench_mesh(target);
     const Camera cam(mesh.bounds(), a.resolution);
     Bvh sah_tree;
+    MeshTraceTree sah_trace;
     for (SplitStrategy s : {SplitStrategy::midpoint, SplitStrategy::sah}) {
         Row row;
-        Bvh bvh = measure_build(mesh, a.options, s, a, row);
-        measure_tree(bvh, mesh, cam, a, row);
+        MeshTraceTree trace;
+        Bvh bvh = measure_build(mesh, a.options, s, a, row, trace);
+        measure_tree(bvh, trace, cam, a, row);
         print_row(mesh.triangle_count(), row);
-        if (s == SplitStrategy::sah) sah_tree = std::move(bvh);
+        if (s == SplitStrategy::sah) {
+            sah_tree = std::move(bvh);
+            sah_trace = std::move(trace);
+        }
     }
     Row row;
-    measure_refit(sah_tree, mesh, a, row);
-    measure_tree(sah_tree, mesh, cam, a, row);
+    measure_refit(sah_tree, sah_trace, mesh, a, row);
+    measure_tree(sah_tree, sah_trace, cam, a, row);
     print_row(mesh.triangle_count(), row);
+    return mesh.triangle_count();
+}
+
+// The process's peak resident memory so far, in bytes.
+double peak_rss_bytes() {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return double(u.ru_maxrss) * 1024.0;
 }
 
 int run(const Args& a) {
@@ -257,7 +274,14 @@ int run(const Args& a) {
         threads, std::thread::hardware_concurrency(), a.options.leaf_size, a.options.sah_bins,
         a.resolution, a.resolution, a.runs);
     print_table_header();
-    for (uint64_t n : sizes) bench_size(n, a);
+    const double at_start = peak_rss_bytes();
+    for (uint64_t n : sizes) {
+        const size_t triangles = bench_size(n, a);
+        // Sizes in increasing order make the peak this size's: mesh, both trees, workspace.
+        const double peak = peak_rss_bytes();
+        std::printf("%10s  peak RSS %.0f MB, %.0f bytes per triangle above the program's start\n",
+                    "", peak / 1048576.0, (peak - at_start) / double(triangles));
+    }
     return 0;
 }
 
