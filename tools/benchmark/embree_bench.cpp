@@ -143,13 +143,13 @@ class DeformrayEngine {
         rebuild_bvh(bvh_, mesh_, options_, workspace_);
         Stopwatch clock;
         remake_trace_tree(trace_, bvh_, mesh_);
-        collapse_ms.push_back(clock.ms());
+        trace_tree_ms.push_back(clock.ms());
     }
     // The binary tree and the trace tree together, as the renderer refits them.
     void refit() { refit_mesh_tree(bvh_, trace_, mesh_); }
     const Bvh& tree() const { return bvh_; }
 
-    std::vector<double> collapse_ms;  // every build's, all runs
+    std::vector<double> trace_tree_ms;  // every build's, all runs
 
     PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
         Ray r;
@@ -578,8 +578,8 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     print_row("refit ms (refit | DYNAMIC LOW scene, REFIT)", median_or_none(drf.refit_ms),
               median_or_none(emf.refit_ms), "<= 0.6", &targets, "refit");
     print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
-    print_row("  of deformray's build: trace tree collapse ms", median(dr_engine.collapse_ms),
-              std::nullopt);
+    print_row("  of deformray's build: trace tree (collapse, packets) ms",
+              median(dr_engine.trace_tree_ms), std::nullopt);
     const int last = a.frames - 1;
     const std::string lf = " (frame " + std::to_string(last) + ")";
     print_row("primary Mrays/s, rebuilt tree" + lf, mrays(rays, median(drb.last_primary_ms)),
