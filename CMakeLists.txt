@@ -72,6 +72,7 @@ add_library(deformray_core
   src/bvh/metrics.cpp
   src/bvh/mesh_bvh.cpp
   src/bvh/wide.cpp
+  src/bvh/simd_isa.cpp
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
   src/io/sequence.cpp

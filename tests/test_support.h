@@ -15,6 +15,7 @@
 
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
+#include "bvh/simd_isa.h"
 #include "geom/mesh.h"
 #include "geom/triangle.h"
 

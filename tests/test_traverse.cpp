@@ -174,9 +174,9 @@ void sine_deform(TriangleMesh& m) {
 template <class Closest, class Any>
 size_t compare_tracer_with_brute_force(Closest&& closest, Any&& any_hit,
                                        const std::vector<Ray>& rays, const std::vector<Hit>& expect,
-                                       const std::vector<uint8_t>& expect_any) {
+                                       const std::vector<uint8_t>& expect_any,
+                                       TraceCounters& counters) {
     size_t bad = 0;
-    TraceCounters counters;
     for (size_t i = 0; i < rays.size(); ++i) {
         const Hit h = closest(rays[i], counters);
         const bool any = any_hit(rays[i], counters);
@@ -194,19 +194,39 @@ size_t compare_tracer_with_brute_force(Closest&& closest, Any&& any_hit,
 size_t compare_with_brute_force(const Bvh& bvh, const TriangleMesh& mesh,
                                 const std::vector<Ray>& rays, const std::vector<Hit>& expect,
                                 const std::vector<uint8_t>& expect_any) {
+    TraceCounters counters;
     return compare_tracer_with_brute_force(
         [&](const Ray& r, TraceCounters& c) { return trace_closest(bvh, mesh, r, c); },
         [&](const Ray& r, TraceCounters& c) { return trace_any(bvh, mesh, r, c); }, rays, expect,
-        expect_any);
+        expect_any, counters);
 }
 
+// The trace tree with every instruction set this CPU runs (simd_isa.h): each must agree with
+// brute force, and all must do the same work, box for box and triangle for triangle.
 size_t compare_with_brute_force(const MeshTraceTree& tree, const std::vector<Ray>& rays,
                                 const std::vector<Hit>& expect,
                                 const std::vector<uint8_t>& expect_any) {
-    return compare_tracer_with_brute_force(
-        [&](const Ray& r, TraceCounters& c) { return trace_closest(tree, r, c); },
-        [&](const Ray& r, TraceCounters& c) { return trace_any(tree, r, c); }, rays, expect,
-        expect_any);
+    const SimdIsa chosen = trace_isa();
+    size_t bad = 0;
+    std::vector<std::pair<SimdIsa, TraceCounters>> work;
+    for (SimdIsa isa : {SimdIsa::sse2, SimdIsa::avx2}) {
+        if (!cpu_supports(isa)) continue;
+        set_trace_isa(isa);
+        INFO("instruction set " << to_string(isa));
+        TraceCounters total;
+        bad += compare_tracer_with_brute_force(
+            [&](const Ray& r, TraceCounters& c) { return trace_closest(tree, r, c); },
+            [&](const Ray& r, TraceCounters& c) { return trace_any(tree, r, c); }, rays, expect,
+            expect_any, total);
+        work.emplace_back(isa, total);
+    }
+    set_trace_isa(chosen);
+    for (const auto& [isa, total] : work) {
+        INFO(to_string(isa) << " against " << to_string(work[0].first));
+        CHECK(total.box_tests == work[0].second.box_tests);
+        CHECK(total.tri_tests == work[0].second.tri_tests);
+    }
+    return bad;
 }
 
 }  // namespace
@@ -724,4 +744,22 @@ TEST_CASE("intersect_triangle: tiny and huge triangles are hit at a finite t, on
         CHECK(infinite == 0);
         CHECK(bad == 0);
     }
+}
+
+TEST_CASE("simd: names parse, and only an instruction set this CPU runs can be chosen",
+          "[traverse]") {
+    CHECK(parse_simd_isa("sse2") == SimdIsa::sse2);
+    CHECK(parse_simd_isa("avx2") == SimdIsa::avx2);
+    CHECK(parse_simd_isa("auto") == best_simd_isa());
+    CHECK_FALSE(parse_simd_isa("avx512").has_value());
+    CHECK_FALSE(parse_simd_isa("").has_value());
+    const SimdIsa chosen = trace_isa();
+    CHECK(chosen == best_simd_isa());  // nothing in the tests changes it for good
+    CHECK_NOTHROW(set_trace_isa(SimdIsa::sse2));
+    CHECK(trace_isa() == SimdIsa::sse2);
+    if (cpu_supports(SimdIsa::avx2))
+        CHECK_NOTHROW(set_trace_isa(SimdIsa::avx2));
+    else
+        CHECK_THROWS_AS(set_trace_isa(SimdIsa::avx2), std::invalid_argument);
+    set_trace_isa(chosen);
 }

@@ -4,8 +4,11 @@
 // interrupted by SIGINT / SIGTERM. One line on stderr says what and where.
 #include <cstdio>
 #include <map>
+#include <stdexcept>
+#include <string>
 
 #include "app/commands.h"
+#include "bvh/simd_isa.h"
 #include "geom/mesh.h"
 
 int main(int argc, char** argv) {
@@ -17,6 +20,14 @@ int main(int argc, char** argv) {
         "incomplete; "
         "130 / 143 interrupted by SIGINT / SIGTERM (rerun with --resume).");
     app.require_subcommand(1);
+    // Any subcommand takes it: `deformray render --simd sse2 ...`.
+    app.fallthrough();
+    std::string simd = "auto";
+    app.add_option("--simd", simd,
+                   "instruction set of ray traversal: auto (the best this CPU runs), sse2 or "
+                   "avx2; every choice gives the same images")
+        ->check(CLI::IsMember({"auto", "sse2", "avx2"}))
+        ->capture_default_str();
     std::map<CLI::App*, dr::app::Action> actions;
     auto add = [&](dr::app::Action (*reg)(CLI::App&)) {
         const size_t before = app.get_subcommands({}).size();
@@ -39,6 +50,12 @@ int main(int argc, char** argv) {
         return app.exit(e);
     } catch (const CLI::ParseError& e) {
         std::fprintf(stderr, "deformray: %s (see deformray --help)\n", e.what());
+        return 2;
+    }
+    try {
+        dr::set_trace_isa(*dr::parse_simd_isa(simd));
+    } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "deformray: --simd %s: %s\n", simd.c_str(), e.what());
         return 2;
     }
     try {

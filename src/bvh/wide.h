@@ -6,13 +6,14 @@
 // bit the binary box. The traversal is that of traverse.h eight boxes at a time, with the same
 // slab test in SSE lanes (the same IEEE operations in the same order, so the same decisions per
 // box).
-#include <xmmintrin.h>
+#include <immintrin.h>
 
 #include <algorithm>
 #include <cstdint>
 #include <vector>
 
 #include "bvh/bvh.h"
+#include "bvh/simd_isa.h"
 #include "bvh/traverse.h"
 
 namespace dr {
@@ -70,50 +71,97 @@ inline void update_slot(WideBvh& wide, size_t b, const Aabb& box) {
 
 namespace detail {
 
-// Per-ray constants of the slab test in lanes: traverse.h's BoxRay, broadcast.
-struct WideRay {
+// Per-ray constants of the slab test in lanes: traverse.h's BoxRay, broadcast to four slots
+// (SSE2) or all eight (AVX2).
+struct SseRay {
     __m128 origin[3], inv_dir[3];
     int near_row[3];  // 0: the near plane is lo (direction >= +0), 1: hi
     __m128 tmin;
-    explicit WideRay(const BoxRay& r) : tmin(_mm_set1_ps(r.tmin)) {
+};
+struct AvxRay {
+    __m256 origin[3], inv_dir[3];
+    int near_row[3];
+    __m256 tmin;
+};
+
+// The slab test of traverse.h on the slots [g, g + 4) in SSE lanes: _mm_max_ps(a, b) is
+// `a > b ? a : b` and _mm_min_ps(a, b) is `a < b ? a : b`, exactly the scalar selections, so NaN
+// lanes are ignored the same way. Entry distances go to `entry`; returns the mask of lanes hit.
+struct Sse2Slots {
+    static SseRay ray(const BoxRay& r) {
+        SseRay w;
         for (int a = 0; a < 3; ++a) {
-            origin[a] = _mm_set1_ps(r.origin[a]);
-            inv_dir[a] = _mm_set1_ps(r.inv_dir[a]);
-            near_row[a] = r.neg[a] ? 1 : 0;
+            w.origin[a] = _mm_set1_ps(r.origin[a]);
+            w.inv_dir[a] = _mm_set1_ps(r.inv_dir[a]);
+            w.near_row[a] = r.neg[a] ? 1 : 0;
         }
+        w.tmin = _mm_set1_ps(r.tmin);
+        return w;
+    }
+    static int test(const WideNode& n, const SseRay& r, float tmax, float entry[kWidth]) {
+        int hit = 0;
+        for (int g = 0; g < kWidth; g += 4) {
+            __m128 t0 = r.tmin, t1 = _mm_set1_ps(tmax);
+            for (int a = 0; a < 3; ++a) {
+                const float* rows[2] = {n.lo[a] + g, n.hi[a] + g};
+                const __m128 lo = _mm_load_ps(rows[r.near_row[a]]);
+                const __m128 hi = _mm_load_ps(rows[1 - r.near_row[a]]);
+                const __m128 tn = _mm_mul_ps(_mm_sub_ps(lo, r.origin[a]), r.inv_dir[a]);
+                const __m128 tf = _mm_mul_ps(_mm_sub_ps(hi, r.origin[a]), r.inv_dir[a]);
+                t0 = _mm_max_ps(tn, t0);
+                t1 = _mm_min_ps(tf, t1);
+            }
+            _mm_storeu_ps(entry + g, t0);
+            const __m128 exit = _mm_mul_ps(t1, _mm_set1_ps(1.f + 2.f * kGamma3));  // widen()
+            hit |= _mm_movemask_ps(_mm_cmple_ps(t0, exit)) << g;
+        }
+        return hit;
     }
 };
 
-// slab_test of traverse.h on all slots, four at a time: _mm_max_ps(a, b) is `a > b ? a : b` and
-// _mm_min_ps(a, b) is `a < b ? a : b`, exactly the scalar selections, so NaN lanes are ignored the
-// same way. Returns the mask of lanes hit; entry distances go to `entry`.
-inline int slab_test_slots(const WideNode& n, const WideRay& r, float tmax, float entry[kWidth]) {
-    int hit = 0;
-    for (int g = 0; g < kWidth; g += 4) {
-        __m128 t0 = r.tmin, t1 = _mm_set1_ps(tmax);
+// The same on all eight slots in AVX lanes (the same operations: _mm256_max_ps and _mm256_min_ps
+// select as their SSE forms do, and no FMA is enabled, so no product is fused into a sum).
+struct Avx2Slots {
+    DR_TARGET_AVX2 static AvxRay ray(const BoxRay& r) {
+        AvxRay w;
         for (int a = 0; a < 3; ++a) {
-            const float* rows[2] = {n.lo[a] + g, n.hi[a] + g};
-            const __m128 lo = _mm_load_ps(rows[r.near_row[a]]);
-            const __m128 hi = _mm_load_ps(rows[1 - r.near_row[a]]);
-            const __m128 tn = _mm_mul_ps(_mm_sub_ps(lo, r.origin[a]), r.inv_dir[a]);
-            const __m128 tf = _mm_mul_ps(_mm_sub_ps(hi, r.origin[a]), r.inv_dir[a]);
-            t0 = _mm_max_ps(tn, t0);
-            t1 = _mm_min_ps(tf, t1);
+            w.origin[a] = _mm256_set1_ps(r.origin[a]);
+            w.inv_dir[a] = _mm256_set1_ps(r.inv_dir[a]);
+            w.near_row[a] = r.neg[a] ? 1 : 0;
         }
-        _mm_storeu_ps(entry + g, t0);
-        const __m128 exit = _mm_mul_ps(t1, _mm_set1_ps(1.f + 2.f * kGamma3));  // widen()
-        hit |= _mm_movemask_ps(_mm_cmple_ps(t0, exit)) << g;
+        w.tmin = _mm256_set1_ps(r.tmin);
+        return w;
     }
-    return hit;
-}
+    DR_TARGET_AVX2 static int test(const WideNode& n, const AvxRay& r, float tmax,
+                                   float entry[kWidth]) {
+        __m256 t0 = r.tmin, t1 = _mm256_set1_ps(tmax);
+        for (int a = 0; a < 3; ++a) {
+            const float* rows[2] = {n.lo[a], n.hi[a]};
+            const __m256 lo = _mm256_load_ps(rows[r.near_row[a]]);
+            const __m256 hi = _mm256_load_ps(rows[1 - r.near_row[a]]);
+            const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(lo, r.origin[a]), r.inv_dir[a]);
+            const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(hi, r.origin[a]), r.inv_dir[a]);
+            t0 = _mm256_max_ps(tn, t0);
+            t1 = _mm256_min_ps(tf, t1);
+        }
+        _mm256_storeu_ps(entry, t0);
+        const __m256 exit = _mm256_mul_ps(t1, _mm256_set1_ps(1.f + 2.f * kGamma3));  // widen()
+        return _mm256_movemask_ps(_mm256_cmp_ps(t0, exit, _CMP_LE_OQ));
+    }
+};
 
-// Slots in use (unused ones have lo > hi): the box tests a node costs, for the counters.
+// Slots in use (unused ones have lo > hi): the box tests a node costs, for the counters. The
+// bit count is spelled out: the baseline ISA has no popcnt, and the library call it would
+// otherwise be costs a call per node.
 inline int used_slots(const WideNode& n) {
-    int used = 0;
+    unsigned used = 0;
     for (int g = 0; g < kWidth; g += 4)
-        used |= _mm_movemask_ps(_mm_cmple_ps(_mm_load_ps(n.lo[0] + g), _mm_load_ps(n.hi[0] + g)))
+        used |= unsigned(_mm_movemask_ps(
+                    _mm_cmple_ps(_mm_load_ps(n.lo[0] + g), _mm_load_ps(n.hi[0] + g))))
                 << g;
-    return __builtin_popcount(unsigned(used));
+    used = used - ((used >> 1) & 0x55u);
+    used = (used & 0x33u) + ((used >> 2) & 0x33u);
+    return int((used + (used >> 4)) & 0x0fu);
 }
 
 struct WideEntry {
@@ -121,15 +169,31 @@ struct WideEntry {
     float entry;
 };
 
-// The slots of `hit` ordered far to near, so that pushing them in this order pops the nearest
-// first. Equal entries may come in any order: ties between hits are settled by the caller's
-// closer(), never by visiting order.
-inline int far_to_near(const WideNode& n, int hit, const float entry[kWidth],
-                       WideEntry out[kWidth]) {
+// Depth of the wide tree is at most the binary tree's; each level pushes at most kWidth - 1.
+inline constexpr int kWideStack = kTraversalStack * (kWidth - 1);
+
+template <class T>
+void prefetch_lines(const T* p) {
+    for (size_t line = 0; line < sizeof(T); line += 64)
+        _mm_prefetch(reinterpret_cast<const char*>(p) + line, _MM_HINT_T0);
+}
+
+// Pushes the slots of `hit` far to near, so that the nearest pops first, and asks for the memory
+// of each: traversal waits on memory more than on arithmetic, so the misses of every slot that
+// will be visited should overlap. Equal entries may come in any order: ties between hits are
+// settled by the caller's closer(), never by visiting order.
+template <class PrefetchLeaf>
+[[gnu::always_inline]] inline int push_far_to_near(const WideBvh& tree, const WideNode& n, int hit,
+                                                   const float entry[kWidth], WideEntry* out,
+                                                   PrefetchLeaf& prefetch_leaf) {
     int k = 0;
-    for (int s = 0; s < kWidth; ++s) {
-        if (!(hit & (1 << s))) continue;
-        WideEntry e{n.first[s], n.count[s], entry[s]};
+    for (int m = hit; m != 0; m &= m - 1) {
+        const int s = __builtin_ctz(unsigned(m));
+        const WideEntry e{n.first[s], n.count[s], entry[s]};
+        if (e.count > 0)
+            prefetch_leaf(e.first, e.count);
+        else
+            prefetch_lines(&tree.nodes[e.first]);
         int j = k++;
         for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
         out[j] = e;
@@ -137,30 +201,23 @@ inline int far_to_near(const WideNode& n, int hit, const float entry[kWidth],
     return k;
 }
 
-// Depth of the wide tree is at most the binary tree's; each level pushes at most kWidth - 1.
-inline constexpr int kWideStack = kTraversalStack * (kWidth - 1);
-
 // The walk of both queries: slots nearest first, a subtree skipped when it starts beyond `tmax`
 // (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
 // leaves are tested; leaf(first, count) tests a leaf slot's primitives and returns true to end
 // the walk, and prefetch_leaf(first, count) may ask for their memory ahead of that. Box tests are
-// counted here, in a local added once per ray.
-template <class T>
-void prefetch_lines(const T* p) {
-    for (size_t line = 0; line < sizeof(T); line += 64)
-        _mm_prefetch(reinterpret_cast<const char*>(p) + line, _MM_HINT_T0);
-}
-
-template <class Leaf, class PrefetchLeaf>
-void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
-          PrefetchLeaf&& prefetch_leaf, TraceCounters& counters) {
-    if (tree.empty()) return;
+// counted here, in a local added once per ray. Slots is Sse2Slots or Avx2Slots; the walk is
+// always inlined into an entry point compiled for that ISA (walk below).
+template <class Slots, class Leaf, class PrefetchLeaf>
+[[gnu::always_inline]] inline void walk_slots(const WideBvh& tree, const Ray& ray,
+                                              const float& tmax, Leaf& leaf,
+                                              PrefetchLeaf& prefetch_leaf,
+                                              TraceCounters& counters) {
     const BoxRay br(ray);
     float root_entry;
     uint64_t boxes = 1;
     const Node root{tree.root_box.min, 0, tree.root_box.max, 0};
     if (slab_test(root, br, tmax, root_entry)) {
-        const WideRay wr(br);
+        const auto wr = Slots::ray(br);
         WideEntry stack[kWideStack];
         int top = 0;
         WideEntry cur{0, 0, root_entry};
@@ -171,22 +228,13 @@ void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
                 const WideNode& n = tree.nodes[cur.first];
                 float entry[kWidth];
                 boxes += used_slots(n);
-                const int hit = slab_test_slots(n, wr, tmax, entry);
-                // Traversal waits on memory more than on arithmetic: ask for every slot that
-                // will be visited now, so that their misses overlap.
-                for (int m = hit; m != 0; m &= m - 1) {
-                    const int s = __builtin_ctz(unsigned(m));
-                    if (n.count[s] > 0)
-                        prefetch_leaf(n.first[s], n.count[s]);
-                    else
-                        prefetch_lines(&tree.nodes[n.first[s]]);
-                }
+                const int hit = Slots::test(n, wr, tmax, entry);
                 if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
                     const int s = __builtin_ctz(unsigned(hit));
                     cur = {n.first[s], n.count[s], entry[s]};
                     continue;
                 }
-                top += far_to_near(n, hit, entry, stack + top);
+                top += push_far_to_near(tree, n, hit, entry, stack + top, prefetch_leaf);
             }
             // The nearest slot left that does not start beyond tmax.
             more = false;
@@ -197,6 +245,31 @@ void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
         }
     }
     counters.box_tests += boxes;
+}
+
+template <class Leaf, class PrefetchLeaf>
+void walk_sse2(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf& leaf,
+               PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
+    walk_slots<Sse2Slots>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+}
+
+// The same walk compiled for AVX2, leaf tests included (they inline into it).
+template <class Leaf, class PrefetchLeaf>
+DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf& leaf,
+                              PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
+    walk_slots<Avx2Slots>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+}
+
+// Walks with the instruction set chosen for tracing (simd_isa.h). Both give the same answer for
+// every ray, box tests included.
+template <class Leaf, class PrefetchLeaf>
+void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
+          PrefetchLeaf&& prefetch_leaf, TraceCounters& counters) {
+    if (tree.empty()) return;
+    if (trace_isa() == SimdIsa::avx2)
+        walk_avx2(tree, ray, tmax, leaf, prefetch_leaf, counters);
+    else
+        walk_sse2(tree, ray, tmax, leaf, prefetch_leaf, counters);
 }
 
 }  // namespace detail

@@ -268,11 +268,12 @@ int run(const Args& a) {
     const size_t threads =
         tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
     std::printf(
-        "deformray-bench: %zu threads (machine: %u cores), leaf size %d, %d SAH bins, "
+        "deformray-bench: %zu threads (machine: %u cores), %s traversal, leaf size %d, %d SAH "
+        "bins, "
         "%dx%d primary rays, median of %d runs (build ms: rebuilds reusing their memory; "
         "1st build: fresh memory)\n",
-        threads, std::thread::hardware_concurrency(), a.options.leaf_size, a.options.sah_bins,
-        a.resolution, a.resolution, a.runs);
+        threads, std::thread::hardware_concurrency(), to_string(trace_isa()), a.options.leaf_size,
+        a.options.sah_bins, a.resolution, a.resolution, a.runs);
     print_table_header();
     const double at_start = peak_rss_bytes();
     for (uint64_t n : sizes) {
@@ -313,6 +314,11 @@ int main(int argc, char** argv) {
     CLI::App* embree = app.add_subcommand(
         "embree", "deformray against Embree 3 on deforming meshes (W1, explode, twist)");
     dr::bench::add_embree_flags(*embree, embree_args);
+    app.fallthrough();
+    std::string simd = "auto";
+    app.add_option("--simd", simd, "deformray's traversal instruction set: auto, sse2 or avx2")
+        ->check(CLI::IsMember({"auto", "sse2", "avx2"}))
+        ->capture_default_str();
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {
@@ -323,9 +329,13 @@ int main(int argc, char** argv) {
         return 2;
     }
     try {
+        dr::set_trace_isa(*dr::parse_simd_isa(simd));
         return embree->parsed() ? dr::bench::run_embree_bench(embree_args) : run(args);
     } catch (const dr::InputError& e) {
         std::fprintf(stderr, "deformray-bench: %s\n", e.what());
+        return 2;
+    } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "deformray-bench: --simd %s: %s\n", simd.c_str(), e.what());
         return 2;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "deformray-bench: internal error: %s\n", e.what());

@@ -723,9 +723,9 @@ int run_embree_bench(const EmbreeArgs& a) {
     EmbreeDevice device(a.threads);
     std::printf(
         "deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
-        "(rtcIntersect1/rtcOccluded1), deformray %s leaf size %d, %d bins; "
+        "(rtcIntersect1/rtcOccluded1), deformray %s traversal, %s leaf size %d, %d bins; "
         "median of %d runs\n",
-        threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
+        threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING, to_string(trace_isa()),
         to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
     for (const std::string& n : names) run_workload(a, device, n);
     return 0;

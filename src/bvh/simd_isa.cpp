@@ -1,0 +1,43 @@
+#include "bvh/simd_isa.h"
+
+#include <stdexcept>
+#include <string>
+
+namespace dr {
+
+bool cpu_supports(SimdIsa isa) {
+    switch (isa) {
+        case SimdIsa::sse2:
+            return true;
+        case SimdIsa::avx2:
+            return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
+    }
+    return false;
+}
+
+SimdIsa best_simd_isa() {
+    return cpu_supports(SimdIsa::avx2) ? SimdIsa::avx2 : SimdIsa::sse2;
+}
+
+const char* to_string(SimdIsa isa) {
+    return isa == SimdIsa::avx2 ? "avx2" : "sse2";
+}
+
+std::optional<SimdIsa> parse_simd_isa(std::string_view name) {
+    if (name == "auto") return best_simd_isa();
+    if (name == "sse2") return SimdIsa::sse2;
+    if (name == "avx2") return SimdIsa::avx2;
+    return std::nullopt;
+}
+
+namespace detail {
+std::atomic<SimdIsa> g_trace_isa{best_simd_isa()};
+}
+
+void set_trace_isa(SimdIsa isa) {
+    if (!cpu_supports(isa))
+        throw std::invalid_argument(std::string("this CPU cannot run ") + to_string(isa));
+    detail::g_trace_isa.store(isa, std::memory_order_relaxed);
+}
+
+}  // namespace dr

@@ -1,0 +1,37 @@
+#pragma once
+// The SIMD instruction set that traversal runs with, chosen at run time. The baseline build is
+// SSE2 (every x86-64 CPU); the wide walk also exists compiled for AVX2, and this picks it when
+// the CPU has it, so one binary runs everywhere. Both paths make the same IEEE operations in the
+// same order, so they return the same hits bit for bit (tests run both).
+#include <atomic>
+#include <optional>
+#include <string_view>
+
+namespace dr {
+
+// AVX2 without FMA: a fused multiply-add rounds once where the scalar code rounds twice, which
+// would change box decisions against the binary tree and brute force. popcnt comes with every
+// AVX2 CPU.
+#define DR_TARGET_AVX2 __attribute__((target("avx2,popcnt")))
+
+enum class SimdIsa : unsigned char { sse2, avx2 };
+
+// The best this CPU runs.
+SimdIsa best_simd_isa();
+bool cpu_supports(SimdIsa isa);
+const char* to_string(SimdIsa isa);
+// "sse2", "avx2" or "auto" (the best this CPU runs); nullopt for anything else.
+std::optional<SimdIsa> parse_simd_isa(std::string_view name);
+
+namespace detail {
+extern std::atomic<SimdIsa> g_trace_isa;
+}
+
+// Read on every ray: a relaxed load, no more.
+inline SimdIsa trace_isa() {
+    return detail::g_trace_isa.load(std::memory_order_relaxed);
+}
+// Throws std::invalid_argument if this CPU cannot run `isa`.
+void set_trace_isa(SimdIsa isa);
+
+}  // namespace dr
