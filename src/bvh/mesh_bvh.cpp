@@ -92,15 +92,26 @@ void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& 
     lay_out_packets(tree, bvh, mesh);
 }
 
+// The reverse sweep meets leaves in decreasing order of their triangles, and its cost is the
+// scattered vertex reads: asking for the vertices of the triangles just below a leaf's (the next
+// leaf's) while it is gathered overlaps those misses. One leaf ahead measured best: W1 refit, 1
+// and 2 threads, 22.4 and 11.6 ms without, 18.8 and 9.4 ms with 16 triangles ahead, 21.0 and 10.3
+// with 32.
+constexpr size_t kPrefetchTriangles = 16;
+
 void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {
     assert(tree.wide.slot_of.size() == bvh.nodes.size());
     WideBvh& wide = tree.wide;
     const uint32_t* all_prims = bvh.prims.data();
+    const glm::uvec3* leaf_tris = tree.leaf_tris.data();
     refit_with_leaf_bounds(
         bvh,
         [&](std::span<const uint32_t> prims, size_t leaf) {
             const uint32_t s = wide.slot_of[leaf];  // every binary leaf is a wide slot
-            return gather_leaf(mesh, prims, &tree.leaf_tris[size_t(prims.data() - all_prims)],
+            const size_t at = size_t(prims.data() - all_prims);
+            for (size_t j = at >= kPrefetchTriangles ? at - kPrefetchTriangles : 0; j < at; ++j)
+                for (int k = 0; k < 3; ++k) detail::prefetch_lines(&mesh.current[leaf_tris[j][k]]);
+            return gather_leaf(mesh, prims, &tree.leaf_tris[at],
                                &tree.packets[wide.nodes[s / kWidth].first[s % kWidth]]);
         },
         [&](size_t i, const Aabb& box) { update_slot(wide, i, box); });
