@@ -132,7 +132,7 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
     const ShearedRay sr(ray);
     const PacketRay pr(sr);
     uint64_t tris = 0;
-    detail::walk(
+    detail::walk<detail::SlotOrder::near_first>(
         tree.wide, ray, best.t,
         [&](uint32_t first, uint32_t count) {
             tris += count;
@@ -155,7 +155,7 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
     const PacketRay pr(sr);
     uint64_t tris = 0;
     bool blocked = false;
-    detail::walk(
+    detail::walk<detail::SlotOrder::tree>(
         tree.wide, ray, ray.tmax,
         [&](uint32_t first, uint32_t count) {
             uint32_t at = count;

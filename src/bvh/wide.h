@@ -178,14 +178,20 @@ void prefetch_lines(const T* p) {
         _mm_prefetch(reinterpret_cast<const char*>(p) + line, _MM_HINT_T0);
 }
 
-// Pushes the slots of `hit` far to near, so that the nearest pops first, and asks for the memory
-// of each: traversal waits on memory more than on arithmetic, so the misses of every slot that
-// will be visited should overlap. Equal entries may come in any order: ties between hits are
-// settled by the caller's closer(), never by visiting order.
-template <class PrefetchLeaf>
-[[gnu::always_inline]] inline int push_far_to_near(const WideBvh& tree, const WideNode& n, int hit,
-                                                   const float entry[kWidth], WideEntry* out,
-                                                   PrefetchLeaf& prefetch_leaf) {
+// In which order a walk visits the slots a ray enters. Closest hit wants the nearest first: its
+// hits then cull the rest. Any hit stops at the first hit wherever it is, and sorting costs more
+// than it saves: on W1 frame 19 (one thread) shadow rays trace 2.64 Mrays/s near first and 2.92
+// in slot order (twist: 3.50 and 3.98).
+enum class SlotOrder { near_first, tree };
+
+// Pushes the slots of `hit` (nearest on top, or in tree order: the last slot on top) and asks for
+// the memory of each: traversal waits on memory more than on arithmetic, so the misses of every
+// slot that will be visited should overlap. Equal entries may come in any order: ties between
+// hits are settled by the caller's closer(), never by visiting order.
+template <SlotOrder Order, class PrefetchLeaf>
+[[gnu::always_inline]] inline int push_slots(const WideBvh& tree, const WideNode& n, int hit,
+                                             const float entry[kWidth], WideEntry* out,
+                                             PrefetchLeaf& prefetch_leaf) {
     int k = 0;
     for (int m = hit; m != 0; m &= m - 1) {
         const int s = __builtin_ctz(unsigned(m));
@@ -195,19 +201,20 @@ template <class PrefetchLeaf>
         else
             prefetch_lines(&tree.nodes[e.first]);
         int j = k++;
-        for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
+        if constexpr (Order == SlotOrder::near_first)
+            for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
         out[j] = e;
     }
     return k;
 }
 
-// The walk of both queries: slots nearest first, a subtree skipped when it starts beyond `tmax`
+// The walk of both queries: slots in `Order`, a subtree skipped when it starts beyond `tmax`
 // (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
 // leaves are tested; leaf(first, count) tests a leaf slot's primitives and returns true to end
 // the walk, and prefetch_leaf(first, count) may ask for their memory ahead of that. Box tests are
 // counted here, in a local added once per ray. Slots is Sse2Slots or Avx2Slots; the walk is
 // always inlined into an entry point compiled for that ISA (walk below).
-template <class Slots, class Leaf, class PrefetchLeaf>
+template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
 [[gnu::always_inline]] inline void walk_slots(const WideBvh& tree, const Ray& ray,
                                               const float& tmax, Leaf& leaf,
                                               PrefetchLeaf& prefetch_leaf,
@@ -234,7 +241,7 @@ template <class Slots, class Leaf, class PrefetchLeaf>
                     cur = {n.first[s], n.count[s], entry[s]};
                     continue;
                 }
-                top += push_far_to_near(tree, n, hit, entry, stack + top, prefetch_leaf);
+                top += push_slots<Order>(tree, n, hit, entry, stack + top, prefetch_leaf);
             }
             // The nearest slot left that does not start beyond tmax.
             more = false;
@@ -247,29 +254,29 @@ template <class Slots, class Leaf, class PrefetchLeaf>
     counters.box_tests += boxes;
 }
 
-template <class Leaf, class PrefetchLeaf>
+template <SlotOrder Order, class Leaf, class PrefetchLeaf>
 void walk_sse2(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf& leaf,
                PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
-    walk_slots<Sse2Slots>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+    walk_slots<Sse2Slots, Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
 }
 
 // The same walk compiled for AVX2, leaf tests included (they inline into it).
-template <class Leaf, class PrefetchLeaf>
+template <SlotOrder Order, class Leaf, class PrefetchLeaf>
 DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf& leaf,
                               PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
-    walk_slots<Avx2Slots>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+    walk_slots<Avx2Slots, Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
 }
 
 // Walks with the instruction set chosen for tracing (simd_isa.h). Both give the same answer for
 // every ray, box tests included.
-template <class Leaf, class PrefetchLeaf>
+template <SlotOrder Order, class Leaf, class PrefetchLeaf>
 void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
           PrefetchLeaf&& prefetch_leaf, TraceCounters& counters) {
     if (tree.empty()) return;
     if (trace_isa() == SimdIsa::avx2)
-        walk_avx2(tree, ray, tmax, leaf, prefetch_leaf, counters);
+        walk_avx2<Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
     else
-        walk_sse2(tree, ray, tmax, leaf, prefetch_leaf, counters);
+        walk_sse2<Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
 }
 
 }  // namespace detail
