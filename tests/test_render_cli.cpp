@@ -1,5 +1,5 @@
-// `deformray render` from outside: images that do not depend on policy, thread count or frame
-// range; exit status 2 with one line for bad sequences and flags, writing nothing; atomic frame
+// `deformray render` from outside: images that do not depend on policy, thread count, SIMD
+// instruction set or frame range; exit status 2 with one line for bad sequences and flags, writing nothing; atomic frame
 // writes, --overwrite, --resume; the stats files; where relative paths lead.
 #include <catch2/catch.hpp>
 #include <map>
@@ -61,7 +61,8 @@ std::vector<std::string> split(const std::string& s, char sep) {
 
 }  // namespace
 
-TEST_CASE("render: images do not depend on policy, thread count or frame range", "[render_cli]") {
+TEST_CASE("render: images do not depend on policy, thread count, instruction set or frame range",
+          "[render_cli]") {
     TempDir d;
     const std::string seq =
         d.write("anim.toml", animated_sequence(output_table("unused/f.####.exr"), 6, "refit"));
@@ -77,6 +78,8 @@ TEST_CASE("render: images do not depend on policy, thread count or frame range",
         {"every2", "--policy every:2"},
         {"volume101", "--policy volume:1.01"},
         {"refit-t1", "--policy refit --threads 1"},
+        // The default is the best the CPU runs (AVX2 on most machines): the baseline must agree.
+        {"sse2", "--policy refit --simd sse2"},
         {"alone", "--policy refit --frames 3:3", 3, 3},
     };
     std::map<std::string, std::string> stats;
@@ -210,6 +213,7 @@ TEST_CASE("render: bad input exits 2 with one line and writes no frames", "[rend
         const std::vector<std::pair<std::string, std::string>> cases = {
             {"--frames 4:9", "4:9"},
             {"--policy volume:abc", "volume:abc"},
+            {"--simd avx512", "--simd"},
             {"-o " + sq(d.file("out/f.####.xyz")), ".xyz"},
         };
         for (const auto& [flags, mention] : cases) {
