@@ -169,6 +169,21 @@ void sine_deform(TriangleMesh& m) {
     }
 }
 
+// Brute force's answers for every ray: the oracle of the comparisons below.
+struct BruteForce {
+    std::vector<Hit> closest;
+    std::vector<uint8_t> any;
+    size_t hits = 0;
+    BruteForce(const TriangleMesh& mesh, const std::vector<Ray>& rays)
+        : closest(rays.size()), any(rays.size()) {
+        for (size_t i = 0; i < rays.size(); ++i) {
+            closest[i] = drtest::brute_closest(mesh, rays[i]);
+            any[i] = drtest::brute_any(mesh, rays[i]);
+            hits += closest[i].found();
+        }
+    }
+};
+
 // Compares a tree (binary, or the wide trace tree) with brute force on every ray; returns the
 // number of disagreements.
 template <class Closest, class Any>
@@ -249,16 +264,13 @@ TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", 
             }
             if (pose == 1) sine_deform(mesh);
             const std::vector<Ray> rays = awkward_rays(mesh, 3000, seed++);
-            std::vector<Hit> expect(rays.size());
-            std::vector<uint8_t> expect_any(rays.size());
-            size_t hits = 0;
-            for (size_t i = 0; i < rays.size(); ++i) {
-                expect[i] = drtest::brute_closest(mesh, rays[i]);
-                expect_any[i] = drtest::brute_any(mesh, rays[i]);
-                hits += expect[i].found();
-                // Any hit is exactly "closest hit found something".
+            const BruteForce brute(mesh, rays);
+            const std::vector<Hit>& expect = brute.closest;
+            const std::vector<uint8_t>& expect_any = brute.any;
+            const size_t hits = brute.hits;
+            // Any hit is exactly "closest hit found something".
+            for (size_t i = 0; i < rays.size(); ++i)
                 REQUIRE(bool(expect_any[i]) == expect[i].found());
-            }
             // The ray set is not degenerate: plenty of hits and plenty of misses.
             CHECK(hits > rays.size() / 5);
             CHECK(hits < rays.size());
@@ -762,4 +774,45 @@ TEST_CASE("simd: names parse, and only an instruction set this CPU runs can be c
     else
         CHECK_THROWS_AS(set_trace_isa(SimdIsa::avx2), std::invalid_argument);
     set_trace_isa(chosen);
+}
+
+// Shadow rays start on the surface, so their own triangle, and the far side of the mesh, lie on
+// their line behind the origin: the packet test drops those lanes as misses when tmin >= 0
+// (triangle_packet.h), and must keep them when a negative tmin lets hits behind count.
+TEST_CASE("rays leaving a surface: hits behind the origin count exactly when tmin allows them",
+          "[traverse]") {
+    TriangleMesh mesh = make_icosphere(4);
+    sine_deform(mesh);
+    const Bvh bvh = build_bvh(mesh);
+    const MeshTraceTree tree = make_trace_tree(bvh, mesh);
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> unit(0.f, 1.f);
+    for (float tmin : {0.f, 1e-6f, -0.5f, -std::numeric_limits<float>::infinity()}) {
+        INFO("tmin " << tmin);
+        std::vector<Ray> rays;
+        for (uint32_t t = 0; t < mesh.triangle_count(); t += 3) {
+            const glm::uvec3 i = mesh.indices[t];
+            const glm::vec3 p0 = mesh.current[i.x], p1 = mesh.current[i.y], p2 = mesh.current[i.z];
+            const glm::vec3 n = glm::normalize(glm::cross(p1 - p0, p2 - p0));
+            float b1 = unit(rng), b2 = unit(rng);
+            if (b1 + b2 > 1.f) b1 = 1.f - b1, b2 = 1.f - b2;
+            Ray r;
+            // On the triangle, or just off it to either side, as shadow rays start.
+            const float offset = (int(t / 3) % 3 - 1) * 1e-4f;
+            r.origin = p0 + b1 * (p1 - p0) + b2 * (p2 - p0) + offset * n;
+            glm::vec3 d = drtest::random_unit(rng);
+            r.dir = glm::dot(d, n) < 0.f ? -d : d;  // away from the surface
+            r.tmin = tmin;
+            rays.push_back(r);
+        }
+        const BruteForce brute(mesh, rays);
+        const size_t hits = brute.hits;
+        // With hits behind allowed nearly every ray hits (its own triangle, or the sphere's far
+        // side); with tmin >= 0 some still do (the deformed sphere is not convex).
+        if (tmin < 0.f)
+            CHECK(hits > rays.size() * 9 / 10);
+        else
+            CHECK(hits > 0);
+        CHECK(compare_with_brute_force(tree, rays, brute.closest, brute.any) == 0);
+    }
 }

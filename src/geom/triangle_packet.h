@@ -15,6 +15,8 @@
 namespace dr {
 
 inline constexpr int kPacketLanes = 4;
+// gamma(3) of float arithmetic (Higham): the relative error bound of a sum of three rounded terms.
+inline constexpr float kGammaFloat3 = 3.f * 0x1p-24f / (1.f - 3.f * 0x1p-24f);
 
 struct alignas(16) TrianglePacket {
     float p[3][3][kPacketLanes];  // [vertex][axis][lane]
@@ -39,24 +41,38 @@ inline uint32_t packets_for(uint32_t count) {
 // ShearedRay broadcast to the lanes.
 struct PacketRay {
     __m128 origin[3];  // indexed by ShearedRay's kx, ky, kz
-    __m128 sx, sy;
+    __m128 sx, sy, sz;
+    // All ones when tmin >= 0, so that a hit behind the origin is a miss (see candidate_lanes).
+    __m128 behind_is_miss;
     int kx, ky, kz;
     explicit PacketRay(const ShearedRay& r) : kx(r.kx), ky(r.ky), kz(r.kz) {
         for (int a = 0; a < 3; ++a) origin[a] = _mm_set1_ps(r.origin[a]);
         sx = _mm_set1_ps(r.sx);
         sy = _mm_set1_ps(r.sy);
+        sz = _mm_set1_ps(r.sz);
+        behind_is_miss = r.tmin >= 0.f ? _mm_castsi128_ps(_mm_set1_epi32(-1)) : _mm_setzero_ps();
     }
 };
 
-// The lanes of `p` among `valid` (a bit per lane) that intersect_triangle might hit.
+// The lanes of `p` among `valid` (a bit per lane) that intersect_triangle might hit. Two kinds of
+// lane are dropped, both ones the scalar test rejects on its float path:
+// - all three edge functions non-zero and of mixed sign: the ray's line misses the triangle;
+// - all three non-zero and of one sign, and the distance provably behind the origin (when tmin
+//   >= 0): a shadow ray meets its own triangle, and the far side of the mesh, there. The scalar
+//   test forms the distance's numerator u*az + v*bz + w*cz in double from these same float
+//   values; in float it is within 3 gamma(1) of the sum S of the terms' magnitudes (plus an
+//   absolute 2^-120 for underflow), so a float numerator beyond 4 gamma(3) S against the sign
+//   of the determinant u + v + w has the double's sign too, and t < 0. Infinities and NaNs fail
+//   the comparison and go to the scalar test.
 inline int candidate_lanes(const TrianglePacket& p, const PacketRay& r, int valid) {
-    __m128 ex[3], ey[3];  // a, b, c of intersect_triangle, sheared: (ax, ay), (bx, by), (cx, cy)
+    __m128 ex[3], ey[3], ez[3];  // a, b, c of intersect_triangle, sheared
     for (int v = 0; v < 3; ++v) {
         const __m128 dx = _mm_sub_ps(_mm_load_ps(p.p[v][r.kx]), r.origin[r.kx]);
         const __m128 dy = _mm_sub_ps(_mm_load_ps(p.p[v][r.ky]), r.origin[r.ky]);
         const __m128 dz = _mm_sub_ps(_mm_load_ps(p.p[v][r.kz]), r.origin[r.kz]);
         ex[v] = _mm_sub_ps(dx, _mm_mul_ps(r.sx, dz));
         ey[v] = _mm_sub_ps(dy, _mm_mul_ps(r.sy, dz));
+        ez[v] = _mm_mul_ps(r.sz, dz);
     }
     const __m128 u = _mm_sub_ps(_mm_mul_ps(ex[2], ey[1]), _mm_mul_ps(ey[2], ex[1]));
     const __m128 v = _mm_sub_ps(_mm_mul_ps(ex[0], ey[2]), _mm_mul_ps(ey[0], ex[2]));
@@ -68,8 +84,21 @@ inline int candidate_lanes(const TrianglePacket& p, const PacketRay& r, int vali
         _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
     const __m128 any_pos =
         _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
-    const int mixed = _mm_movemask_ps(_mm_andnot_ps(any_zero, _mm_and_ps(any_neg, any_pos)));
-    return valid & ~mixed;
+    const __m128 mixed = _mm_and_ps(any_neg, any_pos);
+    // Behind the origin: the numerator's sign, taken against u's (the determinant's, since u, v
+    // and w share it here), is negative beyond the error bound.
+    const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+    const __m128 tu = _mm_mul_ps(u, ez[0]), tv = _mm_mul_ps(v, ez[1]), tw = _mm_mul_ps(w, ez[2]);
+    const __m128 num = _mm_add_ps(_mm_add_ps(tu, tv), tw);
+    const __m128 mag = _mm_add_ps(_mm_add_ps(_mm_and_ps(tu, abs_mask), _mm_and_ps(tv, abs_mask)),
+                                  _mm_and_ps(tw, abs_mask));
+    const __m128 bound =
+        _mm_add_ps(_mm_mul_ps(mag, _mm_set1_ps(4.f * kGammaFloat3)), _mm_set1_ps(0x1p-120f));
+    const __m128 against = _mm_xor_ps(num, _mm_andnot_ps(abs_mask, u));  // num * sign(u)
+    const __m128 behind = _mm_and_ps(
+        r.behind_is_miss, _mm_andnot_ps(mixed, _mm_cmplt_ps(against, _mm_sub_ps(zero, bound))));
+    const int dropped = _mm_movemask_ps(_mm_andnot_ps(any_zero, _mm_or_ps(mixed, behind)));
+    return valid & ~dropped;
 }
 
 // intersect_triangle on one lane of a packet.
