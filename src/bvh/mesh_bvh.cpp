@@ -48,35 +48,55 @@ Aabb gather_leaf(const TriangleMesh& mesh, std::span<const uint32_t> prims, cons
     return box;
 }
 
+// How far ahead of the triangle being gathered its successors' memory is asked for: the cost of
+// both the layout and the refit is scattered reads, of index triples and of vertices. One leaf
+// ahead measured best: W1 refit, 1 and 2 threads, 22.4 and 11.6 ms without, 18.8 and 9.4 ms with
+// 16 triangles ahead, 21.0 and 10.3 with 32.
+constexpr size_t kPrefetchTriangles = 16;
+
+void prefetch_vertices(const TriangleMesh& mesh, const glm::uvec3* tris, size_t from, size_t to) {
+    for (size_t j = from; j < to; ++j)
+        for (int k = 0; k < 3; ++k) detail::prefetch_lines(&mesh.current[tris[j][k]]);
+}
+
 // Gives every wide leaf slot its run of packets, in the order of the wide nodes, and fills them.
 void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
-    resize_on_huge_pages(tree.leaf_tris, bvh.prims.size());
+    const size_t prims = bvh.prims.size();
+    resize_on_huge_pages(tree.leaf_tris, prims);
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, prims, 1 << 14), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t j = r.begin(); j < r.end(); ++j) {
+                if (j + 4 * kPrefetchTriangles < prims)
+                    detail::prefetch_lines(&mesh.indices[bvh.prims[j + 4 * kPrefetchTriangles]]);
+                tree.leaf_tris[j] = mesh.indices[bvh.prims[j]];
+            }
+        });
     std::vector<WideNode>& nodes = tree.wide.nodes;
-    // Until it is rewritten here, a leaf slot's `first` is the binary leaf's, into bvh.prims.
-    std::vector<uint32_t>& prims_first = tree.wide.rank_scratch;
-    resize_on_huge_pages(prims_first, nodes.size() * kWidth);
     uint32_t packets = 0;
-    for (size_t i = 0; i < nodes.size(); ++i)
+    for (WideNode& w : nodes)
         for (int k = 0; k < kWidth; ++k) {
-            if (nodes[i].count[k] == 0) continue;
-            prims_first[i * kWidth + k] = std::exchange(nodes[i].first[k], packets);
-            packets += packets_for(nodes[i].count[k]);
+            if (w.count[k] == 0) continue;
+            w.first[k] = packets;
+            packets += packets_for(w.count[k]);
         }
     resize_on_huge_pages(tree.packets, packets);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes.size(), 1024),
-                      [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i < r.end(); ++i)
-                              for (int k = 0; k < kWidth; ++k) {
-                                  const uint32_t n = nodes[i].count[k];
-                                  if (n == 0) continue;
-                                  TrianglePacket* out = &tree.packets[nodes[i].first[k]];
-                                  for (uint32_t j = 0; j < packets_for(n); ++j) out[j] = {};
-                                  const uint32_t at = prims_first[i * kWidth + k];
-                                  for (uint32_t j = at; j < at + n; ++j)
-                                      tree.leaf_tris[j] = mesh.indices[bvh.prims[j]];
-                                  gather_leaf(mesh, {&bvh.prims[at], n}, &tree.leaf_tris[at], out);
-                              }
-                      });
+    // Binary leaves in node order meet their triangles in increasing order, so the next leaf's
+    // vertices are the ones just past this leaf's.
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, bvh.nodes.size(), 1 << 12),
+        [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t b = r.begin(); b < r.end(); ++b) {
+                const Node& leaf = bvh.nodes[b];
+                if (!leaf.is_leaf()) continue;
+                const uint32_t s = tree.wide.slot_of[b];
+                TrianglePacket* out = &tree.packets[nodes[s / kWidth].first[s % kWidth]];
+                for (uint32_t j = 0; j < packets_for(leaf.count); ++j) out[j] = {};
+                const size_t at = leaf.first, end = at + leaf.count;
+                prefetch_vertices(mesh, tree.leaf_tris.data(), end,
+                                  std::min(prims, end + kPrefetchTriangles));
+                gather_leaf(mesh, {&bvh.prims[at], leaf.count}, &tree.leaf_tris[at], out);
+            }
+        });
 }
 
 }  // namespace
@@ -92,13 +112,6 @@ void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& 
     lay_out_packets(tree, bvh, mesh);
 }
 
-// The reverse sweep meets leaves in decreasing order of their triangles, and its cost is the
-// scattered vertex reads: asking for the vertices of the triangles just below a leaf's (the next
-// leaf's) while it is gathered overlaps those misses. One leaf ahead measured best: W1 refit, 1
-// and 2 threads, 22.4 and 11.6 ms without, 18.8 and 9.4 ms with 16 triangles ahead, 21.0 and 10.3
-// with 32.
-constexpr size_t kPrefetchTriangles = 16;
-
 void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {
     assert(tree.wide.slot_of.size() == bvh.nodes.size());
     WideBvh& wide = tree.wide;
@@ -108,9 +121,10 @@ void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {
         bvh,
         [&](std::span<const uint32_t> prims, size_t leaf) {
             const uint32_t s = wide.slot_of[leaf];  // every binary leaf is a wide slot
+            // The reverse sweep meets leaves in decreasing order of their triangles.
             const size_t at = size_t(prims.data() - all_prims);
-            for (size_t j = at >= kPrefetchTriangles ? at - kPrefetchTriangles : 0; j < at; ++j)
-                for (int k = 0; k < 3; ++k) detail::prefetch_lines(&mesh.current[leaf_tris[j][k]]);
+            prefetch_vertices(mesh, leaf_tris,
+                              at >= kPrefetchTriangles ? at - kPrefetchTriangles : 0, at);
             return gather_leaf(mesh, prims, &tree.leaf_tris[at],
                                &tree.packets[wide.nodes[s / kWidth].first[s % kWidth]]);
         },

@@ -60,7 +60,7 @@ struct PacketRay {
 // - all three non-zero and of one sign, and the distance provably behind the origin (when tmin
 //   >= 0): a shadow ray meets its own triangle, and the far side of the mesh, there. The scalar
 //   test forms the distance's numerator u*az + v*bz + w*cz in double from these same float
-//   values; in float it is within 3 gamma(1) of the sum S of the terms' magnitudes (plus an
+//   values; in float it is within gamma(3) S of it, S the sum of the terms' magnitudes (plus an
 //   absolute 2^-120 for underflow), so a float numerator beyond 4 gamma(3) S against the sign
 //   of the determinant u + v + w has the double's sign too, and t < 0. Infinities and NaNs fail
 //   the comparison and go to the scalar test.
