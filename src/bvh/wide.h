@@ -4,8 +4,8 @@
 // once per build; every binary node that became a wide slot knows that slot, so a refit writes
 // each box it recomputes straight into the wide tree too (refit_mesh_tree in mesh_bvh.h), bit for
 // bit the binary box. The traversal is that of traverse.h eight boxes at a time, with the same
-// slab test in SSE lanes (the same IEEE operations in the same order, so the same decisions per
-// box).
+// slab test in AVX2 or SSE2 lanes, chosen at run time (simd_isa.h): the same IEEE operations in
+// the same order, so the same decisions per box.
 #include <immintrin.h>
 
 #include <algorithm>
