@@ -175,6 +175,8 @@ TEST_CASE("bad sequence files and mesh files they name exit 2 with one line", "[
          head + "[[meshes]]\nname = \"m\"\nfile = \"nan.obj\"\n"},
         {"a mesh file that is a directory", "dirmesh.toml",
          head + "[[meshes]]\nname = \"m\"\nfile = \"sub.off\"\n"},
+        {"a mesh file name longer than the OS allows", "longname.toml",
+         head + "[[meshes]]\nname = \"m\"\nfile = \"" + std::string(300, 'u') + ".off\"\n"},
         {"an out-of-range integer", "range.toml",
          "frames = { count = 99999999999999 }\n[[meshes]]\nname = \"m\"\nbox = [1, 1, 1]\n"},
     };
@@ -222,6 +224,13 @@ TEST_CASE("an unwritable or full output directory fails at the first frame, leav
         CHECK(r.code == 2);
         CHECK(count_lines(r.err) == 1);
         CHECK_THAT(r.err, Catch::Contains(d.file("file")));
+    }
+    SECTION("an output name longer than the OS allows: exit 2 before any frame") {
+        const std::string pattern = d.file(std::string(300, 'o') + "/f.####.png");
+        const CliResult r = run_deformray(d, "render -q " + sq(seq) + " -o " + sq(pattern));
+        CHECK(r.code == 2);
+        CHECK(count_lines(r.err) == 1);
+        CHECK_THAT(r.err, Catch::Contains(std::string(300, 'o')));
     }
     SECTION("a full disk (a file size limit): exit 4 naming the frame, no file left") {
         // `ulimit -f` caps every file this process writes at 1 kB (two 512-byte blocks), far

@@ -56,6 +56,10 @@ std::vector<BadCase> bad_cases() {
         {"negative colour", mesh + "color = [1, -0.5, 0]\n", 4, "meshes[0].color"},
         {"missing mesh file", "[[meshes]]\nname = \"a\"\nfile = \"no-such-mesh.off\"\n", 3,
          "meshes[0].file"},
+        // Longer than NAME_MAX: the OS cannot even look it up (a fuzzer's find).
+        {"mesh file name too long for the OS",
+         "[[meshes]]\nname = \"a\"\nfile = \"" + std::string(300, 'u') + ".off\"\n", 3,
+         "meshes[0].file"},
         {"instance of an unknown mesh", mesh + "[[instances]]\nmesh = \"b\"\n", 5,
          "instances[0].mesh"},
         {"unknown builder", "[bvh]\nbuilder = \"fast\"\n" + mesh, 2, "bvh.builder"},
@@ -109,6 +113,8 @@ TEST_CASE("sequence errors name where and what", "[sequence]") {
         drtest::TempDir dir;
         CHECK_THAT(load_error(dir.file("nope.toml")), Catch::Contains("nope.toml"));
         CHECK_THAT(load_error(dir.path().string()), Catch::Contains("directory"));
+        const std::string too_long = dir.file(std::string(300, 'n') + ".toml");
+        CHECK_THAT(load_error(too_long), Catch::StartsWith(too_long + ": "));
         const std::string empty = dir.write("empty.toml", "frames = { count = 2 }\n");
         CHECK_THAT(load_error(empty), Catch::Contains(empty) && Catch::Contains("meshes"));
     }

@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "app/commands.h"
+#include "io/file_checks.h"
 #include "io/frame_pattern.h"
 #include "io/sequence.h"
 
@@ -27,7 +28,12 @@ void write_obj(const TriangleMesh& m, const std::string& path) {
         std::fprintf(f, "f %u %u %u\n", t.x + 1, t.y + 1, t.z + 1);
     const bool ok = std::ferror(f) == 0;
     if (std::fclose(f) != 0 || !ok) throw InputError(path + ": write failed");
-    std::filesystem::rename(temp, target);
+    std::error_code ec;
+    std::filesystem::rename(temp, target, ec);
+    if (ec) {
+        std::filesystem::remove(temp, ec);
+        throw OutputError(path + ": cannot be written: " + ec.message());
+    }
 }
 
 int run_bake(const BakeArgs& a) {
@@ -43,10 +49,10 @@ int run_bake(const BakeArgs& a) {
         throw InputError("-o " + a.pattern + ": needs a frame field (#### or %04d)");
     const std::filesystem::path dir =
         std::filesystem::path(pattern.path(s.first_frame)).parent_path();
-    if (!dir.empty()) std::filesystem::create_directories(dir);
+    if (!dir.empty()) create_output_dir(dir);
     for (int frame = s.first_frame; frame <= s.last_frame(); ++frame) {
         const std::string path = pattern.path(frame);
-        if (std::filesystem::exists(path) && !a.overwrite)
+        if (!a.overwrite && path_exists(path))
             throw InputError(path + ": exists; pass --overwrite to replace it");
         anim::deform(obj->mesh.rest, obj->rest_info, obj->deformers, s.time_of(frame),
                      obj->mesh.current);

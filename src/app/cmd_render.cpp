@@ -11,6 +11,7 @@
 #include "app/frame_loop.h"
 #include "app/interrupt.h"
 #include "base/stopwatch.h"
+#include "io/file_checks.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"
 #include "io/sequence.h"
@@ -44,7 +45,7 @@ std::vector<int> frames_to_render(const FramePattern& pattern, FrameRange range,
     std::vector<int> todo;
     for (int f = range.first; f <= range.last; ++f) {
         const std::string path = pattern.path(f);
-        if (!fs::exists(path) || a.overwrite) {
+        if (a.overwrite || !path_exists(path)) {
             todo.push_back(f);
         } else if (a.resume) {
             if (!image_complete(path, s.width, s.height)) todo.push_back(f);
@@ -66,15 +67,12 @@ void check_output_dirs(const FramePattern& pattern, const std::vector<int>& fram
         dirs.insert(dir.empty() ? fs::path(".") : dir);
     }
     for (const fs::path& dir : dirs) {
-        std::error_code ec;
-        fs::create_directories(dir, ec);
-        if (ec)
-            throw InputError(dir.string() +
-                             ": cannot create the output directory: " + ec.message());
+        create_output_dir(dir);
         const fs::path probe = dir / (".deformray-probe-" + std::to_string(::getpid()));
         std::FILE* f = std::fopen(probe.c_str(), "w");
         if (!f) throw InputError(dir.string() + ": the output directory is not writable");
         std::fclose(f);
+        std::error_code ec;
         fs::remove(probe, ec);
     }
 }

@@ -12,6 +12,7 @@
 #include "app/frame_loop.h"
 #include "app/interrupt.h"
 #include "base/stopwatch.h"
+#include "io/file_checks.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"
 
@@ -110,7 +111,7 @@ void sweep_once(const SweepArgs& a, const RebuildPolicy& policy, const std::vect
     if (!a.out_dir.empty() && run == 0)
         pattern.emplace(
             (fs::path(a.out_dir) / dir_name(policy.spelling()) / "frame.####.png").string());
-    if (pattern) fs::create_directories(fs::path(pattern->path(0)).parent_path());
+    if (pattern) create_output_dir(fs::path(pattern->path(0)).parent_path());
     std::vector<FrameStats> rows;
     result.runs.push_back(run_frames(seq, policy, todo, options, [&](const FrameOutput& out) {
         rows.push_back(out.row);

@@ -5,6 +5,7 @@
 
 #include "app/commands.h"
 #include "app/frame_loop.h"
+#include "io/file_checks.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"
 #include "io/sequence.h"
@@ -36,7 +37,7 @@ ChunkReport check_chunk(const FramePattern& pattern, const SequenceSettings& s, 
     ChunkReport r{id, range, {}, {}};
     for (int f = range.first; f <= range.last; ++f) {
         const std::string path = pattern.path(f);
-        if (!fs::exists(path))
+        if (!path_exists(path))
             r.missing.push_back(f);
         else if (!image_complete(path, s.width, s.height))
             r.incomplete.push_back(f);

@@ -16,6 +16,8 @@
 #include <optional>
 #include <unordered_map>
 
+#include "io/file_checks.h"
+
 namespace dr {
 
 namespace {
@@ -24,26 +26,8 @@ namespace {
 // 1024 for MD3), and each one costs a whole import.
 constexpr int32_t kMaxKeyframes = 1024;
 
-std::string lower_extension(const std::string& path) {
-    std::string ext = std::filesystem::path(path).extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(),
-                   [](unsigned char c) { return char(std::tolower(c)); });
-    return ext;
-}
-
 bool is_keyframe_format(const std::string& ext) {
     return ext == ".md2" || ext == ".md3";
-}
-
-void check_readable(const std::string& path) {
-    namespace fs = std::filesystem;
-    std::error_code ec;
-    const fs::file_status st = fs::status(path, ec);
-    if (!fs::exists(st)) throw InputError(path + ": no such file");
-    if (fs::is_directory(st)) throw InputError(path + ": is a directory, not an animation file");
-    std::ifstream probe(path, std::ios::binary);
-    if (!probe) throw InputError(path + ": cannot be opened for reading");
-    if (probe.peek() == std::ifstream::traits_type::eof()) throw InputError(path + ": is empty");
 }
 
 // ---- Per-vertex keyframe headers: Assimp reads one frame per import and cannot say how many
@@ -679,7 +663,7 @@ bool is_animation_file(const std::string& path) {
 ImportedAnimation import_animation(const std::string& path, float keyframe_fps) {
     if (!(keyframe_fps > 0.f) || !std::isfinite(keyframe_fps))
         throw InputError(path + ": keyframe rate must be a positive number of frames per second");
-    check_readable(path);
+    check_readable_file(path, "animation file");
     const std::string ext = lower_extension(path);
     try {
         return is_keyframe_format(ext) ? import_keyframed(path, ext, keyframe_fps)

@@ -15,10 +15,38 @@ std::string lower_extension(const std::string& path) {
     return ext;
 }
 
+PathLookup look_up(const std::string& path) {
+    std::error_code ec;
+    PathLookup r{std::filesystem::status(path, ec), {}};
+    // A missing file also sets ec; only a lookup that could not decide is a problem.
+    if (ec && r.status.type() != std::filesystem::file_type::not_found) r.problem = ec.message();
+    return r;
+}
+
+namespace {
+
+std::filesystem::file_status decided_status(const std::string& path) {
+    const PathLookup l = look_up(path);
+    if (!l.problem.empty()) throw InputError(path + ": " + l.problem);
+    return l.status;
+}
+
+}  // namespace
+
+bool path_exists(const std::string& path) {
+    return std::filesystem::exists(decided_status(path));
+}
+
+void create_output_dir(const std::filesystem::path& dir) {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec)
+        throw InputError(dir.string() + ": cannot create the output directory: " + ec.message());
+}
+
 void check_readable_file(const std::string& path, const std::string& kind) {
     namespace fs = std::filesystem;
-    std::error_code ec;
-    const fs::file_status st = fs::status(path, ec);
+    const fs::file_status st = decided_status(path);
     if (!fs::exists(st)) throw InputError(path + ": no such file");
     if (fs::is_directory(st)) throw InputError(path + ": is a directory, not a " + kind);
     // A device or a pipe (/dev/zero, a FIFO) could be read forever: only regular files.

@@ -1,10 +1,27 @@
 #pragma once
+#include <filesystem>
 #include <string>
 
 namespace dr {
 
 // The path's extension in lower case, with its dot ("" when it has none).
 std::string lower_extension(const std::string& path);
+
+// What the file system says about a path. std::filesystem's throwing calls would escape as a
+// filesystem_error on a path the OS cannot even look up (a name too long, no permission), so
+// every user-given path is looked up through here.
+struct PathLookup {
+    std::filesystem::file_status status;
+    std::string problem;  // the OS's reason it could not look, e.g. "File name too long"; or ""
+    bool exists() const { return std::filesystem::exists(status); }
+};
+PathLookup look_up(const std::string& path);
+
+// Whether the path names anything; throws InputError naming the path when the OS cannot tell.
+bool path_exists(const std::string& path);
+
+// Creates the directory and its parents; throws InputError naming it when that fails.
+void create_output_dir(const std::filesystem::path& dir);
 
 // Throws InputError naming the path unless it is an existing, readable, non-empty regular file
 // (a device or a pipe could be read forever);

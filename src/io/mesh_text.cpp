@@ -86,7 +86,9 @@ void check_off_flavour(const std::string& path, const std::vector<Line>& lines) 
     const std::vector<std::string>& counts =
         first.tokens.size() > 1 || lines.size() < 2 ? first.tokens : lines[1].tokens;
     const size_t skip = &counts == &first.tokens ? 1 : 0;
-    const auto size = long(std::filesystem::file_size(path));
+    std::error_code ec;
+    const auto size = long(std::filesystem::file_size(path, ec));
+    if (ec) fail(path, first.number, "cannot read the file's size: " + ec.message());
     long nv = -1, nf = -1;
     if (counts.size() < skip + 2 || !parse_long(counts[skip], nv) ||
         !parse_long(counts[skip + 1], nf) || nv < 0 || nf < 0 || nv > size / 2 || nf > size / 2)

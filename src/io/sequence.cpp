@@ -33,7 +33,9 @@ struct MeshSource {
 
 fs::path existing_file(Fields& f, const std::string& key, const fs::path& path,
                        const std::string& text) {
-    if (!fs::exists(path)) {
+    const PathLookup l = look_up(path.string());
+    if (!l.problem.empty()) f.fail(key, "'" + path.string() + "': " + l.problem);
+    if (!l.exists()) {
         const std::string hint = text.find("assets/") != std::string::npos
                                      ? " (run tools/get-meshes.sh to fetch it)"
                                      : "";
