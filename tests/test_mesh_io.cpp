@@ -213,6 +213,13 @@ TEST_CASE("malformed ASCII meshes are InputErrors, never silently wrong geometry
          "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"},
         {"fewer faces than the header says", "short_f.off",
          "OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"},
+        // Flavoured OFF goes to OpenMesh, which allocated what a face's corner count said.
+        {"a flavoured OFF face with a corner count far beyond its line", "corners.off",
+         "NOFF\n3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n4444444444 0 1 2\n"},
+        {"a flavoured OFF face with an index out of range", "index.off",
+         "COFF\n3 1 0\n0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n0 1 0 1 0 0 1\n3 0 1 3\n"},
+        {"a flavoured OFF with fewer faces than the header says", "short_nf.off",
+         "NOFF\n3 2 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n"},
         {"an OBJ vertex that is not a number", "nan4.obj",
          "v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n"},
     };
@@ -229,6 +236,25 @@ TEST_CASE("malformed ASCII meshes are InputErrors, never silently wrong geometry
         } catch (const InputError& e) {
             CHECK_THAT(e.what(), Catch::Contains(path));
         }
+    }
+}
+
+TEST_CASE("flavoured OFF (normals, colours) loads as plain OFF does", "[io]") {
+    drtest::TempDir dir;
+    const std::vector<std::pair<std::string, std::string>> files = {
+        {"normals.off",
+         "NOFF\n4 2 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n1 1 0 0 0 1\n"
+         "3 0 1 2\n3 1 3 2\n"},
+        {"colours.off",
+         "COFF\n4 1 0\n0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n0 1 0 1 0 0 1\n"
+         "1 1 0 1 0 0 1\n4 0 1 3 2\n"},
+    };
+    for (const auto& [name, text] : files) {
+        INFO(name);
+        const TriangleMesh m = load_mesh(dir.write(name, text));
+        CHECK(m.vertex_count() == 4);
+        REQUIRE(m.triangle_count() == 2);
+        CHECK(m.rest[3] == glm::vec3(1, 1, 0));
     }
 }
 

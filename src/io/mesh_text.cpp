@@ -69,14 +69,39 @@ void check_vertex(const std::string& path, const Line& l, size_t first) {
     }
 }
 
+// A face line: its corner count k >= 1 and k vertex indices in 0..nv-1, put in `corners`.
+void check_off_face(const std::string& path, const Line& l, long nv, std::vector<long>& corners) {
+    corners.clear();
+    long k = 0;
+    if (!parse_long(l.tokens[0], k) || k < 1 || size_t(k) + 1 > l.tokens.size())
+        fail(path, l.number, "expected a face: a corner count and that many vertex indices");
+    for (long c = 1; c <= k; ++c) {
+        long idx = -1;
+        if (!parse_long(l.tokens[size_t(c)], idx) || idx < 0 || idx >= nv)
+            fail(path, l.number,
+                 "vertex index '" + l.tokens[size_t(c)] + "' is not in 0.." +
+                     std::to_string(nv - 1) + " (the file's vertices)");
+        corners.push_back(idx);
+    }
+}
+
+void check_line_count(const std::string& path, const std::vector<Line>& lines, size_t first_vertex,
+                      long nv, long nf) {
+    if (lines.size() < first_vertex + size_t(nv) + size_t(nf))
+        fail(path, lines.back().number,
+             "the file ends early: the header promises " + std::to_string(nv) + " vertices and " +
+                 std::to_string(nf) + " faces");
+}
+
 // The OFF flavours OpenMesh reads besides plain OFF: [ST][C][N][4][n]OFF, e.g. COFF, NOFF.
 bool is_off_flavour(const std::string& magic) {
     static const std::regex kFlavour("(ST)?C?N?4?n?OFF");
     return std::regex_match(magic, kFlavour);
 }
 
-// A flavoured OFF is left to OpenMesh, which allocates what the header's counts say: they must
-// at least fit in the file (a vertex or face takes two bytes or more).
+// A flavoured OFF is left to OpenMesh, which allocates what the header's counts and each face's
+// corner count say: the counts must at least fit in the file (a vertex or face takes two bytes
+// or more), and the faces are checked as plain OFF's are, one per line after a line per vertex.
 void check_off_flavour(const std::string& path, const std::vector<Line>& lines) {
     const Line& first = lines[0];
     if (!is_off_flavour(first.tokens[0]))
@@ -94,6 +119,11 @@ void check_off_flavour(const std::string& path, const std::vector<Line>& lines) 
         !parse_long(counts[skip + 1], nf) || nv < 0 || nf < 0 || nv > size / 2 || nf > size / 2)
         fail(path, first.number,
              "the vertex and face counts are missing or larger than the file can hold");
+    const size_t first_vertex = skip == 1 ? 1 : 2;
+    check_line_count(path, lines, first_vertex, nv, nf);
+    std::vector<long> corners;
+    for (long f = 0; f < nf; ++f)
+        check_off_face(path, lines[first_vertex + size_t(nv + f)], nv, corners);
 }
 
 }  // namespace
@@ -118,10 +148,7 @@ std::string checked_off_text(const std::string& path) {
     if (counts.size() < 2 || !parse_long(counts[0], nv) || !parse_long(counts[1], nf) || nv < 0 ||
         nf < 0)
         fail(path, counts_line, "expected the vertex, face and edge counts");
-    if (lines.size() < next + size_t(nv) + size_t(nf))
-        fail(path, lines.back().number,
-             "the file ends early: the header promises " + std::to_string(nv) + " vertices and " +
-                 std::to_string(nf) + " faces");
+    check_line_count(path, lines, next, nv, nf);
     std::ostringstream clean;
     clean << "OFF\n" << nv << " " << nf << " 0\n";
     for (long v = 0; v < nv; ++v) {
@@ -129,20 +156,11 @@ std::string checked_off_text(const std::string& path) {
         check_vertex(path, l, 0);
         clean << l.tokens[0] << " " << l.tokens[1] << " " << l.tokens[2] << "\n";
     }
+    std::vector<long> corners;
     for (long f = 0; f < nf; ++f) {
-        const Line& l = lines[next++];
-        long k = 0;
-        if (!parse_long(l.tokens[0], k) || k < 1 || size_t(k) + 1 > l.tokens.size())
-            fail(path, l.number, "expected a face: a corner count and that many vertex indices");
-        clean << k;
-        for (long c = 1; c <= k; ++c) {
-            long idx = -1;
-            if (!parse_long(l.tokens[size_t(c)], idx) || idx < 0 || idx >= nv)
-                fail(path, l.number,
-                     "vertex index '" + l.tokens[size_t(c)] + "' is not in 0.." +
-                         std::to_string(nv - 1));
-            clean << " " << idx;
-        }
+        check_off_face(path, lines[next++], nv, corners);
+        clean << corners.size();
+        for (long idx : corners) clean << " " << idx;
         clean << "\n";
     }
     return clean.str();
