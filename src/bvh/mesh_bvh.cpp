@@ -59,6 +59,29 @@ void prefetch_vertices(const TriangleMesh& mesh, const glm::uvec3* tris, size_t 
         for (int k = 0; k < 3; ++k) detail::prefetch_lines(&mesh.current[tris[j][k]]);
 }
 
+// The packets of binary leaf `leaf`, as lines to be written. Always inlined, as is its caller:
+// GCC finds a function of prefetches alone free of side effects and drops the calls to it.
+[[gnu::always_inline]] inline void prefetch_packets_for_write(const MeshTraceTree& tree,
+                                                              size_t leaf) {
+    const uint32_t s = tree.wide.slot_of[leaf];
+    const WideNode& w = tree.wide.nodes[s / kWidth];
+    const char* p = reinterpret_cast<const char*>(&tree.packets[w.first[s % kWidth]]);
+    const size_t bytes = packets_for(w.count[s % kWidth]) * sizeof(TrianglePacket);
+    for (size_t line = 0; line < bytes; line += 64) __builtin_prefetch(p + line, 1, 3);
+}
+
+// The refit's reverse sweep visits next the first leaf below `leaf`: its packets are asked for,
+// to be written, while this leaf is gathered. Writing them was the refit's largest cost (perf: a
+// cache miss per packet line). W1 refit on 1 and 2 threads, side by side: 17.4 and 10.6 ms
+// without, 13.1 and 6.7 ms with; two or three leaves ahead were no better. The scans from each
+// leaf to the next one below it cover every node once: O(N) in all.
+[[gnu::always_inline]] inline void prefetch_next_leaf_packets(const Bvh& bvh,
+                                                              const MeshTraceTree& tree,
+                                                              size_t leaf) {
+    for (size_t j = leaf; j-- > 0;)
+        if (bvh.nodes[j].is_leaf()) return prefetch_packets_for_write(tree, j);
+}
+
 // Gives every wide leaf slot its run of packets, in the order of the wide nodes, and fills them.
 void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
     const size_t prims = bvh.prims.size();
@@ -123,6 +146,7 @@ void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {
             const uint32_t s = wide.slot_of[leaf];  // every binary leaf is a wide slot
             // The reverse sweep meets leaves in decreasing order of their triangles.
             const size_t at = size_t(prims.data() - all_prims);
+            prefetch_next_leaf_packets(bvh, tree, leaf);
             prefetch_vertices(mesh, leaf_tris,
                               at >= kPrefetchTriangles ? at - kPrefetchTriangles : 0, at);
             return gather_leaf(mesh, prims, &tree.leaf_tris[at],
