@@ -104,12 +104,12 @@ inline int valid_lanes(uint32_t k, uint32_t count) {
 
 // on_lane(packet, lane) for every lane of the leaf's packets that may be hit, in leaf order;
 // stops when it returns true. Returns whether it did.
-template <class OnLane>
+template <PacketFilter Filter, class OnLane>
 bool for_candidates(const MeshTraceTree& tree, const PacketRay& pr, uint32_t first, uint32_t count,
                     OnLane&& on_lane) {
     for (uint32_t k = 0; k < packets_for(count); ++k) {
         const TrianglePacket& p = tree.packets[first + k];
-        for (int m = candidate_lanes(p, pr, valid_lanes(k, count)); m != 0; m &= m - 1)
+        for (int m = candidate_lanes<Filter>(p, pr, valid_lanes(k, count)); m != 0; m &= m - 1)
             if (on_lane(p, __builtin_ctz(unsigned(m)))) return true;
     }
     return false;
@@ -136,13 +136,12 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
         tree.wide, ray, best.t,
         [&](uint32_t first, uint32_t count) {
             tris += count;
-            return detail::for_candidates(tree, pr, first, count,
-                                          [&](const TrianglePacket& p, int lane) {
-                                              TriangleHit th;
-                                              if (intersect_lane(sr, p, lane, best.t, th))
-                                                  take(p.prim[lane], th, best);
-                                              return false;
-                                          });
+            return detail::for_candidates<PacketFilter::line>(
+                tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
+                    TriangleHit th;
+                    if (intersect_lane(sr, p, lane, best.t, th)) take(p.prim[lane], th, best);
+                    return false;
+                });
         },
         detail::leaf_prefetcher(tree), counters);
     counters.tri_tests += tris;
@@ -159,7 +158,7 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
         tree.wide, ray, ray.tmax,
         [&](uint32_t first, uint32_t count) {
             uint32_t at = count;
-            blocked = detail::for_candidates(
+            blocked = detail::for_candidates<PacketFilter::line_and_behind>(
                 tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
                     TriangleHit th;
                     if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;

@@ -54,8 +54,14 @@ struct PacketRay {
     }
 };
 
+// Which lanes a packet test drops (candidate_lanes). Behind the origin pays for shadow rays, which
+// start on a surface; rays from a camera seldom meet triangles behind them, and skipping that
+// test made primary rays about 3% faster (W1 frame 19, one thread, side by side).
+enum class PacketFilter { line, line_and_behind };
+
 // The lanes of `p` among `valid` (a bit per lane) that intersect_triangle might hit. Two kinds of
-// lane are dropped, both ones the scalar test rejects on its float path:
+// lane are dropped, both ones the scalar test rejects on its float path (the second only with
+// PacketFilter::line_and_behind):
 // - all three edge functions non-zero and of mixed sign: the ray's line misses the triangle;
 // - all three non-zero and of one sign, and the distance provably behind the origin (when tmin
 //   >= 0): a shadow ray meets its own triangle, and the far side of the mesh, there. The scalar
@@ -64,7 +70,8 @@ struct PacketRay {
 //   absolute 2^-120 for underflow), so a float numerator beyond 4 gamma(3) S against the sign
 //   of the determinant u + v + w has the double's sign too, and t < 0. Infinities and NaNs fail
 //   the comparison and go to the scalar test.
-inline int candidate_lanes(const TrianglePacket& p, const PacketRay& r, int valid) {
+template <PacketFilter Filter>
+int candidate_lanes(const TrianglePacket& p, const PacketRay& r, int valid) {
     __m128 ex[3], ey[3], ez[3];  // a, b, c of intersect_triangle, sheared
     for (int v = 0; v < 3; ++v) {
         const __m128 dx = _mm_sub_ps(_mm_load_ps(p.p[v][r.kx]), r.origin[r.kx]);
@@ -85,6 +92,8 @@ inline int candidate_lanes(const TrianglePacket& p, const PacketRay& r, int vali
     const __m128 any_pos =
         _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
     const __m128 mixed = _mm_and_ps(any_neg, any_pos);
+    if constexpr (Filter == PacketFilter::line)
+        return valid & ~_mm_movemask_ps(_mm_andnot_ps(any_zero, mixed));
     // Behind the origin: the numerator's sign, taken against u's (the determinant's, since u, v
     // and w share it here), is negative beyond the error bound.
     const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
