@@ -129,11 +129,14 @@ inline auto leaf_prefetcher(const MeshTraceTree& tree) {
 template <class HitT, class Take>
 void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& take,
                  TraceCounters& counters) {
+    const BoxRay br(ray);
+    float root_entry;
+    if (!detail::enter_root(tree.wide, br, best.t, root_entry, counters)) return;
     const ShearedRay sr(ray);
     const PacketRay pr(sr);
     uint64_t tris = 0;
     detail::walk<detail::SlotOrder::near_first>(
-        tree.wide, ray, best.t,
+        tree.wide, br, root_entry, best.t,
         [&](uint32_t first, uint32_t count) {
             tris += count;
             return detail::for_candidates<PacketFilter::line>(
@@ -150,12 +153,15 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
 // any_hit of traverse.h on a trace tree: whether any triangle is hit within ray.tmax. Counts the
 // triangles of a leaf up to the one that blocks, as the scalar walk does.
 inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
+    const BoxRay br(ray);
+    float root_entry;
+    if (!detail::enter_root(tree.wide, br, ray.tmax, root_entry, counters)) return false;
     const ShearedRay sr(ray);
     const PacketRay pr(sr);
     uint64_t tris = 0;
     bool blocked = false;
     detail::walk<detail::SlotOrder::tree>(
-        tree.wide, ray, ray.tmax,
+        tree.wide, br, root_entry, ray.tmax,
         [&](uint32_t first, uint32_t count) {
             uint32_t at = count;
             blocked = detail::for_candidates<PacketFilter::line_and_behind>(

@@ -208,75 +208,83 @@ template <SlotOrder Order, class PrefetchLeaf>
     return k;
 }
 
-// The walk of both queries: slots in `Order`, a subtree skipped when it starts beyond `tmax`
+// Whether the ray enters the tree's root box within tmax, and where: one box test (none for an
+// empty tree). The queries test this before any other per-ray setup, because most rays of a
+// framed shot miss the whole mesh (59% of W1's primary rays): W1 frame 19 on one thread, side by
+// side, primary rays took 16.7 ms setting up the triangle test first and 16.0 ms this way.
+inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float& entry,
+                       TraceCounters& counters) {
+    if (tree.empty()) return false;
+    counters.box_tests += 1;
+    const Node root{tree.root_box.min, 0, tree.root_box.max, 0};
+    return slab_test(root, ray, tmax, entry);
+}
+
+// The walk of both queries from the root (which the ray enters at `root_entry`, enter_root):
+// slots in `Order`, a subtree skipped when it starts beyond `tmax`
 // (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
 // leaves are tested; leaf(first, count) tests a leaf slot's primitives and returns true to end
 // the walk, and prefetch_leaf(first, count) may ask for their memory ahead of that. Box tests are
 // counted here, in a local added once per ray. Slots is Sse2Slots or Avx2Slots; the walk is
 // always inlined into an entry point compiled for that ISA (walk below).
 template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
-[[gnu::always_inline]] inline void walk_slots(const WideBvh& tree, const Ray& ray,
-                                              const float& tmax, Leaf& leaf,
+[[gnu::always_inline]] inline void walk_slots(const WideBvh& tree, const BoxRay& br,
+                                              float root_entry, const float& tmax, Leaf& leaf,
                                               PrefetchLeaf& prefetch_leaf,
                                               TraceCounters& counters) {
-    const BoxRay br(ray);
-    float root_entry;
-    uint64_t boxes = 1;
-    const Node root{tree.root_box.min, 0, tree.root_box.max, 0};
-    if (slab_test(root, br, tmax, root_entry)) {
-        const auto wr = Slots::ray(br);
-        WideEntry stack[kWideStack];
-        int top = 0;
-        WideEntry cur{0, 0, root_entry};
-        for (bool more = true; more;) {
-            if (cur.count > 0) {
-                if (leaf(cur.first, cur.count)) break;
-            } else {
-                const WideNode& n = tree.nodes[cur.first];
-                float entry[kWidth];
-                boxes += used_slots(n);
-                const int hit = Slots::test(n, wr, tmax, entry);
-                if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
-                    const int s = __builtin_ctz(unsigned(hit));
-                    cur = {n.first[s], n.count[s], entry[s]};
-                    continue;
-                }
-                top += push_slots<Order>(tree, n, hit, entry, stack + top, prefetch_leaf);
+    uint64_t boxes = 0;
+    const auto wr = Slots::ray(br);
+    WideEntry stack[kWideStack];
+    int top = 0;
+    WideEntry cur{0, 0, root_entry};
+    for (bool more = true; more;) {
+        if (cur.count > 0) {
+            if (leaf(cur.first, cur.count)) break;
+        } else {
+            const WideNode& n = tree.nodes[cur.first];
+            float entry[kWidth];
+            boxes += used_slots(n);
+            const int hit = Slots::test(n, wr, tmax, entry);
+            if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
+                const int s = __builtin_ctz(unsigned(hit));
+                cur = {n.first[s], n.count[s], entry[s]};
+                continue;
             }
-            // The nearest slot left that does not start beyond tmax.
-            more = false;
-            while (top > 0 && !more) {
-                cur = stack[--top];
-                more = cur.entry <= widen(tmax);
-            }
+            top += push_slots<Order>(tree, n, hit, entry, stack + top, prefetch_leaf);
+        }
+        // The nearest slot left that does not start beyond tmax.
+        more = false;
+        while (top > 0 && !more) {
+            cur = stack[--top];
+            more = cur.entry <= widen(tmax);
         }
     }
     counters.box_tests += boxes;
 }
 
 template <SlotOrder Order, class Leaf, class PrefetchLeaf>
-void walk_sse2(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf& leaf,
-               PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
-    walk_slots<Sse2Slots, Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+void walk_sse2(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax,
+               Leaf& leaf, PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
+    walk_slots<Sse2Slots, Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
 }
 
 // The same walk compiled for AVX2, leaf tests included (they inline into it).
 template <SlotOrder Order, class Leaf, class PrefetchLeaf>
-DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf& leaf,
-                              PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
-    walk_slots<Avx2Slots, Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const BoxRay& ray, float root_entry,
+                              const float& tmax, Leaf& leaf, PrefetchLeaf& prefetch_leaf,
+                              TraceCounters& counters) {
+    walk_slots<Avx2Slots, Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
 }
 
 // Walks with the instruction set chosen for tracing (simd_isa.h). Both give the same answer for
 // every ray, box tests included.
 template <SlotOrder Order, class Leaf, class PrefetchLeaf>
-void walk(const WideBvh& tree, const Ray& ray, const float& tmax, Leaf&& leaf,
+void walk(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax, Leaf&& leaf,
           PrefetchLeaf&& prefetch_leaf, TraceCounters& counters) {
-    if (tree.empty()) return;
     if (trace_isa() == SimdIsa::avx2)
-        walk_avx2<Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+        walk_avx2<Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
     else
-        walk_sse2<Order>(tree, ray, tmax, leaf, prefetch_leaf, counters);
+        walk_sse2<Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
 }
 
 }  // namespace detail
