@@ -1,8 +1,12 @@
 #pragma once
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace dr {
+
+// The whitespace-separated words of a line of text, as `>>` reads them.
+std::vector<std::string> words_of(const std::string& line);
 
 // The path's extension in lower case, with its dot ("" when it has none).
 std::string lower_extension(const std::string& path);

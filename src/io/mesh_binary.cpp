@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "geom/mesh.h"
+#include "io/file_checks.h"
 
 namespace dr {
 
@@ -68,13 +69,6 @@ struct PlyHeader {
 
 [[noreturn]] void fail(const std::string& where, const std::string& what) {
     throw InputError(where + ": " + what);
-}
-
-std::vector<std::string> words_of(const std::string& line) {
-    std::istringstream in(line);
-    std::vector<std::string> w;
-    for (std::string t; in >> t;) w.push_back(t);
-    return w;
 }
 
 PlyHeader parse_ply_header(const std::string& path, const std::string& bytes) {

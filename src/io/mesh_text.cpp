@@ -9,17 +9,11 @@
 #include <vector>
 
 #include "geom/mesh.h"
+#include "io/file_checks.h"
 
 namespace dr {
 
 namespace {
-
-std::vector<std::string> tokens_of(const std::string& line) {
-    std::vector<std::string> out;
-    std::istringstream in(line);
-    for (std::string t; in >> t;) out.push_back(t);
-    return out;
-}
 
 std::string without_comment(std::string line) {
     const size_t hash = line.find('#');
@@ -50,7 +44,7 @@ std::vector<Line> content_lines(const std::string& path) {
     std::vector<Line> lines;
     std::string text;
     for (size_t n = 1; std::getline(in, text); ++n) {
-        std::vector<std::string> t = tokens_of(without_comment(text));
+        std::vector<std::string> t = words_of(without_comment(text));
         if (!t.empty()) lines.push_back({n, std::move(t)});
     }
     return lines;
