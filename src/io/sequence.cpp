@@ -2,6 +2,7 @@
 
 #include "io/file_checks.h"
 
+#include <cmath>
 #include <filesystem>
 #include <glm/gtc/matrix_transform.hpp>
 #include <map>
@@ -44,6 +45,19 @@ fs::path existing_file(Fields& f, const std::string& key, const fs::path& path,
     return path;
 }
 
+// Generated and subdivided meshes stop here: a few characters of a sequence file could otherwise
+// ask for billions of triangles (a fuzzer found an icosphere of level 10 taking minutes). Larger
+// meshes come from files.
+constexpr double kMaxGeneratedTriangles = double(1 << 22);
+
+void check_generated_size(Fields& f, const std::string& key, double triangles) {
+    if (triangles > kMaxGeneratedTriangles)
+        f.fail(key, "would make " + std::to_string(uint64_t(triangles)) +
+                        " triangles; generated meshes are limited to " +
+                        std::to_string(uint64_t(kMaxGeneratedTriangles)) +
+                        " (load a larger mesh from a file)");
+}
+
 TriangleMesh read_generated(Fields& f) {
     if (f.has("box")) {
         const glm::vec3 s = f.vec3("box", glm::vec3(1));
@@ -52,7 +66,7 @@ TriangleMesh read_generated(Fields& f) {
     }
     if (f.has("icosphere")) {
         Fields g = f.table("icosphere");
-        TriangleMesh m = make_icosphere(g.integer("level", 3, 0, 10));
+        TriangleMesh m = make_icosphere(g.integer("level", 3, 0, 8));
         const float r = float(g.number("radius", 1, 1e-9, kBig));
         for (auto& p : m.rest) p *= r;
         m.current = m.rest;
@@ -64,6 +78,7 @@ TriangleMesh read_generated(Fields& f) {
         const float w = float(g.number("width", 1, 1e-9, kBig));
         const float h = float(g.number("height", 1, 1e-9, kBig));
         const int nu = g.integer("nu", 32, 1, 1 << 15), nv = g.integer("nv", 32, 1, 1 << 15);
+        check_generated_size(f, "plane", 2.0 * nu * nv);
         g.finish();
         return make_plane(w, h, uint32_t(nu), uint32_t(nv));
     }
@@ -71,6 +86,7 @@ TriangleMesh read_generated(Fields& f) {
     const float major = float(g.number("major", 1, 1e-9, kBig));
     const float minor = float(g.number("minor", 0.3, 1e-9, kBig));
     const int nu = g.integer("nu", 64, 3, 1 << 16), nv = g.integer("nv", 32, 3, 1 << 16);
+    check_generated_size(f, "torus", 2.0 * nu * nv);
     g.finish();
     return make_torus(major, minor, uint32_t(nu), uint32_t(nv));
 }
@@ -151,7 +167,10 @@ MeshObject read_mesh(Fields f, const SequenceSettings& settings, const std::stri
     if (f.has("subdivide")) {
         if (src.imported || !src.sequence_pattern.empty())
             f.fail("subdivide", "cannot be used with an animated file or a mesh sequence");
-        obj.mesh = loop_subdivide(obj.mesh, f.integer("subdivide", 0, 0, 6), f.name("subdivide"));
+        const int levels = f.integer("subdivide", 0, 0, 6);
+        check_generated_size(f, "subdivide",
+                             double(obj.mesh.triangle_count()) * std::pow(4.0, levels));
+        obj.mesh = loop_subdivide(obj.mesh, levels, f.name("subdivide"));
     }
     glm::mat4 fit(1);
     if (f.has("size")) fit = fit_to_size(obj.mesh, float(f.number("size", 1, 1e-9, kBig)));
