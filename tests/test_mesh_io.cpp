@@ -220,6 +220,13 @@ TEST_CASE("malformed ASCII meshes are InputErrors, never silently wrong geometry
          "COFF\n3 1 0\n0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n0 1 0 1 0 0 1\n3 0 1 3\n"},
         {"a flavoured OFF with fewer faces than the header says", "short_nf.off",
          "NOFF\n3 2 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n"},
+        // Counts whose sum wraps around in 64 bits.
+        {"vertex and face counts beyond any file", "huge.off",
+         "OFF\n9223372036854775807 9223372036854775807 0\n0 0 0\n3 0 0 0\n"},
+        {"homogeneous coordinates (4OFF)", "homogeneous.off",
+         "4OFF\n3 1 0\n0 0 0 1\n1 0 0 1\n0 1 0 1\n3 0 1 2\n"},
+        {"a flavoured OFF vertex without a position", "short_vertex.off",
+         "NOFF\n3 1 0\n0 0\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n"},
         {"an OBJ vertex that is not a number", "nan4.obj",
          "v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n"},
     };
@@ -239,7 +246,7 @@ TEST_CASE("malformed ASCII meshes are InputErrors, never silently wrong geometry
     }
 }
 
-TEST_CASE("flavoured OFF (normals, colours) loads as plain OFF does", "[io]") {
+TEST_CASE("flavoured OFF (texture coordinates, colours, normals) loads as plain OFF does", "[io]") {
     drtest::TempDir dir;
     const std::vector<std::pair<std::string, std::string>> files = {
         {"normals.off",
@@ -248,6 +255,18 @@ TEST_CASE("flavoured OFF (normals, colours) loads as plain OFF does", "[io]") {
         {"colours.off",
          "COFF\n4 1 0\n0 0 0 1 0 0 1\n1 0 0 1 0 0 1\n0 1 0 1 0 0 1\n"
          "1 1 0 1 0 0 1\n4 0 1 3 2\n"},
+        // What OpenMesh's own reader gets wrong: counts on the header line, colours as floats,
+        // comments, and face colours after the indices.
+        {"counts_on_header.off",
+         "NOFF 4 2 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n1 1 0 0 0 1\n"
+         "3 0 1 2\n3 1 3 2\n"},
+        {"float_colours.off",
+         "COFF\n4 1 0\n0 0 0 0.5 0.1 0 1\n1 0 0 0.5 0.1 0 1\n0 1 0 0.5 0.1 0 1\n"
+         "1 1 0 0.5 0.1 0 1\n4 0 1 3 2 255 0 0\n"},
+        {"comments.off",
+         "# made by hand\nSTCNOFF\n# counts\n4 2 0\n0 0 0 0.1 0.2 0.3 1 0 0 1 0.5 0.5\n"
+         "1 0 0 0.1 0.2 0.3 1 0 0 1 0.5 0.5\n0 1 0 0.1 0.2 0.3 1 0 0 1 0.5 0.5\n"
+         "1 1 0 0.1 0.2 0.3 1 0 0 1 0.5 0.5 # the last vertex\n3 0 1 2\n3 1 3 2\n"},
     };
     for (const auto& [name, text] : files) {
         INFO(name);

@@ -1,8 +1,8 @@
 #include "io/mesh_text.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <filesystem>
 #include <fstream>
 #include <regex>
 #include <sstream>
@@ -81,55 +81,35 @@ void check_off_face(const std::string& path, const Line& l, long nv, std::vector
 
 void check_line_count(const std::string& path, const std::vector<Line>& lines, size_t first_vertex,
                       long nv, long nf) {
-    if (lines.size() < first_vertex + size_t(nv) + size_t(nf))
+    const size_t left = lines.size() - std::min(lines.size(), first_vertex);
+    if (size_t(nv) > left || size_t(nf) > left - size_t(nv))
         fail(path, lines.back().number,
              "the file ends early: the header promises " + std::to_string(nv) + " vertices and " +
                  std::to_string(nf) + " faces");
 }
 
-// The OFF flavours OpenMesh reads besides plain OFF: [ST][C][N][4][n]OFF, e.g. COFF, NOFF.
-bool is_off_flavour(const std::string& magic) {
-    static const std::regex kFlavour("(ST)?C?N?4?n?OFF");
-    return std::regex_match(magic, kFlavour);
-}
-
-// A flavoured OFF is left to OpenMesh, which allocates what the header's counts and each face's
-// corner count say: the counts must at least fit in the file (a vertex or face takes two bytes
-// or more), and the faces are checked as plain OFF's are, one per line after a line per vertex.
-void check_off_flavour(const std::string& path, const std::vector<Line>& lines) {
-    const Line& first = lines[0];
-    if (!is_off_flavour(first.tokens[0]))
-        fail(path, first.number, "not an OFF file: the header is '" + first.tokens[0] + "'");
-    for (const std::string& t : first.tokens)
-        if (t == "BINARY") fail(path, first.number, "binary OFF files are not supported");
-    const std::vector<std::string>& counts =
-        first.tokens.size() > 1 || lines.size() < 2 ? first.tokens : lines[1].tokens;
-    const size_t skip = &counts == &first.tokens ? 1 : 0;
-    std::error_code ec;
-    const auto size = long(std::filesystem::file_size(path, ec));
-    if (ec) fail(path, first.number, "cannot read the file's size: " + ec.message());
-    long nv = -1, nf = -1;
-    if (counts.size() < skip + 2 || !parse_long(counts[skip], nv) ||
-        !parse_long(counts[skip + 1], nf) || nv < 0 || nf < 0 || nv > size / 2 || nf > size / 2)
-        fail(path, first.number,
-             "the vertex and face counts are missing or larger than the file can hold");
-    const size_t first_vertex = skip == 1 ? 1 : 2;
-    check_line_count(path, lines, first_vertex, nv, nf);
-    std::vector<long> corners;
-    for (long f = 0; f < nf; ++f)
-        check_off_face(path, lines[first_vertex + size_t(nv + f)], nv, corners);
+// The header: OFF, or a flavour whose vertex lines start with the position and carry extras
+// after it ([ST][C][N]OFF: texture coordinates, a colour, a normal), which are dropped.
+void check_off_header(const std::string& path, const Line& header) {
+    static const std::regex kFlavour("(ST)?C?N?OFF");
+    static const std::regex kOtherDimension("(ST)?C?N?4?n?OFF");
+    const std::string& magic = header.tokens[0];
+    if (std::regex_match(magic, kOtherDimension) && !std::regex_match(magic, kFlavour))
+        fail(path, header.number,
+             "'" + magic + "' files (homogeneous or n-dimensional vertices) are not supported");
+    if (!std::regex_match(magic, kFlavour))
+        fail(path, header.number, "not an OFF file: the header is '" + magic + "'");
+    for (const std::string& t : header.tokens)
+        if (t == "BINARY") fail(path, header.number, "binary OFF files are not supported");
 }
 
 }  // namespace
 
 std::string checked_off_text(const std::string& path) {
     std::vector<Line> lines = content_lines(path);
-    if (lines.empty()) return "";
-    if (lines[0].tokens[0] != "OFF") {
-        check_off_flavour(path, lines);
-        return "";
-    }
-    // The counts may follow "OFF" on the same line.
+    if (lines.empty()) fail(path, 1, "the file is empty: expected an OFF header");
+    check_off_header(path, lines[0]);
+    // The counts may follow the header on the same line.
     std::vector<std::string> counts(lines[0].tokens.begin() + 1, lines[0].tokens.end());
     size_t next = 1;
     if (counts.empty()) {

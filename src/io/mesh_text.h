@@ -7,10 +7,11 @@
 
 namespace dr {
 
-// Plain ASCII OFF ("OFF" header): counts, every coordinate finite, every face's indices in range,
-// and as many vertex and face lines as the header says. Returns the text with comments and blank
-// lines removed, for OpenMesh to read. Other OFF flavours (COFF, NOFF, binary) return "" and are
-// left to OpenMesh.
+// ASCII OFF, plain or flavoured ([ST][C][N]OFF): counts, every coordinate finite, every face's
+// indices in range, and as many vertex and face lines as the header says. Returns the file as
+// plain OFF, without comments, blank lines or the flavours' extras, for OpenMesh to read: its own
+// reader misreads comments, counts on the header line and colours given as floats, and then
+// allocates or loops on whatever counts it found.
 std::string checked_off_text(const std::string& path);
 
 // OBJ: every `v` line has three finite numbers and every `f` corner refers to a vertex defined
