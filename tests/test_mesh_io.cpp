@@ -277,6 +277,35 @@ TEST_CASE("flavoured OFF (texture coordinates, colours, normals) loads as plain 
     }
 }
 
+TEST_CASE("OBJ faces keep their positions whatever else the line carries", "[io]") {
+    // Texture and normal indices, relative (negative) indices and trailing comments on face
+    // lines; vertex colours after the position.
+    drtest::TempDir dir;
+    const TriangleMesh m =
+        load_mesh(dir.write("extras.obj",
+                            "v 0 0 0 1 0 0\nv 1 0 0\nvt 0 0\nvn 0 0 1\nv 0 1 0\nv 1 1 0 # last\n"
+                            "f 1/1/1 2//1 3/1 # first\nf -3 -1 -2\n"));
+    CHECK(m.indices == uvecs({{0, 1, 2}, {1, 3, 2}}));
+    CHECK(m.rest[0] == glm::vec3(0, 0, 0));
+    CHECK(m.rest[3] == glm::vec3(1, 1, 0));
+}
+
+TEST_CASE("an OBJ face line without corners is an InputError, not an abort", "[io]") {
+    // OpenMesh's OBJ reader asserts on these (found by fuzz_mesh).
+    drtest::TempDir dir;
+    for (const std::string& face :
+         {std::string("f\n"), std::string("f # a comment\n"), std::string("f \0 1 2 3\n", 12)}) {
+        INFO(face);
+        const std::string path = dir.write("f.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n" + face);
+        try {
+            (void)load_mesh(path);
+            FAIL_CHECK("loaded");
+        } catch (const InputError& e) {
+            CHECK_THAT(e.what(), Catch::Contains(path + ":4"));
+        }
+    }
+}
+
 TEST_CASE("OFF comment lines are skipped", "[io]") {
     // Geomview's OFF allows '#' comments; OpenMesh's OFF reader does not skip them, so a
     // commented file reads as garbage. (The comment is kept below the counts line on purpose:

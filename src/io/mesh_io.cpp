@@ -74,14 +74,13 @@ TriangleMesh load_mesh(const std::string& path) {
     FaceRecorder recorder(poly);
     OpenMesh::IO::Options options;
     const std::string ext = lower_extension(path);
-    if (ext == ".obj") check_obj_text(path);
     if (ext == ".ply") check_ply_file(path);
     if (ext == ".stl") check_stl_file(path);
-    const std::string off_text = ext == ".off" ? checked_off_text(path) : "";
     bool read_ok;
-    if (!off_text.empty()) {
-        std::istringstream in(off_text);
-        read_ok = OpenMesh::IO::IOManager().read(in, "off", recorder, options);
+    if (ext == ".off" || ext == ".obj") {
+        // Text formats are read from the clean text of our check, never from the file itself.
+        std::istringstream in(ext == ".off" ? checked_off_text(path) : checked_obj_text(path));
+        read_ok = OpenMesh::IO::IOManager().read(in, ext.substr(1), recorder, options);
     } else {
         read_ok = OpenMesh::IO::IOManager().read(path, recorder, options);
     }

@@ -140,14 +140,18 @@ std::string checked_off_text(const std::string& path) {
     return clean.str();
 }
 
-void check_obj_text(const std::string& path) {
+std::string checked_obj_text(const std::string& path) {
     long vertices = 0;
+    std::ostringstream clean;
     for (const Line& l : content_lines(path)) {
         const std::string& kind = l.tokens[0];
         if (kind == "v") {
             check_vertex(path, l, 1);
+            clean << "v " << l.tokens[1] << " " << l.tokens[2] << " " << l.tokens[3] << "\n";
             ++vertices;
         } else if (kind == "f") {
+            if (l.tokens.size() < 2) fail(path, l.number, "a face needs vertex indices");
+            clean << "f";
             for (size_t c = 1; c < l.tokens.size(); ++c) {
                 const std::string& corner = l.tokens[c];
                 long idx = 0;
@@ -155,9 +159,12 @@ void check_obj_text(const std::string& path) {
                     idx > vertices || -idx > vertices)
                     fail(path, l.number,
                          "face corner '" + corner + "' refers to no vertex defined so far");
+                clean << " " << (idx > 0 ? idx : vertices + idx + 1);
             }
+            clean << "\n";
         }
     }
+    return clean.str();
 }
 
 }  // namespace dr

@@ -14,8 +14,10 @@ namespace dr {
 // allocates or loops on whatever counts it found.
 std::string checked_off_text(const std::string& path);
 
-// OBJ: every `v` line has three finite numbers and every `f` corner refers to a vertex defined
-// so far (1-based, or negative counting back).
-void check_obj_text(const std::string& path);
+// OBJ: every `v` line has three finite numbers and every `f` line has corners, each referring to
+// a vertex defined so far (1-based, or negative counting back). Returns the positions and faces
+// alone, as absolute indices, for OpenMesh to read: its reader asserts (aborting the process)
+// on a face line it finds no corner in, such as one with a comment or a NUL byte.
+std::string checked_obj_text(const std::string& path);
 
 }  // namespace dr
