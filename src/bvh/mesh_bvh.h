@@ -115,9 +115,10 @@ bool for_candidates(const MeshTraceTree& tree, const PacketRay& pr, uint32_t fir
     return false;
 }
 
-// Asks for the packets of a leaf (usually one) ahead of their test.
+// Asks for the packets of a leaf (usually one) ahead of their test. Always inlined: see
+// prefetch_lines.
 inline auto leaf_prefetcher(const MeshTraceTree& tree) {
-    return [&tree](uint32_t first, uint32_t count) {
+    return [&tree](uint32_t first, uint32_t count) __attribute__((always_inline)) {
         for (uint32_t k = 0; k < packets_for(count); ++k) prefetch_lines(&tree.packets[first + k]);
     };
 }

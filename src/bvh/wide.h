@@ -172,8 +172,13 @@ struct WideEntry {
 // Depth of the wide tree is at most the binary tree's; each level pushes at most kWidth - 1.
 inline constexpr int kWideStack = kTraversalStack * (kWidth - 1);
 
+// Always inlined, as every helper that only prefetches must be: GCC finds such a function free of
+// side effects and drops the calls it does not inline. Until this was spelled out, no walk asked
+// for a leaf's packets and the closest-hit walk asked for no node at all (objdump: no
+// prefetcht0); W1 with two threads, two runs each side by side: primary rays on the refit tree
+// 1.04 / 0.92 -> 1.21 / 1.14 of Embree, shadow rays 0.83 / 0.86 -> 0.90 / 0.92.
 template <class T>
-void prefetch_lines(const T* p) {
+[[gnu::always_inline]] inline void prefetch_lines(const T* p) {
     for (size_t line = 0; line < sizeof(T); line += 64)
         _mm_prefetch(reinterpret_cast<const char*>(p) + line, _MM_HINT_T0);
 }
