@@ -306,6 +306,20 @@ TEST_CASE("an OBJ face line without corners is an InputError, not an abort", "[i
     }
 }
 
+TEST_CASE("a quoted token with control bytes is escaped in the error line", "[io]") {
+    drtest::TempDir dir;
+    const char text[] = "OFF\n3 1 0\n0 0 0\n1 \xff\x01\x00z 0\n0 1 0\n3 0 1 2\n";
+    const std::string path = dir.write("bytes.off", std::string(text, sizeof text - 1));
+    try {
+        (void)load_mesh(path);
+        FAIL("loaded");
+    } catch (const InputError& e) {
+        const std::string what = e.what();
+        CHECK_THAT(what, Catch::Contains(path + ":4: '\\xff\\x01\\x00z' is not a finite number"));
+        for (const unsigned char c : what.substr(path.size())) CHECK((c >= 0x20 && c < 0x7f));
+    }
+}
+
 TEST_CASE("OFF comment lines are skipped", "[io]") {
     // Geomview's OFF allows '#' comments; OpenMesh's OFF reader does not skip them, so a
     // commented file reads as garbage. (The comment is kept below the counts line on purpose:

@@ -7,6 +7,9 @@ namespace dr {
 
 // The whitespace-separated words of a line of text, as `>>` reads them.
 std::vector<std::string> words_of(const std::string& line);
+// `text` with every byte outside printable ASCII as \xNN: a token quoted from a binary or
+// corrupt file must not put control bytes (or a NUL) into a one-line error message.
+std::string printable(const std::string& text);
 
 // The path's extension in lower case, with its dot ("" when it has none).
 std::string lower_extension(const std::string& path);

@@ -68,7 +68,7 @@ struct PlyHeader {
 };
 
 [[noreturn]] void fail(const std::string& where, const std::string& what) {
-    throw InputError(where + ": " + what);
+    throw InputError(where + ": " + printable(what));
 }
 
 PlyHeader parse_ply_header(const std::string& path, const std::string& bytes) {

@@ -51,7 +51,7 @@ std::vector<Line> content_lines(const std::string& path) {
 }
 
 [[noreturn]] void fail(const std::string& path, size_t line, const std::string& what) {
-    throw InputError(path + ":" + std::to_string(line) + ": " + what);
+    throw InputError(path + ":" + std::to_string(line) + ": " + printable(what));
 }
 
 void check_vertex(const std::string& path, const Line& l, size_t first) {
