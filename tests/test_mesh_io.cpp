@@ -293,8 +293,9 @@ TEST_CASE("OBJ faces keep their positions whatever else the line carries", "[io]
 TEST_CASE("an OBJ face line without corners is an InputError, not an abort", "[io]") {
     // OpenMesh's OBJ reader asserts on these (found by fuzz_mesh).
     drtest::TempDir dir;
-    for (const std::string& face :
-         {std::string("f\n"), std::string("f # a comment\n"), std::string("f \0 1 2 3\n", 12)}) {
+    const char nul_face[] = "f \0 1 2 3\n";
+    for (const std::string& face : {std::string("f\n"), std::string("f # a comment\n"),
+                                    std::string(nul_face, sizeof nul_face - 1)}) {
         INFO(face);
         const std::string path = dir.write("f.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n" + face);
         try {
