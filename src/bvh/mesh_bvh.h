@@ -96,21 +96,29 @@ void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh);
 
 namespace detail {
 
-// The lanes in use of packet k of a leaf of `count` triangles.
-inline int valid_lanes(uint32_t k, uint32_t count) {
+// The lanes in use of the packets from packet k on of a leaf of `count` triangles, up to `lanes`.
+inline int valid_lanes(uint32_t k, uint32_t count, int lanes) {
     const uint32_t left = count - k * kPacketLanes;
-    return left >= uint32_t(kPacketLanes) ? (1 << kPacketLanes) - 1 : (1 << left) - 1;
+    return left >= uint32_t(lanes) ? (1 << lanes) - 1 : (1 << left) - 1;
 }
 
 // on_lane(packet, lane) for every lane of the leaf's packets that may be hit, in leaf order;
-// stops when it returns true. Returns whether it did.
-template <PacketFilter Filter, class OnLane>
-bool for_candidates(const MeshTraceTree& tree, const PacketRay& pr, uint32_t first, uint32_t count,
-                    OnLane&& on_lane) {
-    for (uint32_t k = 0; k < packets_for(count); ++k) {
-        const TrianglePacket& p = tree.packets[first + k];
-        for (int m = candidate_lanes<Filter>(p, pr, valid_lanes(k, count)); m != 0; m &= m - 1)
-            if (on_lane(p, __builtin_ctz(unsigned(m)))) return true;
+// stops when it returns true. Returns whether it did. Lanes is the walk's (SseLanes or AvxLanes,
+// see wide.h): the packets are tested Lanes::kPackets at a time.
+template <PacketFilter Filter, class Lanes, class OnLane>
+[[gnu::always_inline]] inline bool for_candidates(const MeshTraceTree& tree, const ShearedRay& sr,
+                                                  uint32_t first, uint32_t count,
+                                                  OnLane&& on_lane) {
+    constexpr int step = Lanes::kPackets;
+    const PacketRay<Lanes> pr(sr);
+    const uint32_t packets = packets_for(count);
+    for (uint32_t k = 0; k < packets; k += step) {
+        const TrianglePacket* p = &tree.packets[first + k];
+        const int valid = valid_lanes(k, count, step * kPacketLanes);
+        for (int m = candidate_lanes<Filter>(p, int(packets - k), pr, valid); m != 0; m &= m - 1) {
+            const int lane = __builtin_ctz(unsigned(m));
+            if (on_lane(p[lane / kPacketLanes], lane % kPacketLanes)) return true;
+        }
     }
     return false;
 }
@@ -134,14 +142,13 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
     float root_entry;
     if (!detail::enter_root(tree.wide, br, best.t, root_entry, counters)) return;
     const ShearedRay sr(ray);
-    const PacketRay pr(sr);
     uint64_t tris = 0;
     detail::walk<detail::SlotOrder::near_first>(
         tree.wide, br, root_entry, best.t,
-        [&](uint32_t first, uint32_t count) {
+        [&]<class Lanes>(Lanes, uint32_t first, uint32_t count) __attribute__((always_inline)) {
             tris += count;
-            return detail::for_candidates<PacketFilter::line>(
-                tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
+            return detail::for_candidates<PacketFilter::line, Lanes>(
+                tree, sr, first, count, [&](const TrianglePacket& p, int lane) {
                     TriangleHit th;
                     if (intersect_lane(sr, p, lane, best.t, th)) take(p.prim[lane], th, best);
                     return false;
@@ -158,15 +165,14 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
     float root_entry;
     if (!detail::enter_root(tree.wide, br, ray.tmax, root_entry, counters)) return false;
     const ShearedRay sr(ray);
-    const PacketRay pr(sr);
     uint64_t tris = 0;
     bool blocked = false;
     detail::walk<detail::SlotOrder::tree>(
         tree.wide, br, root_entry, ray.tmax,
-        [&](uint32_t first, uint32_t count) {
+        [&]<class Lanes>(Lanes, uint32_t first, uint32_t count) __attribute__((always_inline)) {
             uint32_t at = count;
-            blocked = detail::for_candidates<PacketFilter::line_and_behind>(
-                tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
+            blocked = detail::for_candidates<PacketFilter::line_and_behind, Lanes>(
+                tree, sr, first, count, [&](const TrianglePacket& p, int lane) {
                     TriangleHit th;
                     if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;
                     at = uint32_t(&p - &tree.packets[first]) * kPacketLanes + uint32_t(lane) + 1;

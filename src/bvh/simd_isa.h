@@ -7,12 +7,9 @@
 #include <optional>
 #include <string_view>
 
-namespace dr {
+#include "base/simd_target.h"
 
-// AVX2 without FMA: a fused multiply-add rounds once where the scalar code rounds twice, which
-// would change box decisions against the binary tree and brute force. popcnt comes with every
-// AVX2 CPU.
-#define DR_TARGET_AVX2 __attribute__((target("avx2,popcnt")))
+namespace dr {
 
 enum class SimdIsa : unsigned char { sse2, avx2 };
 

@@ -15,6 +15,7 @@
 #include "bvh/bvh.h"
 #include "bvh/simd_isa.h"
 #include "bvh/traverse.h"
+#include "geom/triangle_packet.h"
 
 namespace dr {
 
@@ -88,6 +89,7 @@ struct AvxRay {
 // `a > b ? a : b` and _mm_min_ps(a, b) is `a < b ? a : b`, exactly the scalar selections, so NaN
 // lanes are ignored the same way. Entry distances go to `entry`; returns the mask of lanes hit.
 struct Sse2Slots {
+    using Lanes = SseLanes;  // how the leaves' triangle packets are tested
     static SseRay ray(const BoxRay& r) {
         SseRay w;
         for (int a = 0; a < 3; ++a) {
@@ -122,6 +124,7 @@ struct Sse2Slots {
 // The same on all eight slots in AVX lanes (the same operations: _mm256_max_ps and _mm256_min_ps
 // select as their SSE forms do, and no FMA is enabled, so no product is fused into a sum).
 struct Avx2Slots {
+    using Lanes = AvxLanes;
     DR_TARGET_AVX2 static AvxRay ray(const BoxRay& r) {
         AvxRay w;
         for (int a = 0; a < 3; ++a) {
@@ -228,10 +231,11 @@ inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float
 // The walk of both queries from the root (which the ray enters at `root_entry`, enter_root):
 // slots in `Order`, a subtree skipped when it starts beyond `tmax`
 // (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
-// leaves are tested; leaf(first, count) tests a leaf slot's primitives and returns true to end
-// the walk, and prefetch_leaf(first, count) may ask for their memory ahead of that. Box tests are
-// counted here, in a local added once per ray. Slots is Sse2Slots or Avx2Slots; the walk is
-// always inlined into an entry point compiled for that ISA (walk below).
+// leaves are tested; leaf(Slots::Lanes{}, first, count) tests a leaf slot's primitives (its
+// triangle packets, if any, with those lanes) and returns true to end the walk, and
+// prefetch_leaf(first, count) may ask for their memory ahead of that. Box tests are counted here,
+// in a local added once per ray. Slots is Sse2Slots or Avx2Slots; the walk is always inlined into
+// an entry point compiled for that ISA (walk below).
 template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
 [[gnu::always_inline]] inline void walk_slots(const WideBvh& tree, const BoxRay& br,
                                               float root_entry, const float& tmax, Leaf& leaf,
@@ -244,7 +248,7 @@ template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
     WideEntry cur{0, 0, root_entry};
     for (bool more = true; more;) {
         if (cur.count > 0) {
-            if (leaf(cur.first, cur.count)) break;
+            if (leaf(typename Slots::Lanes{}, cur.first, cur.count)) break;
         } else {
             const WideNode& n = tree.nodes[cur.first];
             float entry[kWidth];
