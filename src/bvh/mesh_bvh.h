@@ -143,7 +143,7 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
     if (!detail::enter_root(tree.wide, br, best.t, root_entry, counters)) return;
     const ShearedRay sr(ray);
     uint64_t tris = 0;
-    detail::walk<detail::SlotOrder::near_first>(
+    detail::walk<detail::Query::closest>(
         tree.wide, br, root_entry, best.t,
         [&]<class Lanes>(Lanes, uint32_t first, uint32_t count) __attribute__((always_inline)) {
             tris += count;
@@ -167,7 +167,7 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
     const ShearedRay sr(ray);
     uint64_t tris = 0;
     bool blocked = false;
-    detail::walk<detail::SlotOrder::tree>(
+    detail::walk<detail::Query::any>(
         tree.wide, br, root_entry, ray.tmax,
         [&]<class Lanes>(Lanes, uint32_t first, uint32_t count) __attribute__((always_inline)) {
             uint32_t at = count;

@@ -72,48 +72,72 @@ inline void update_slot(WideBvh& wide, size_t b, const Aabb& box) {
 
 namespace detail {
 
+// Where the rows a ray meets first and last along each axis lie in a WideNode, in bytes
+// (row_offsets): the near plane is lo when the direction is >= +0 (BoxRay::neg), else hi. Offsets
+// rather than a choice between two row pointers, which GCC keeps on the stack and reloads for every
+// node.
+struct RowOffsets {
+    uint32_t near[3], far[3];
+};
+inline RowOffsets row_offsets(const BoxRay& r) {
+    RowOffsets rows;
+    for (int a = 0; a < 3; ++a) {
+        const auto lo = uint32_t(offsetof(WideNode, lo) + a * sizeof(WideNode::lo[0]));
+        const auto hi = uint32_t(offsetof(WideNode, hi) + a * sizeof(WideNode::hi[0]));
+        rows.near[a] = r.neg[a] ? hi : lo;
+        rows.far[a] = r.neg[a] ? lo : hi;
+    }
+    return rows;
+}
+
+// Row `offset` of n (RowOffsets), from slot g on.
+inline const float* row_at(const WideNode& n, uint32_t offset, int g) {
+    return reinterpret_cast<const float*>(reinterpret_cast<const char*>(&n) + offset) + g;
+}
+
 // Per-ray constants of the slab test in lanes: traverse.h's BoxRay, broadcast to four slots
 // (SSE2) or all eight (AVX2).
 struct SseRay {
     __m128 origin[3], inv_dir[3];
-    int near_row[3];  // 0: the near plane is lo (direction >= +0), 1: hi
+    RowOffsets rows;
     __m128 tmin;
 };
 struct AvxRay {
     __m256 origin[3], inv_dir[3];
-    int near_row[3];
+    RowOffsets rows;
     __m256 tmin;
 };
 
 // The slab test of traverse.h on the slots [g, g + 4) in SSE lanes: _mm_max_ps(a, b) is
 // `a > b ? a : b` and _mm_min_ps(a, b) is `a < b ? a : b`, exactly the scalar selections, so NaN
-// lanes are ignored the same way. Entry distances go to `entry`; returns the mask of lanes hit.
+// lanes are ignored the same way. Entry distances go to `entry` when Entries (closest hit orders
+// and culls by them; any hit needs none); returns the mask of lanes hit.
 struct Sse2Slots {
     using Lanes = SseLanes;  // how the leaves' triangle packets are tested
     static SseRay ray(const BoxRay& r) {
         SseRay w;
+        w.rows = row_offsets(r);
         for (int a = 0; a < 3; ++a) {
             w.origin[a] = _mm_set1_ps(r.origin[a]);
             w.inv_dir[a] = _mm_set1_ps(r.inv_dir[a]);
-            w.near_row[a] = r.neg[a] ? 1 : 0;
         }
         w.tmin = _mm_set1_ps(r.tmin);
         return w;
     }
+    template <bool Entries>
     static int test(const WideNode& n, const SseRay& r, float tmax, float entry[kWidth]) {
         int hit = 0;
         for (int g = 0; g < kWidth; g += 4) {
             __m128 t0 = r.tmin, t1 = _mm_set1_ps(tmax);
             for (int a = 0; a < 3; ++a) {
-                const float* rows[2] = {n.lo[a] + g, n.hi[a] + g};
-                const __m128 lo = _mm_load_ps(rows[r.near_row[a]]);
-                const __m128 hi = _mm_load_ps(rows[1 - r.near_row[a]]);
+                const __m128 lo = _mm_load_ps(row_at(n, r.rows.near[a], g));
+                const __m128 hi = _mm_load_ps(row_at(n, r.rows.far[a], g));
                 const __m128 tn = _mm_mul_ps(_mm_sub_ps(lo, r.origin[a]), r.inv_dir[a]);
                 const __m128 tf = _mm_mul_ps(_mm_sub_ps(hi, r.origin[a]), r.inv_dir[a]);
                 t0 = _mm_max_ps(tn, t0);
                 t1 = _mm_min_ps(tf, t1);
             }
-            _mm_storeu_ps(entry + g, t0);
+            if constexpr (Entries) _mm_storeu_ps(entry + g, t0);
             const __m128 exit = _mm_mul_ps(t1, _mm_set1_ps(1.f + 2.f * kGamma3));  // widen()
             hit |= _mm_movemask_ps(_mm_cmple_ps(t0, exit)) << g;
         }
@@ -127,27 +151,27 @@ struct Avx2Slots {
     using Lanes = AvxLanes;
     DR_TARGET_AVX2 static AvxRay ray(const BoxRay& r) {
         AvxRay w;
+        w.rows = row_offsets(r);
         for (int a = 0; a < 3; ++a) {
             w.origin[a] = _mm256_set1_ps(r.origin[a]);
             w.inv_dir[a] = _mm256_set1_ps(r.inv_dir[a]);
-            w.near_row[a] = r.neg[a] ? 1 : 0;
         }
         w.tmin = _mm256_set1_ps(r.tmin);
         return w;
     }
+    template <bool Entries>
     DR_TARGET_AVX2 static int test(const WideNode& n, const AvxRay& r, float tmax,
                                    float entry[kWidth]) {
         __m256 t0 = r.tmin, t1 = _mm256_set1_ps(tmax);
         for (int a = 0; a < 3; ++a) {
-            const float* rows[2] = {n.lo[a], n.hi[a]};
-            const __m256 lo = _mm256_load_ps(rows[r.near_row[a]]);
-            const __m256 hi = _mm256_load_ps(rows[1 - r.near_row[a]]);
+            const __m256 lo = _mm256_load_ps(row_at(n, r.rows.near[a], 0));
+            const __m256 hi = _mm256_load_ps(row_at(n, r.rows.far[a], 0));
             const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(lo, r.origin[a]), r.inv_dir[a]);
             const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(hi, r.origin[a]), r.inv_dir[a]);
             t0 = _mm256_max_ps(tn, t0);
             t1 = _mm256_min_ps(tf, t1);
         }
-        _mm256_storeu_ps(entry, t0);
+        if constexpr (Entries) _mm256_storeu_ps(entry, t0);
         const __m256 exit = _mm256_mul_ps(t1, _mm256_set1_ps(1.f + 2.f * kGamma3));  // widen()
         return _mm256_movemask_ps(_mm256_cmp_ps(t0, exit, _CMP_LE_OQ));
     }
@@ -186,31 +210,31 @@ template <class T>
         _mm_prefetch(reinterpret_cast<const char*>(p) + line, _MM_HINT_T0);
 }
 
-// In which order a walk visits the slots a ray enters. Closest hit wants the nearest first: its
-// hits then cull the rest. Any hit stops at the first hit wherever it is, and sorting costs more
-// than it saves: on W1 frame 19 (one thread) shadow rays trace 2.64 Mrays/s near first and 2.92
-// in slot order (twist: 3.50 and 3.98).
-enum class SlotOrder { near_first, tree };
+// Asks for the memory of a slot that will be visited: traversal waits on memory more than on
+// arithmetic, so the misses of every slot to be visited should overlap.
+template <class PrefetchLeaf>
+[[gnu::always_inline]] inline void prefetch_slot(const WideBvh& tree, uint32_t first,
+                                                 uint32_t count, PrefetchLeaf& prefetch_leaf) {
+    if (count > 0)
+        prefetch_leaf(first, count);
+    else
+        prefetch_lines(&tree.nodes[first]);
+}
 
-// Pushes the slots of `hit` (nearest on top, or in tree order: the last slot on top) and asks for
-// the memory of each: traversal waits on memory more than on arithmetic, so the misses of every
-// slot that will be visited should overlap. Equal entries may come in any order: ties between
-// hits are settled by the caller's closer(), never by visiting order.
-template <SlotOrder Order, class PrefetchLeaf>
-[[gnu::always_inline]] inline int push_slots(const WideBvh& tree, const WideNode& n, int hit,
-                                             const float entry[kWidth], WideEntry* out,
-                                             PrefetchLeaf& prefetch_leaf) {
+// Pushes the slots of `hit`, nearest on top, and asks for the memory of each. Equal entries may
+// come in any order: ties between hits are settled by the caller's closer(), never by visiting
+// order.
+template <class PrefetchLeaf>
+[[gnu::always_inline]] inline int push_nearest_last(const WideBvh& tree, const WideNode& n, int hit,
+                                                    const float entry[kWidth], WideEntry* out,
+                                                    PrefetchLeaf& prefetch_leaf) {
     int k = 0;
     for (int m = hit; m != 0; m &= m - 1) {
         const int s = __builtin_ctz(unsigned(m));
         const WideEntry e{n.first[s], n.count[s], entry[s]};
-        if (e.count > 0)
-            prefetch_leaf(e.first, e.count);
-        else
-            prefetch_lines(&tree.nodes[e.first]);
+        prefetch_slot(tree, e.first, e.count, prefetch_leaf);
         int j = k++;
-        if constexpr (Order == SlotOrder::near_first)
-            for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
+        for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
         out[j] = e;
     }
     return k;
@@ -228,19 +252,19 @@ inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float
     return slab_test(root, ray, tmax, entry);
 }
 
-// The walk of both queries from the root (which the ray enters at `root_entry`, enter_root):
-// slots in `Order`, a subtree skipped when it starts beyond `tmax`
-// (equal distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as
-// leaves are tested; leaf(Slots::Lanes{}, first, count) tests a leaf slot's primitives (its
-// triangle packets, if any, with those lanes) and returns true to end the walk, and
-// prefetch_leaf(first, count) may ask for their memory ahead of that. Box tests are counted here,
-// in a local added once per ray. Slots is Sse2Slots or Avx2Slots; the walk is always inlined into
-// an entry point compiled for that ISA (walk below).
-template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
-[[gnu::always_inline]] inline void walk_slots(const WideBvh& tree, const BoxRay& br,
-                                              float root_entry, const float& tmax, Leaf& leaf,
-                                              PrefetchLeaf& prefetch_leaf,
-                                              TraceCounters& counters) {
+// Closest hit's walk from the root (which the ray enters at `root_entry`, enter_root): the
+// slots a ray enters, nearest first, a subtree skipped when it starts beyond `tmax` (equal
+// distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as leaves
+// are tested; leaf(Slots::Lanes{}, first, count) tests a leaf slot's primitives (its triangle
+// packets, if any, with those lanes), and prefetch_leaf(first, count) may ask for their memory
+// ahead of that. Box tests are counted here, in a local added once per ray. Slots is Sse2Slots
+// or Avx2Slots; the walk is always inlined into an entry point compiled for that ISA (walk
+// below).
+template <class Slots, class Leaf, class PrefetchLeaf>
+[[gnu::always_inline]] inline void walk_closest(const WideBvh& tree, const BoxRay& br,
+                                                float root_entry, const float& tmax, Leaf& leaf,
+                                                PrefetchLeaf& prefetch_leaf,
+                                                TraceCounters& counters) {
     uint64_t boxes = 0;
     const auto wr = Slots::ray(br);
     WideEntry stack[kWideStack];
@@ -248,18 +272,18 @@ template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
     WideEntry cur{0, 0, root_entry};
     for (bool more = true; more;) {
         if (cur.count > 0) {
-            if (leaf(typename Slots::Lanes{}, cur.first, cur.count)) break;
+            leaf(typename Slots::Lanes{}, cur.first, cur.count);
         } else {
             const WideNode& n = tree.nodes[cur.first];
             float entry[kWidth];
             boxes += used_slots(n);
-            const int hit = Slots::test(n, wr, tmax, entry);
+            const int hit = Slots::template test<true>(n, wr, tmax, entry);
             if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
                 const int s = __builtin_ctz(unsigned(hit));
                 cur = {n.first[s], n.count[s], entry[s]};
                 continue;
             }
-            top += push_slots<Order>(tree, n, hit, entry, stack + top, prefetch_leaf);
+            top += push_nearest_last(tree, n, hit, entry, stack + top, prefetch_leaf);
         }
         // The nearest slot left that does not start beyond tmax.
         more = false;
@@ -271,29 +295,90 @@ template <class Slots, SlotOrder Order, class Leaf, class PrefetchLeaf>
     counters.box_tests += boxes;
 }
 
-template <SlotOrder Order, class Leaf, class PrefetchLeaf>
+// A slot on any hit's stack: a wide node (count 0) or a leaf's primitives.
+struct SlotRef {
+    uint32_t first, count;
+};
+
+// Any hit's walk, the same contract as walk_closest's except that tmax is fixed and
+// leaf(Slots::Lanes{}, first, count) returns true to end the walk (pbrt's IntersectP). A fixed
+// tmax never culls a slot the ray entered, so the walk keeps no entry distances; and since the
+// first hit ends it wherever it is, it keeps no order either: the lowest slot hit is visited
+// next and the others are pushed. Nearest first cost more than it saved: on W1 frame 19 (one
+// thread) shadow rays traced 2.64 Mrays/s near first and 2.92 in slot order (twist: 3.50 and
+// 3.98); and this walk against walk_closest's loop in slot order: 11.45 -> 10.85 ms.
+template <class Slots, class Leaf, class PrefetchLeaf>
+[[gnu::always_inline]] inline void walk_any(const WideBvh& tree, const BoxRay& br, float,
+                                            const float& tmax_ref, Leaf& leaf,
+                                            PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
+    uint64_t boxes = 0;
+    const float tmax = tmax_ref;
+    const auto wr = Slots::ray(br);
+    SlotRef stack[kWideStack];
+    int top = 0;
+    SlotRef cur{0, 0};
+    for (;;) {
+        if (cur.count > 0) {
+            if (leaf(typename Slots::Lanes{}, cur.first, cur.count)) break;
+        } else {
+            const WideNode& n = tree.nodes[cur.first];
+            boxes += used_slots(n);
+            int hit = Slots::template test<false>(n, wr, tmax, nullptr);
+            if (hit != 0) {
+                const int s = __builtin_ctz(unsigned(hit));
+                cur = {n.first[s], n.count[s]};
+                for (hit &= hit - 1; hit != 0; hit &= hit - 1) {
+                    const SlotRef e{n.first[__builtin_ctz(unsigned(hit))],
+                                    n.count[__builtin_ctz(unsigned(hit))]};
+                    prefetch_slot(tree, e.first, e.count, prefetch_leaf);
+                    stack[top++] = e;
+                }
+                continue;
+            }
+        }
+        if (top == 0) break;
+        cur = stack[--top];
+    }
+    counters.box_tests += boxes;
+}
+
+// Which walk: closest hit's or any hit's.
+enum class Query { closest, any };
+
+template <Query Q, class Slots, class Leaf, class PrefetchLeaf>
+[[gnu::always_inline]] inline void walk_query(const WideBvh& tree, const BoxRay& ray,
+                                              float root_entry, const float& tmax, Leaf& leaf,
+                                              PrefetchLeaf& prefetch_leaf,
+                                              TraceCounters& counters) {
+    if constexpr (Q == Query::closest)
+        walk_closest<Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+    else
+        walk_any<Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+}
+
+template <Query Q, class Leaf, class PrefetchLeaf>
 void walk_sse2(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax,
                Leaf& leaf, PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
-    walk_slots<Sse2Slots, Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+    walk_query<Q, Sse2Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
 }
 
 // The same walk compiled for AVX2, leaf tests included (they inline into it).
-template <SlotOrder Order, class Leaf, class PrefetchLeaf>
+template <Query Q, class Leaf, class PrefetchLeaf>
 DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const BoxRay& ray, float root_entry,
                               const float& tmax, Leaf& leaf, PrefetchLeaf& prefetch_leaf,
                               TraceCounters& counters) {
-    walk_slots<Avx2Slots, Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+    walk_query<Q, Avx2Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
 }
 
 // Walks with the instruction set chosen for tracing (simd_isa.h). Both give the same answer for
 // every ray, box tests included.
-template <SlotOrder Order, class Leaf, class PrefetchLeaf>
+template <Query Q, class Leaf, class PrefetchLeaf>
 void walk(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax, Leaf&& leaf,
           PrefetchLeaf&& prefetch_leaf, TraceCounters& counters) {
     if (trace_isa() == SimdIsa::avx2)
-        walk_avx2<Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+        walk_avx2<Q>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
     else
-        walk_sse2<Order>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+        walk_sse2<Q>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
 }
 
 }  // namespace detail
