@@ -1,6 +1,8 @@
 // The renderer in process, against analytic geometry: hard shadows of a box under a sun straight
 // down, lights behind a surface, the inverse-square falloff of a point light, the pinhole
 // camera's rays, and the stratified sample pattern.
+#include <tbb/global_control.h>
+
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <glm/gtc/matrix_transform.hpp>
@@ -413,4 +415,39 @@ TEST_CASE("sample offsets stay below 1 when the jitter is close to 1", "[render]
     CHECK(a.y < 1.f);
     const glm::vec2 b = sample_offset(1137, 3559, 0, 15, 16);
     CHECK(b.x < 1.f);
+}
+
+TEST_CASE("rendered pixels, cost image and counters do not depend on the thread count",
+          "[render]") {
+    // Shadow rays keep occluder caches along spans of pixels, so the work counted per pixel
+    // depends on its neighbours: it must not depend on how the scheduler cuts the tiles. A width
+    // that is no multiple of the tile, two suns and a slab casting shadows on the ground.
+    Scene s = ground_scene();
+    add_box(s, "slab", {1.6f, 0.1f, 1.6f}, {0, 3, 0}, {0.9f, 0.2f, 0.2f});
+    s.lights.push_back(sun({0, 1, 0}));
+    s.lights.push_back(sun({0.3f, 1, 0.2f}));
+    update_scene(s, 0, 0.f, RebuildPolicy::parse("refit"), BuildOptions{});
+    RenderSettings rs;
+    rs.width = 101;
+    rs.height = 37;
+    struct Result {
+        Image img;
+        std::vector<float> cost;
+        RenderCounters counters;
+    };
+    auto render_with = [&](int threads) {
+        tbb::global_control gc(tbb::global_control::max_allowed_parallelism, threads);
+        Result r;
+        r.img = render_frame(s, rs, r.counters, &r.cost);
+        return r;
+    };
+    const Result one = render_with(1);
+    CHECK(one.counters.shadow_rays > 0);
+    for (int threads : {2, 3}) {
+        INFO(threads << " threads");
+        const Result many = render_with(threads);
+        CHECK(many.img.rgb == one.img.rgb);
+        CHECK(many.cost == one.cost);
+        CHECK(many.counters.work() == one.counters.work());
+    }
 }

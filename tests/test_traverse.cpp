@@ -235,6 +235,20 @@ size_t compare_with_brute_force(const MeshTraceTree& tree, const std::vector<Ray
             expect_any, total);
         work.emplace_back(isa, total);
     }
+    // Any hit again with one occluder cache carried from ray to ray: the same answers.
+    for (SimdIsa isa : {SimdIsa::sse2, SimdIsa::avx2}) {
+        if (!cpu_supports(isa)) continue;
+        set_trace_isa(isa);
+        INFO("instruction set " << to_string(isa) << ", with an occluder cache");
+        OccluderCache cache;
+        size_t wrong = 0;
+        for (size_t i = 0; i < rays.size(); ++i) {
+            TraceCounters c;
+            wrong += trace_any(tree, rays[i], c, &cache) != bool(expect_any[i]);
+        }
+        CHECK(wrong == 0);
+        bad += wrong;
+    }
     set_trace_isa(chosen);
     for (const auto& [isa, total] : work) {
         INFO(to_string(isa) << " against " << to_string(work[0].first));
@@ -814,5 +828,88 @@ TEST_CASE("rays leaving a surface: hits behind the origin count exactly when tmi
         else
             CHECK(hits > 0);
         CHECK(compare_with_brute_force(tree, rays, brute.closest, brute.any) == 0);
+    }
+}
+
+// Shadow-like rays: a row-major grid of origins in the plane y = 0 of a triangle soup, all
+// towards one sun, so that neighbouring rays tend to be blocked by the same leaf.
+std::vector<Ray> sun_rays(const TriangleMesh& mesh, int side) {
+    const Aabb box = mesh.bounds();
+    std::vector<Ray> rays;
+    for (int j = 0; j < side; ++j)
+        for (int i = 0; i < side; ++i) {
+            Ray r;
+            r.origin = {box.min.x + box.extent().x * (float(i) + 0.5f) / float(side), 0.f,
+                        box.min.z + box.extent().z * (float(j) + 0.5f) / float(side)};
+            r.dir = glm::normalize(glm::vec3(0.3f, 1.f, 0.2f));
+            rays.push_back(r);
+        }
+    return rays;
+}
+
+TEST_CASE("an occluder cache changes the work of shadow rays, never their answers", "[traverse]") {
+    TriangleMesh mesh = make_triangle_soup(4000, 0.06f, 7);
+    const Bvh bvh = build_bvh(mesh);
+    MeshTraceTree tree = make_trace_tree(bvh, mesh);
+    const std::vector<Ray> rays = sun_rays(mesh, 60);
+    const SimdIsa chosen = trace_isa();
+    for (SimdIsa isa : {SimdIsa::sse2, SimdIsa::avx2}) {
+        if (!cpu_supports(isa)) continue;
+        set_trace_isa(isa);
+        INFO("instruction set " << to_string(isa));
+        TraceCounters plain, cached;
+        OccluderCache cache;
+        size_t blocked = 0, wrong = 0, stale = 0;
+        for (const Ray& r : rays) {
+            const bool expect = drtest::brute_any(mesh, r);
+            blocked += expect;
+            wrong += trace_any(tree, r, plain) != expect;
+            wrong += trace_any(tree, r, cached, &cache) != expect;
+            // The cache holds the leaf that blocked, of this tree, or nothing.
+            stale += (cache.tree == tree.id) != expect;
+        }
+        CHECK(wrong == 0);
+        CHECK(stale == 0);
+        CHECK(blocked > rays.size() / 4);
+        CHECK(blocked < rays.size());
+        // Rays blocked by the leaf their neighbour met skip the walk from the root.
+        CHECK(cached.box_tests < plain.box_tests);
+    }
+    set_trace_isa(chosen);
+
+    SECTION("a leaf cached from another tree is not read") {
+        BuildOptions other_options;
+        other_options.leaf_size = 3;
+        const MeshTraceTree other = make_trace_tree(build_bvh(mesh, other_options), mesh);
+        REQUIRE(other.id != tree.id);
+        REQUIRE(other.id != 0);
+        size_t differ = 0;
+        for (const Ray& r : rays) {
+            OccluderCache foreign{other.id, 0, 3};
+            TraceCounters with, without;
+            const bool a = trace_any(tree, r, with, &foreign);
+            const bool b = trace_any(tree, r, without);
+            differ += a != b || with.box_tests != without.box_tests ||
+                      with.tri_tests != without.tri_tests;
+        }
+        CHECK(differ == 0);
+    }
+    SECTION("a cache kept across a refit stays exact") {
+        OccluderCache cache;
+        for (const Ray& r : rays) {
+            TraceCounters c;
+            trace_any(tree, r, c, &cache);
+        }
+        const uint64_t id = tree.id;
+        Bvh refit_bvh = bvh;
+        sine_deform(mesh);
+        refit_mesh_tree(refit_bvh, tree, mesh);
+        CHECK(tree.id == id);
+        size_t wrong = 0;
+        for (const Ray& r : rays) {
+            TraceCounters c;
+            wrong += trace_any(tree, r, c, &cache) != drtest::brute_any(mesh, r);
+        }
+        CHECK(wrong == 0);
     }
 }

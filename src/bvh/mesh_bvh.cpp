@@ -1,4 +1,5 @@
 #include "bvh/mesh_bvh.h"
+#include <atomic>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -131,8 +132,10 @@ MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh) {
 }
 
 void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
+    static std::atomic<uint64_t> last_id{0};
     collapse_into(bvh, tree.wide);
     lay_out_packets(tree, bvh, mesh);
+    tree.id = last_id.fetch_add(1, std::memory_order_relaxed) + 1;
 }
 
 void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {

@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
+#include <vector>
 
 #include "base/hash.h"
 #include "scene/trace.h"
@@ -37,13 +39,16 @@ ShadingPoint shading_point(const Scene& scene, const Ray& ray, const SceneHit& h
     return {ray.origin + hit.t * ray.dir, n};
 }
 
-glm::vec3 shade(const Scene& scene, const Ray& ray, const SceneHit& hit, RenderCounters& c) {
+// `caches`: one per light (OccluderCache), for its shadow rays.
+glm::vec3 shade(const Scene& scene, const Ray& ray, const SceneHit& hit, RenderCounters& c,
+                std::span<OccluderCache> caches) {
     const ShadingPoint sp = shading_point(scene, ray, hit);
     const MeshObject& obj = scene.meshes[scene.instances[hit.inst].mesh];
     // Offsetting along the normal keeps a shadow ray from hitting its own triangle.
     const glm::vec3 origin = sp.position + sp.normal * (1e-4f * scene.scale);
     glm::vec3 light_sum = scene.ambient;
-    for (const Light& light : scene.lights) {
+    for (size_t l = 0; l < scene.lights.size(); ++l) {
+        const Light& light = scene.lights[l];
         glm::vec3 to_light = light.direction;
         float dist = std::numeric_limits<float>::infinity();
         float falloff = 1.f;
@@ -61,14 +66,14 @@ glm::vec3 shade(const Scene& scene, const Ray& ray, const SceneHit& hit, RenderC
         shadow.dir = to_light;
         shadow.tmax = dist;
         ++c.shadow_rays;
-        if (occluded(scene, shadow, c.shadow)) continue;
+        if (occluded(scene, shadow, c.shadow, &caches[l])) continue;
         light_sum += light.color * (cos_theta * falloff);
     }
     return obj.color * light_sum;
 }
 
 glm::vec3 trace_pixel(const Scene& scene, const Camera& cam, const RenderSettings& s, uint32_t x,
-                      uint32_t y, RenderCounters& c) {
+                      uint32_t y, RenderCounters& c, std::span<OccluderCache> caches) {
     glm::vec3 sum(0);
     const uint32_t n = uint32_t(s.samples);
     for (uint32_t k = 0; k < n; ++k) {
@@ -76,7 +81,7 @@ glm::vec3 trace_pixel(const Scene& scene, const Camera& cam, const RenderSetting
         const Ray ray = cam.ray(float(x) + o.x, float(y) + o.y);
         ++c.primary_rays;
         const SceneHit hit = trace_scene(scene, ray, c.primary);
-        sum += hit.found() ? shade(scene, ray, hit, c) : scene.background;
+        sum += hit.found() ? shade(scene, ray, hit, c, caches) : scene.background;
     }
     return sum / float(n);
 }
@@ -111,21 +116,29 @@ Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& 
     if (cost) cost->assign(size_t(s.width) * s.height, 0.f);
     const Camera cam(scene.camera, s.width, s.height);
     tbb::combinable<RenderCounters> per_thread;
+    // A tile's columns are whole spans of kTile pixels, and each light's shadow rays keep one
+    // OccluderCache along a span of a row, started empty: so the work counted per pixel (the cost
+    // image, the counters) does not depend on where the scheduler cuts the tiles.
+    const int spans = (s.width + kTile - 1) / kTile;
     auto render_tile = [&](const tbb::blocked_range2d<int>& tile) {
         RenderCounters& c = per_thread.local();
+        std::vector<OccluderCache> caches(scene.lights.size());
         for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
-            for (int x = tile.cols().begin(); x < tile.cols().end(); ++x) {
-                const uint64_t before = c.work();
-                const glm::vec3 v = trace_pixel(scene, cam, s, uint32_t(x), uint32_t(y), c);
-                const size_t pixel = size_t(y) * s.width + x;
-                img.rgb[pixel * 3 + 0] = v.x;
-                img.rgb[pixel * 3 + 1] = v.y;
-                img.rgb[pixel * 3 + 2] = v.z;
-                if (cost) (*cost)[pixel] = float(c.work() - before) / float(s.samples);
+            for (int span = tile.cols().begin(); span < tile.cols().end(); ++span) {
+                std::fill(caches.begin(), caches.end(), OccluderCache{});
+                for (int x = span * kTile; x < std::min(s.width, (span + 1) * kTile); ++x) {
+                    const uint64_t before = c.work();
+                    const glm::vec3 v =
+                        trace_pixel(scene, cam, s, uint32_t(x), uint32_t(y), c, caches);
+                    const size_t pixel = size_t(y) * s.width + x;
+                    img.rgb[pixel * 3 + 0] = v.x;
+                    img.rgb[pixel * 3 + 1] = v.y;
+                    img.rgb[pixel * 3 + 2] = v.z;
+                    if (cost) (*cost)[pixel] = float(c.work() - before) / float(s.samples);
+                }
             }
     };
-    tbb::parallel_for(tbb::blocked_range2d<int>(0, s.height, kTile, 0, s.width, kTile),
-                      render_tile);
+    tbb::parallel_for(tbb::blocked_range2d<int>(0, s.height, kTile, 0, spans, 1), render_tile);
     per_thread.combine_each([&](const RenderCounters& c) { counters += c; });
     return img;
 }

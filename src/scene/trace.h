@@ -50,13 +50,16 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
     return best;
 }
 
-inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters) {
+// With a cache (mesh_bvh.h), each instance's mesh tree tests the cached leaf first when it is
+// that tree's: a triangle of the instance's own mesh, so the answer stays exact.
+inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters,
+                     OccluderCache* cache = nullptr) {
     return any_hit(
         scene.top, ray,
         [&](uint32_t i) {
             const Instance& inst = scene.instances[i];
             const MeshObject& obj = scene.meshes[inst.mesh];
-            return any_hit(obj.trace, to_object(inst, ray), counters);
+            return any_hit(obj.trace, to_object(inst, ray), counters, cache);
         },
         counters);
 }

@@ -132,8 +132,8 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
 
 class DeformrayEngine {
   public:
-    DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options)
-        : mesh_(mesh), options_(options) {}
+    DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options, bool occluder_cache)
+        : mesh_(mesh), options_(options), occluder_cache_(occluder_cache) {}
     void reset() {
         bvh_ = Bvh{};
         trace_ = MeshTraceTree{};
@@ -162,12 +162,17 @@ class DeformrayEngine {
         Ray r;
         r.origin = o;
         r.dir = d;
-        return trace_any(trace_, r, tc);
+        // One cache per thread, as the renderer keeps one per light and span of pixels
+        // (render.cpp): each thread's rays are rows of pixels. Embree's rtcOccluded1 has no
+        // counterpart; --no-occluder-cache measures without it.
+        thread_local OccluderCache cache;
+        return trace_any(trace_, r, tc, occluder_cache_ ? &cache : nullptr);
     }
 
   private:
     const TriangleMesh& mesh_;
     BuildOptions options_;
+    bool occluder_cache_;
     Bvh bvh_;
     BuildWorkspace workspace_;  // kept across rebuilds, as the renderer's scene keeps its own
     MeshTraceTree trace_;
@@ -530,7 +535,7 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     std::vector<int> dr_policies{0, 1};
     for (int n : parse_every(a.every))
         if (n < a.frames) dr_policies.push_back(n);
-    DeformrayEngine dr_engine(w.mesh, a.options);
+    DeformrayEngine dr_engine(w.mesh, a.options, a.occluder_cache);
     EmbreeEngine em_rebuild(device, w.mesh, false), em_refit(device, w.mesh, true);
 
     std::vector<PolicyResult> dr_results(dr_policies.size()), em_results(2);
@@ -696,6 +701,8 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
         ->capture_default_str();
     app.add_option("--bins", a.options.sah_bins, "deformray: SAH bins per axis")
         ->capture_default_str();
+    app.add_flag("!--no-occluder-cache", a.occluder_cache,
+                 "deformray: shadow rays without the leaf that blocked the thread's last one");
 }
 
 int run_embree_bench(const EmbreeArgs& a) {

@@ -23,6 +23,7 @@ struct EmbreeArgs {
     int rebuild_frames = 5;      // frames rebuild-every-frame is timed on (0: all)
     int trace_repeats = 3;       // passes over the last frame per run (throughput figures)
     BuildOptions options;        // deformray's builder (SAH by default)
+    bool occluder_cache = true;  // deformray's shadow rays test the last blocking leaf first
 };
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a);
