@@ -121,11 +121,10 @@ inline int valid_lanes(uint32_t k, uint32_t count, int lanes) {
 // stops when it returns true. Returns whether it did. Lanes is the walk's (SseLanes or AvxLanes,
 // see wide.h): the packets are tested Lanes::kPackets at a time.
 template <PacketFilter Filter, class Lanes, class OnLane>
-[[gnu::always_inline]] inline bool for_candidates(const MeshTraceTree& tree, const ShearedRay& sr,
-                                                  uint32_t first, uint32_t count,
-                                                  OnLane&& on_lane) {
+[[gnu::always_inline]] inline bool for_candidates(const MeshTraceTree& tree,
+                                                  const PacketRay<Lanes>& pr, uint32_t first,
+                                                  uint32_t count, OnLane&& on_lane) {
     constexpr int step = Lanes::kPackets;
-    const PacketRay<Lanes> pr(sr);
     const uint32_t packets = packets_for(count);
     for (uint32_t k = 0; k < packets; k += step) {
         const TrianglePacket* p = &tree.packets[first + k];
@@ -160,14 +159,17 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
     uint64_t tris = 0;
     detail::walk<detail::Query::closest>(
         tree.wide, br, root_entry, best.t,
-        [&]<class Lanes>(Lanes, uint32_t first, uint32_t count) __attribute__((always_inline)) {
-            tris += count;
-            return detail::for_candidates<PacketFilter::line, Lanes>(
-                tree, sr, first, count, [&](const TrianglePacket& p, int lane) {
-                    TriangleHit th;
-                    if (intersect_lane(sr, p, lane, best.t, th)) take(p.prim[lane], th, best);
-                    return false;
-                });
+        [&]<class Lanes>(Lanes) __attribute__((always_inline)) {
+            return [&, pr = PacketRay<Lanes>(sr) ](uint32_t first, uint32_t count)
+                __attribute__((always_inline)) {
+                tris += count;
+                return detail::for_candidates<PacketFilter::line>(
+                    tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
+                        TriangleHit th;
+                        if (intersect_lane(sr, p, lane, best.t, th)) take(p.prim[lane], th, best);
+                        return false;
+                    });
+            };
         },
         detail::leaf_prefetcher(tree), counters);
     counters.tri_tests += tris;
@@ -183,28 +185,29 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
     if (!detail::enter_root(tree.wide, br, ray.tmax, root_entry, counters)) return false;
     const ShearedRay sr(ray);
     uint64_t tris = 0;
-    auto blocks = [&]<class Lanes>(Lanes, uint32_t first, uint32_t count)
-        __attribute__((always_inline)) {
-        uint32_t at = count;
-        const bool hit = detail::for_candidates<PacketFilter::line_and_behind, Lanes>(
-            tree, sr, first, count, [&](const TrianglePacket& p, int lane) {
-                TriangleHit th;
-                if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;
-                at = uint32_t(&p - &tree.packets[first]) * kPacketLanes + uint32_t(lane) + 1;
-                return true;
-            });
-        tris += at;
-        if (hit && cache) *cache = {tree.id, first, count};
-        return hit;
+    bool blocked = false;
+    // The ray's leaf test in `Lanes`: whether a leaf's triangles block it, remembered in the cache.
+    auto leaf_test = [&]<class Lanes>(Lanes) __attribute__((always_inline)) {
+        return [&, pr = PacketRay<Lanes>(sr) ](uint32_t first, uint32_t count)
+            __attribute__((always_inline)) {
+            uint32_t at = count;
+            blocked = detail::for_candidates<PacketFilter::line_and_behind>(
+                tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
+                    TriangleHit th;
+                    if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;
+                    at = uint32_t(&p - &tree.packets[first]) * kPacketLanes + uint32_t(lane) + 1;
+                    return true;
+                });
+            tris += at;
+            if (blocked && cache) *cache = {tree.id, first, count};
+            return blocked;
+        };
     };
-    bool blocked = cache && cache->tree == tree.id && tree.id != 0 &&
-                   blocks(SseLanes{}, cache->first, cache->count);
+    if (cache && cache->tree == tree.id && tree.id != 0)
+        leaf_test(SseLanes{})(cache->first, cache->count);
     if (!blocked) {
-        detail::walk<detail::Query::any>(
-            tree.wide, br, root_entry, ray.tmax,
-            [&]<class Lanes>(Lanes lanes, uint32_t first, uint32_t count)
-                __attribute__((always_inline)) { return blocked = blocks(lanes, first, count); },
-            detail::leaf_prefetcher(tree), counters);
+        detail::walk<detail::Query::any>(tree.wide, br, root_entry, ray.tmax, leaf_test,
+                                         detail::leaf_prefetcher(tree), counters);
         if (!blocked && cache) cache->tree = 0;  // a free ray: its neighbours are likely free too
     }
     counters.tri_tests += tris;

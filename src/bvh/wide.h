@@ -143,6 +143,19 @@ struct Sse2Slots {
         }
         return hit;
     }
+    // Slots in use (unused ones have lo > hi): the box tests a node costs, for the counters. The
+    // bit count is spelled out: the baseline ISA has no popcnt, and the library call it would
+    // otherwise be costs a call per node.
+    static int used(const WideNode& n) {
+        unsigned used = 0;
+        for (int g = 0; g < kWidth; g += 4)
+            used |= unsigned(_mm_movemask_ps(
+                        _mm_cmple_ps(_mm_load_ps(n.lo[0] + g), _mm_load_ps(n.hi[0] + g))))
+                    << g;
+        used = used - ((used >> 1) & 0x55u);
+        used = (used & 0x33u) + ((used >> 2) & 0x33u);
+        return int((used + (used >> 4)) & 0x0fu);
+    }
 };
 
 // The same on all eight slots in AVX lanes (the same operations: _mm256_max_ps and _mm256_min_ps
@@ -175,21 +188,13 @@ struct Avx2Slots {
         const __m256 exit = _mm256_mul_ps(t1, _mm256_set1_ps(1.f + 2.f * kGamma3));  // widen()
         return _mm256_movemask_ps(_mm256_cmp_ps(t0, exit, _CMP_LE_OQ));
     }
+    // Sse2Slots::used in three instructions.
+    DR_TARGET_AVX2 static int used(const WideNode& n) {
+        const __m256 in_use =
+            _mm256_cmp_ps(_mm256_load_ps(n.lo[0]), _mm256_load_ps(n.hi[0]), _CMP_LE_OQ);
+        return _mm_popcnt_u32(unsigned(_mm256_movemask_ps(in_use)));
+    }
 };
-
-// Slots in use (unused ones have lo > hi): the box tests a node costs, for the counters. The
-// bit count is spelled out: the baseline ISA has no popcnt, and the library call it would
-// otherwise be costs a call per node.
-inline int used_slots(const WideNode& n) {
-    unsigned used = 0;
-    for (int g = 0; g < kWidth; g += 4)
-        used |= unsigned(_mm_movemask_ps(
-                    _mm_cmple_ps(_mm_load_ps(n.lo[0] + g), _mm_load_ps(n.hi[0] + g))))
-                << g;
-    used = used - ((used >> 1) & 0x55u);
-    used = (used & 0x33u) + ((used >> 2) & 0x33u);
-    return int((used + (used >> 4)) & 0x0fu);
-}
 
 struct WideEntry {
     uint32_t first, count;  // a slot: count 0, wide node `first`; else prims [first, +count)
@@ -255,9 +260,10 @@ inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float
 // Closest hit's walk from the root (which the ray enters at `root_entry`, enter_root): the
 // slots a ray enters, nearest first, a subtree skipped when it starts beyond `tmax` (equal
 // distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as leaves
-// are tested; leaf(Slots::Lanes{}, first, count) tests a leaf slot's primitives (its triangle
-// packets, if any, with those lanes), and prefetch_leaf(first, count) may ask for their memory
-// ahead of that. Box tests are counted here, in a local added once per ray. Slots is Sse2Slots
+// are tested. leaf(Slots::Lanes{}) makes the ray's leaf test once per walk (its constants in
+// those lanes), which is then called as test(first, count) on each leaf slot's primitives (their
+// triangle packets, if any), and prefetch_leaf(first, count) may ask for their memory ahead of
+// that. Box tests are counted here, in a local added once per ray. Slots is Sse2Slots
 // or Avx2Slots; the walk is always inlined into an entry point compiled for that ISA (walk
 // below).
 template <class Slots, class Leaf, class PrefetchLeaf>
@@ -267,16 +273,17 @@ template <class Slots, class Leaf, class PrefetchLeaf>
                                                 TraceCounters& counters) {
     uint64_t boxes = 0;
     const auto wr = Slots::ray(br);
+    auto test_leaf = leaf(typename Slots::Lanes{});
     WideEntry stack[kWideStack];
     int top = 0;
     WideEntry cur{0, 0, root_entry};
     for (bool more = true; more;) {
         if (cur.count > 0) {
-            leaf(typename Slots::Lanes{}, cur.first, cur.count);
+            test_leaf(cur.first, cur.count);
         } else {
             const WideNode& n = tree.nodes[cur.first];
             float entry[kWidth];
-            boxes += used_slots(n);
+            boxes += Slots::used(n);
             const int hit = Slots::template test<true>(n, wr, tmax, entry);
             if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
                 const int s = __builtin_ctz(unsigned(hit));
@@ -300,8 +307,8 @@ struct SlotRef {
     uint32_t first, count;
 };
 
-// Any hit's walk, the same contract as walk_closest's except that tmax is fixed and
-// leaf(Slots::Lanes{}, first, count) returns true to end the walk (pbrt's IntersectP). A fixed
+// Any hit's walk, the same contract as walk_closest's except that tmax is fixed and the leaf
+// test returns true to end the walk (pbrt's IntersectP). A fixed
 // tmax never culls a slot the ray entered, so the walk keeps no entry distances; and since the
 // first hit ends it wherever it is, it keeps no order either: the lowest slot hit is visited
 // next and the others are pushed. Nearest first cost more than it saved: on W1 frame 19 (one
@@ -314,15 +321,16 @@ template <class Slots, class Leaf, class PrefetchLeaf>
     uint64_t boxes = 0;
     const float tmax = tmax_ref;
     const auto wr = Slots::ray(br);
+    auto test_leaf = leaf(typename Slots::Lanes{});
     SlotRef stack[kWideStack];
     int top = 0;
     SlotRef cur{0, 0};
     for (;;) {
         if (cur.count > 0) {
-            if (leaf(typename Slots::Lanes{}, cur.first, cur.count)) break;
+            if (test_leaf(cur.first, cur.count)) break;
         } else {
             const WideNode& n = tree.nodes[cur.first];
-            boxes += used_slots(n);
+            boxes += Slots::used(n);
             int hit = Slots::template test<false>(n, wr, tmax, nullptr);
             if (hit != 0) {
                 const int s = __builtin_ctz(unsigned(hit));
