@@ -39,6 +39,9 @@ if(NOT ASSIMP_FOUND)
 endif()
 
 set(DR_WARNINGS -Wall -Wextra)
+# Traversal must round every product and sum on its own, as the scalar tests do (base/simd_target.h):
+# clang fuses by default wherever a target has FMA, GCC only outside ISO mode.
+add_compile_options(-ffp-contract=off)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
   # GCC 12 reports -Wrestrict inside libstdc++ for `"literal" + std::string` at -O2 and above, a
   # known false positive (GCC bug 105329) that names no line of ours.

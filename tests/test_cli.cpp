@@ -255,6 +255,21 @@ TEST_CASE("raycast: bad input is exit status 2 with one line naming the problem"
         const std::string junk = dir.write("junk.off", "hello\n");
         expect_error("raycast " + q(junk) + " --rays " + q(rays), junk);
     }
+    SECTION("control characters in a name or a flag are escaped in the line") {
+        // A missing mesh whose name would set the terminal's colour, and a flag value with one.
+        const std::string gone = dir.file("gone\x1b[31m.off");
+        expect_error("raycast " + q(gone) + " --rays " + q(rays), dir.file("gone\\x1b[31m.off"));
+        expect_error("raycast " + q(mesh) + " --rays " + q(rays) + " --builder 'sah\x1b[2J'",
+                     "sah\\x1b[2J");
+        for (const std::string& args :
+             {"raycast " + q(gone) + " --rays " + q(rays),
+              "raycast " + q(mesh) + " --rays " + q(rays) + " --builder 'x\x1b\ry'"}) {
+            const Run r = run_cli(dir, args);
+            CHECK(r.code == 2);
+            CHECK(r.err.find('\x1b') == std::string::npos);
+            CHECK(r.err.find('\r') == std::string::npos);
+        }
+    }
     SECTION("flags") {
         expect_error("raycast " + q(mesh) + " --rays " + q(rays) + " --no-such-flag", "");
         expect_error("raycast " + q(mesh) + " --rays " + q(rays) + " --builder foo", "foo");

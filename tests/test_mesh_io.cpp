@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 
+#include "io/file_checks.h"
 #include "io/mesh_io.h"
 #include "io/rays_file.h"
 #include "test_support.h"
@@ -428,4 +429,26 @@ TEST_CASE("load_rays: a malformed line is an InputError naming path:line", "[io]
     CHECK_THROWS_WITH(load_rays(dir.file("missing.rays")),
                       Catch::Contains(dir.file("missing.rays")));
     CHECK_THROWS_AS(load_rays(dir.path().string()), InputError);
+}
+
+TEST_CASE("terminal_safe escapes control characters and broken UTF-8, and keeps the rest", "[io]") {
+    CHECK(terminal_safe("plain ascii: a.off:3: expected 3 numbers") ==
+          "plain ascii: a.off:3: expected 3 numbers");
+    CHECK(terminal_safe(std::string("a\x1b[2Jb\n\r\t\x7f", 10)) ==
+          "a\\x1b[2Jb\\x0a\\x0d\\x09\\x7f");
+    CHECK(terminal_safe(std::string("nul\0end", 7)) == "nul\\x00end");
+    // Valid UTF-8 stays: two-, three- and four-byte characters.
+    const std::string accents = "caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x90\x87.off";
+    CHECK(terminal_safe(accents) == accents);
+    // C1 controls (U+0085, U+009B: a one-character CSI), overlong forms, surrogates, a stray
+    // continuation byte, a truncated sequence and bytes no UTF-8 uses are escaped byte by byte.
+    CHECK(terminal_safe("\xc2\x85|\xc2\x9b") == "\\xc2\\x85|\\xc2\\x9b");
+    CHECK(terminal_safe("\xc0\xaf|\xe0\x80\xaf") == "\\xc0\\xaf|\\xe0\\x80\\xaf");
+    CHECK(terminal_safe("\xed\xa0\x80") == "\\xed\\xa0\\x80");
+    CHECK(terminal_safe("\x80|\xe2\x82|\xff\xfe") == "\\x80|\\xe2\\x82|\\xff\\xfe");
+    CHECK(terminal_safe("\xf4\x90\x80\x80") == "\\xf4\\x90\\x80\\x80");  // past U+10FFFF
+    // Text that printable() escaped already is left as it is.
+    const std::string raw("tok\x01\xff", 5);
+    CHECK(terminal_safe(printable(raw)) == printable(raw));
+    CHECK(terminal_safe(terminal_safe(raw)) == terminal_safe(raw));
 }

@@ -224,7 +224,7 @@ size_t compare_with_brute_force(const MeshTraceTree& tree, const std::vector<Ray
     const SimdIsa chosen = trace_isa();
     size_t bad = 0;
     std::vector<std::pair<SimdIsa, TraceCounters>> work;
-    for (SimdIsa isa : {SimdIsa::sse2, SimdIsa::avx2}) {
+    for (SimdIsa isa : kSimdIsas) {
         if (!cpu_supports(isa)) continue;
         set_trace_isa(isa);
         INFO("instruction set " << to_string(isa));
@@ -236,7 +236,7 @@ size_t compare_with_brute_force(const MeshTraceTree& tree, const std::vector<Ray
         work.emplace_back(isa, total);
     }
     // Any hit again with one occluder cache carried from ray to ray: the same answers.
-    for (SimdIsa isa : {SimdIsa::sse2, SimdIsa::avx2}) {
+    for (SimdIsa isa : kSimdIsas) {
         if (!cpu_supports(isa)) continue;
         set_trace_isa(isa);
         INFO("instruction set " << to_string(isa) << ", with an occluder cache");
@@ -853,7 +853,7 @@ TEST_CASE("an occluder cache changes the work of shadow rays, never their answer
     MeshTraceTree tree = make_trace_tree(bvh, mesh);
     const std::vector<Ray> rays = sun_rays(mesh, 60);
     const SimdIsa chosen = trace_isa();
-    for (SimdIsa isa : {SimdIsa::sse2, SimdIsa::avx2}) {
+    for (SimdIsa isa : kSimdIsas) {
         if (!cpu_supports(isa)) continue;
         set_trace_isa(isa);
         INFO("instruction set " << to_string(isa));

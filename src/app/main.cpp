@@ -10,6 +10,7 @@
 #include "app/commands.h"
 #include "bvh/simd_isa.h"
 #include "geom/mesh.h"
+#include "io/file_checks.h"
 
 int main(int argc, char** argv) {
     CLI::App app{"deformray: ray tracing of deforming triangle meshes with refit AABB trees"};
@@ -26,7 +27,7 @@ int main(int argc, char** argv) {
     app.add_option("--simd", simd,
                    "instruction set of ray traversal: auto (the best this CPU runs), sse2 or "
                    "avx2; every choice gives the same images")
-        ->check(CLI::IsMember({"auto", "sse2", "avx2"}))
+        ->check(CLI::IsMember(dr::simd_isa_names()))
         ->capture_default_str();
     std::map<CLI::App*, dr::app::Action> actions;
     auto add = [&](dr::app::Action (*reg)(CLI::App&)) {
@@ -49,13 +50,15 @@ int main(int argc, char** argv) {
     } catch (const CLI::CallForAllHelp& e) {
         return app.exit(e);
     } catch (const CLI::ParseError& e) {
-        std::fprintf(stderr, "deformray: %s (see deformray --help)\n", e.what());
+        std::fprintf(stderr, "deformray: %s (see deformray --help)\n",
+                     dr::terminal_safe(e.what()).c_str());
         return 2;
     }
     try {
         dr::set_trace_isa(*dr::parse_simd_isa(simd));
     } catch (const std::invalid_argument& e) {
-        std::fprintf(stderr, "deformray: --simd %s: %s\n", simd.c_str(), e.what());
+        std::fprintf(stderr, "deformray: --simd %s: %s\n", dr::terminal_safe(simd).c_str(),
+                     dr::terminal_safe(e.what()).c_str());
         return 2;
     }
     try {
@@ -63,13 +66,14 @@ int main(int argc, char** argv) {
             if (cmd->parsed()) return action();
         return 2;
     } catch (const dr::InputError& e) {
-        std::fprintf(stderr, "deformray: %s\n", e.what());
+        std::fprintf(stderr, "deformray: %s\n", dr::terminal_safe(e.what()).c_str());
         return 2;
     } catch (const dr::OutputError& e) {
-        std::fprintf(stderr, "deformray: %s\n", e.what());
+        std::fprintf(stderr, "deformray: %s\n", dr::terminal_safe(e.what()).c_str());
         return 4;
     } catch (const std::exception& e) {
-        std::fprintf(stderr, "deformray: internal error: %s\n", e.what());
+        std::fprintf(stderr, "deformray: internal error: %s\n",
+                     dr::terminal_safe(e.what()).c_str());
         return 1;
     }
 }

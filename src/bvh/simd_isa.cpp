@@ -20,14 +20,26 @@ SimdIsa best_simd_isa() {
 }
 
 const char* to_string(SimdIsa isa) {
-    return isa == SimdIsa::avx2 ? "avx2" : "sse2";
+    switch (isa) {
+        case SimdIsa::sse2:
+            return "sse2";
+        case SimdIsa::avx2:
+            return "avx2";
+    }
+    return "?";
 }
 
 std::optional<SimdIsa> parse_simd_isa(std::string_view name) {
     if (name == "auto") return best_simd_isa();
-    if (name == "sse2") return SimdIsa::sse2;
-    if (name == "avx2") return SimdIsa::avx2;
+    for (SimdIsa isa : kSimdIsas)
+        if (name == to_string(isa)) return isa;
     return std::nullopt;
+}
+
+std::vector<std::string> simd_isa_names() {
+    std::vector<std::string> names{"auto"};
+    for (SimdIsa isa : kSimdIsas) names.emplace_back(to_string(isa));
+    return names;
 }
 
 namespace detail {

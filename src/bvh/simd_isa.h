@@ -5,13 +5,16 @@
 // same order, so they return the same hits bit for bit (tests run both).
 #include <atomic>
 #include <optional>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #include "base/simd_target.h"
 
 namespace dr {
 
 enum class SimdIsa : unsigned char { sse2, avx2 };
+inline constexpr SimdIsa kSimdIsas[] = {SimdIsa::sse2, SimdIsa::avx2};
 
 // The best this CPU runs.
 SimdIsa best_simd_isa();
@@ -19,6 +22,8 @@ bool cpu_supports(SimdIsa isa);
 const char* to_string(SimdIsa isa);
 // "sse2", "avx2" or "auto" (the best this CPU runs); nullopt for anything else.
 std::optional<SimdIsa> parse_simd_isa(std::string_view name);
+// Every name parse_simd_isa takes, "auto" first: the choices of a --simd flag.
+std::vector<std::string> simd_isa_names();
 
 namespace detail {
 extern std::atomic<SimdIsa> g_trace_isa;

@@ -10,6 +10,11 @@ std::vector<std::string> words_of(const std::string& line);
 // `text` with every byte outside printable ASCII as \xNN: a token quoted from a binary or
 // corrupt file must not put control bytes (or a NUL) into a one-line error message.
 std::string printable(const std::string& text);
+// An error line as a terminal should show it: control characters (C0, DEL and C1) and bytes that
+// are not UTF-8 as \xNN, so that no name typed or loaded can move the cursor, clear the screen or
+// end the line; valid UTF-8 (a path with accents) stays as it is. Text from printable() is left
+// unchanged, so messages that escaped their tokens already are not escaped twice.
+std::string terminal_safe(const std::string& text);
 
 // The path's extension in lower case, with its dot ("" when it has none).
 std::string lower_extension(const std::string& path);

@@ -25,6 +25,7 @@
 #include "bvh/metrics.h"
 #include "embree_bench.h"
 #include "geom/mesh.h"
+#include "io/file_checks.h"
 
 namespace {
 
@@ -317,7 +318,7 @@ int main(int argc, char** argv) {
     app.fallthrough();
     std::string simd = "auto";
     app.add_option("--simd", simd, "deformray's traversal instruction set: auto, sse2 or avx2")
-        ->check(CLI::IsMember({"auto", "sse2", "avx2"}))
+        ->check(CLI::IsMember(dr::simd_isa_names()))
         ->capture_default_str();
     try {
         app.parse(argc, argv);
@@ -325,20 +326,23 @@ int main(int argc, char** argv) {
         return app.exit(e);
     } catch (const CLI::ParseError& e) {
         // Exit status 2 for bad input, as deformray itself does.
-        std::fprintf(stderr, "deformray-bench: %s (see --help)\n", e.what());
+        std::fprintf(stderr, "deformray-bench: %s (see --help)\n",
+                     dr::terminal_safe(e.what()).c_str());
         return 2;
     }
     try {
         dr::set_trace_isa(*dr::parse_simd_isa(simd));
         return embree->parsed() ? dr::bench::run_embree_bench(embree_args) : run(args);
     } catch (const dr::InputError& e) {
-        std::fprintf(stderr, "deformray-bench: %s\n", e.what());
+        std::fprintf(stderr, "deformray-bench: %s\n", dr::terminal_safe(e.what()).c_str());
         return 2;
     } catch (const std::invalid_argument& e) {
-        std::fprintf(stderr, "deformray-bench: --simd %s: %s\n", simd.c_str(), e.what());
+        std::fprintf(stderr, "deformray-bench: --simd %s: %s\n", dr::terminal_safe(simd).c_str(),
+                     dr::terminal_safe(e.what()).c_str());
         return 2;
     } catch (const std::exception& e) {
-        std::fprintf(stderr, "deformray-bench: internal error: %s\n", e.what());
+        std::fprintf(stderr, "deformray-bench: internal error: %s\n",
+                     dr::terminal_safe(e.what()).c_str());
         return 1;
     }
 }
