@@ -4,8 +4,10 @@
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 
+#include "bvh/ray_packet.h"
 #include "test_support.h"
 
 using namespace dr;
@@ -912,4 +914,123 @@ TEST_CASE("an occluder cache changes the work of shadow rays, never their answer
         }
         CHECK(wrong == 0);
     }
+}
+
+// Packets of a camera's rays: eight neighbouring pixels of a row share the eye. The rows and
+// columns cross the image's centre lines, so some packets mix direction signs (and go one by one).
+std::vector<Ray> camera_rays(const TriangleMesh& mesh, int side, glm::vec3 offset) {
+    const Aabb box = mesh.bounds();
+    const glm::vec3 eye = box.center() + offset * glm::length(box.extent());
+    const glm::vec3 forward = glm::normalize(box.center() - eye);
+    const glm::vec3 right = glm::normalize(glm::cross(forward, glm::vec3(0.1f, 1.f, 0.2f)));
+    const glm::vec3 up = glm::cross(right, forward);
+    std::vector<Ray> rays;
+    for (int y = 0; y < side; ++y)
+        for (int x = 0; x < side; ++x) {
+            const float sx = (2.f * (float(x) + 0.5f) / float(side) - 1.f) * 0.6f;
+            const float sy = (2.f * (float(y) + 0.5f) / float(side) - 1.f) * 0.6f;
+            Ray r;
+            r.origin = eye;
+            r.dir = glm::normalize(forward + sx * right + sy * up);
+            rays.push_back(r);
+        }
+    return rays;
+}
+
+// Packets whose rays differ in tmin and tmax: some end before the mesh, some at a hit, and the
+// leftover lanes of a short last packet.
+std::vector<Ray> with_varied_ranges(std::vector<Ray> rays, const TriangleMesh& mesh) {
+    const float size = glm::length(mesh.bounds().extent());
+    for (size_t i = 0; i < rays.size(); ++i) {
+        if (i % 3 == 1) rays[i].tmax = size * (0.5f + 0.1f * float(i % 7));
+        if (i % 5 == 2) rays[i].tmin = size * 0.05f * float(i % 4);
+        if (i % 11 == 4) rays[i].tmax = drtest::brute_closest(mesh, rays[i]).t;  // ends on the hit
+    }
+    return rays;
+}
+
+TEST_CASE("a packet of rays gets, ray by ray, what single rays and brute force get", "[traverse]") {
+    const SimdIsa chosen = trace_isa();
+    for (Case& cs : traverse_meshes()) {
+        for (int pose = 0; pose < 2; ++pose) {
+            if (pose == 1) sine_deform(cs.mesh);
+            const Bvh bvh = build_bvh(cs.mesh);
+            const MeshTraceTree tree = make_trace_tree(bvh, cs.mesh);
+            std::vector<Ray> rays = camera_rays(cs.mesh, 40, {0.2f, 0.3f, 1.1f});
+            for (const Ray& r : camera_rays(cs.mesh, 24, {-0.7f, -0.4f, 0.5f})) rays.push_back(r);
+            // A packet with a zero direction component goes one by one.
+            for (Ray r : camera_rays(cs.mesh, 8, {0.f, 0.f, 1.5f})) {
+                if (rays.size() % 2) r.dir.x = 0.f;
+                rays.push_back(r);
+            }
+            rays = with_varied_ranges(rays, cs.mesh);
+            rays.resize(rays.size() - 3);  // a short last packet
+            for (SimdIsa isa : kSimdIsas) {
+                if (!cpu_supports(isa)) continue;
+                set_trace_isa(isa);
+                INFO(cs.name << (pose ? ", deformed" : ", rest") << ", " << to_string(isa));
+                std::vector<Hit> packed(rays.size());
+                TraceCounters pc, sc;
+                const int together =
+                    trace_closest_packet(tree, rays.data(), int(rays.size()), packed.data(), pc);
+                size_t differ = 0, wrong = 0;
+                for (size_t i = 0; i < rays.size(); ++i) {
+                    const Hit single = trace_closest(tree, rays[i], sc);
+                    const Hit& p = packed[i];
+                    differ += !(std::memcmp(&single, &p, sizeof(Hit)) == 0);
+                    const Hit brute = drtest::brute_closest(cs.mesh, rays[i]);
+                    wrong += brute.prim != p.prim || (brute.found() && brute.t != p.t);
+                }
+                CHECK(differ == 0);
+                CHECK(wrong == 0);
+                // AVX2 walks most camera packets together, SSE2 none.
+                if (isa == SimdIsa::avx2)
+                    CHECK(together > int(rays.size()) / 2);
+                else
+                    CHECK(together == 0);
+                // Rays from different origins never walk together, and get the same answers.
+                const std::vector<Ray> apart = sun_rays(cs.mesh, 8);
+                std::vector<Hit> hits(apart.size());
+                CHECK(trace_closest_packet(tree, apart.data(), int(apart.size()), hits.data(),
+                                           pc) == 0);
+                for (size_t i = 0; i < apart.size(); ++i) {
+                    const Hit single = trace_closest(tree, apart[i], sc);
+                    CHECK(std::memcmp(&single, &hits[i], sizeof(Hit)) == 0);
+                }
+            }
+        }
+    }
+    set_trace_isa(chosen);
+}
+
+TEST_CASE("a packet counts, per ray, the boxes and triangles that ray was tested against",
+          "[traverse]") {
+    const TriangleMesh mesh = make_torus(1.f, 0.3f, 24, 12);
+    const MeshTraceTree tree = make_trace_tree(build_bvh(mesh), mesh);
+    const std::vector<Ray> rays = camera_rays(mesh, 16, {0.3f, 0.5f, 1.2f});
+    const SimdIsa chosen = trace_isa();
+    for (SimdIsa isa : kSimdIsas) {
+        if (!cpu_supports(isa)) continue;
+        set_trace_isa(isa);
+        INFO(to_string(isa));
+        // A packet of one ray is that ray's walk: the same counts as trace_closest.
+        TraceCounters alone, single;
+        for (const Ray& r : rays) {
+            Hit h;
+            trace_closest_packet(tree, &r, 1, &h, alone);
+            trace_closest(tree, r, single);
+        }
+        CHECK(alone.box_tests == single.box_tests);
+        CHECK(alone.tri_tests == single.tri_tests);
+        // A packet that misses the root box counts each ray's root test, nothing more.
+        std::vector<Ray> away(8, rays[0]);
+        for (Ray& r : away) r.dir = -glm::normalize(mesh.bounds().center() - r.origin);
+        std::vector<Hit> hits(8);
+        TraceCounters missed;
+        trace_closest_packet(tree, away.data(), 8, hits.data(), missed);
+        CHECK(missed.box_tests == 8);
+        CHECK(missed.tri_tests == 0);
+        for (const Hit& h : hits) CHECK_FALSE(h.found());
+    }
+    set_trace_isa(chosen);
 }

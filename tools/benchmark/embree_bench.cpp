@@ -31,6 +31,7 @@
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
+#include "bvh/ray_packet.h"
 #include "workload.h"
 
 namespace dr::bench {
@@ -77,7 +78,8 @@ struct PassTimes {
     TraceCounters primary_work, shadow_work;  // deformray only
 };
 
-// Engine: closest(origin, dir, counters) -> PixelHit; occluded(origin, dir, counters) -> bool.
+// Engine: closest(origin, dirs, n, hits, counters) fills hits[0, n) for n neighbouring pixels of a
+// row; occluded(origin, dir, counters) -> bool.
 template <class Engine>
 PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Camera& cam,
                       const Shadow& shadow, Frame& out) {
@@ -90,9 +92,13 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
         Stopwatch clock;
         tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
             TraceCounters& tc = work.local();
+            glm::vec3 dirs[kRaysPerPacket];
             for (int y = r.begin(); y < r.end(); ++y)
-                for (int x = 0; x < res; ++x)
-                    out.hits[size_t(y) * res + x] = engine.closest(cam.eye, cam.dir(x, y), tc);
+                for (int x = 0; x < res; x += kRaysPerPacket) {
+                    const int n = std::min(kRaysPerPacket, res - x);
+                    for (int i = 0; i < n; ++i) dirs[i] = cam.dir(x + i, y);
+                    engine.closest(cam.eye, dirs, n, &out.hits[size_t(y) * res + x], tc);
+                }
         });
         pt.primary_ms = clock.ms();
         for (const TraceCounters& tc : work) pt.primary_work += tc;
@@ -132,8 +138,9 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
 
 class DeformrayEngine {
   public:
-    DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options, bool occluder_cache)
-        : mesh_(mesh), options_(options), occluder_cache_(occluder_cache) {}
+    DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options, bool occluder_cache,
+                    bool packets)
+        : mesh_(mesh), options_(options), occluder_cache_(occluder_cache), packets_(packets) {}
     void reset() {
         bvh_ = Bvh{};
         trace_ = MeshTraceTree{};
@@ -151,12 +158,22 @@ class DeformrayEngine {
 
     std::vector<double> trace_tree_ms;  // every build's, all runs
 
-    PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
-        Ray r;
-        r.origin = o;
-        r.dir = d;
-        const Hit h = trace_closest(trace_, r, tc);
-        return h.found() ? PixelHit{h.t, h.prim} : PixelHit{};
+    // A packet of the row's pixels (ray_packet.h), as the renderer traces them; --no-packets
+    // traces them one by one.
+    void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
+                 TraceCounters& tc) const {
+        Ray rays[kRaysPerPacket];
+        Hit hits[kRaysPerPacket];
+        for (int i = 0; i < n; ++i) {
+            rays[i].origin = o;
+            rays[i].dir = dirs[i];
+        }
+        if (packets_)
+            trace_closest_packet(trace_, rays, n, hits, tc);
+        else
+            for (int i = 0; i < n; ++i) hits[i] = trace_closest(trace_, rays[i], tc);
+        for (int i = 0; i < n; ++i)
+            out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim} : PixelHit{};
     }
     bool occluded(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
         Ray r;
@@ -173,6 +190,7 @@ class DeformrayEngine {
     const TriangleMesh& mesh_;
     BuildOptions options_;
     bool occluder_cache_;
+    bool packets_;
     Bvh bvh_;
     BuildWorkspace workspace_;  // kept across rebuilds, as the renderer's scene keeps its own
     MeshTraceTree trace_;
@@ -263,6 +281,11 @@ class EmbreeEngine {
     void build() { update(); }
     void refit() { update(); }
 
+    // One rtcIntersect1 per pixel: the yardstick of the issue is Embree's single-ray API.
+    void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
+                 TraceCounters& tc) const {
+        for (int i = 0; i < n; ++i) out[i] = closest(o, dirs[i], tc);
+    }
     PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters&) const {
         RTCIntersectContext context;
         rtcInitIntersectContext(&context);
@@ -535,7 +558,7 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     std::vector<int> dr_policies{0, 1};
     for (int n : parse_every(a.every))
         if (n < a.frames) dr_policies.push_back(n);
-    DeformrayEngine dr_engine(w.mesh, a.options, a.occluder_cache);
+    DeformrayEngine dr_engine(w.mesh, a.options, a.occluder_cache, a.packets);
     EmbreeEngine em_rebuild(device, w.mesh, false), em_refit(device, w.mesh, true);
 
     std::vector<PolicyResult> dr_results(dr_policies.size()), em_results(2);
@@ -703,6 +726,8 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
         ->capture_default_str();
     app.add_flag("!--no-occluder-cache", a.occluder_cache,
                  "deformray: shadow rays without the leaf that blocked the thread's last one");
+    app.add_flag("!--no-packets", a.packets,
+                 "deformray: primary rays one by one, not in packets of a row's 8 pixels");
 }
 
 int run_embree_bench(const EmbreeArgs& a) {
@@ -730,9 +755,11 @@ int run_embree_bench(const EmbreeArgs& a) {
     EmbreeDevice device(a.threads);
     std::printf(
         "deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
-        "(rtcIntersect1/rtcOccluded1), deformray %s traversal, %s leaf size %d, %d bins; "
-        "median of %d runs\n",
+        "(rtcIntersect1/rtcOccluded1), deformray %s traversal (primary rays %s, shadow rays %s), "
+        "%s leaf size %d, %d bins; median of %d runs\n",
         threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING, to_string(trace_isa()),
+        a.packets ? "in packets of 8" : "one by one",
+        a.occluder_cache ? "with an occluder cache" : "without the occluder cache",
         to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
     for (const std::string& n : names) run_workload(a, device, n);
     return 0;
