@@ -5,14 +5,17 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstring>
 #include <glm/gtc/matrix_transform.hpp>
 #include <optional>
 #include <set>
 
+#include "bvh/simd_isa.h"
 #include "policy/policy.h"
 #include "render/render.h"
 #include "scene/camera.h"
 #include "scene/frame_update.h"
+#include "scene/trace.h"
 #include "test_support.h"
 
 using namespace dr;
@@ -450,4 +453,67 @@ TEST_CASE("rendered pixels, cost image and counters do not depend on the thread 
         CHECK(many.cost == one.cost);
         CHECK(many.counters.work() == one.counters.work());
     }
+}
+
+namespace {
+
+// The ground, and `copies` instances of one torus, rotated, scaled and moved.
+Scene instanced_scene(int copies) {
+    Scene s = ground_scene();
+    MeshObject torus;
+    torus.name = "torus";
+    torus.mesh = make_torus(1.f, 0.35f, 28, 14);
+    prepare_mesh_object(torus);
+    s.meshes.push_back(std::move(torus));
+    for (int k = 0; k < copies; ++k) {
+        Instance inst;
+        inst.mesh = 1;
+        const float a = 0.7f * float(k);
+        glm::mat4 m = glm::translate(
+            glm::mat4(1),
+            {2.f + 1.6f * std::cos(a), 0.6f + 0.2f * float(k % 3), 1.6f * std::sin(a)});
+        m = glm::rotate(m, a, glm::normalize(glm::vec3(1, 2, 0.5f)));
+        m = glm::scale(m, glm::vec3(0.5f + 0.1f * float(k % 4)));
+        set_transform(inst, m);
+        s.instances.push_back(inst);
+    }
+    return s;
+}
+
+}  // namespace
+
+TEST_CASE("camera rays traced as packets through a scene hit what single rays hit", "[render]") {
+    const SimdIsa chosen = trace_isa();
+    for (int copies : {1, 5, int(kPacketInstances) + 4}) {
+        Scene s = instanced_scene(copies);
+        update_scene(s, 0, 0.f, RebuildPolicy::parse("refit"), BuildOptions{});
+        const Camera cam(s.camera, 96, 64);
+        for (SimdIsa isa : kSimdIsas) {
+            if (!cpu_supports(isa)) continue;
+            set_trace_isa(isa);
+            INFO(copies << " instances, " << to_string(isa));
+            size_t differ = 0, hits = 0, spans = 0;
+            for (int y = 0; y < 64; ++y)
+                for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
+                    Ray rays[12];
+                    for (int i = 0; i < 12; ++i)
+                        rays[i] = cam.ray(float(x0 + i) + 0.3f, float(y) + 0.6f);
+                    SceneHit packed[12];
+                    TraceCounters work[12];
+                    trace_scene_packet(s, rays, 12, packed, work);
+                    ++spans;
+                    for (int i = 0; i < 12; ++i) {
+                        TraceCounters c;
+                        const SceneHit single = trace_scene(s, rays[i], c);
+                        differ += std::memcmp(&single, &packed[i], sizeof(SceneHit)) != 0;
+                        hits += single.found();
+                        // A ray that hit was tested against at least one box and triangle.
+                        if (single.found()) CHECK((work[i].box_tests > 0 && work[i].tri_tests > 0));
+                    }
+                }
+            CHECK(differ == 0);
+            CHECK(hits > spans);  // the instances fill a good part of the image
+        }
+    }
+    set_trace_isa(chosen);
 }

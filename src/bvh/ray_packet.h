@@ -137,7 +137,7 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
 // tests a leaf slot's triangles for those rays and keeps tmax[i] = ray i's best t.
 template <class TestLeaf>
 DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, int lanes,
-                                const float* tmax, TestLeaf& test_leaf, TraceCounters& counters) {
+                                const float* tmax, TestLeaf& test_leaf, TraceCounters* counters) {
     const auto prefetch_leaf = leaf_prefetcher(tree);
     PacketSlot stack[kWideStack];
     int top = 0;
@@ -145,16 +145,15 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
     cur.first = 0;
     cur.count = 0;
     cur.lanes = lanes;
-    const int rays_in = __builtin_popcount(unsigned(lanes));
-    uint64_t boxes = uint64_t(rays_in);  // the root box, tested by every ray
+    uint64_t boxes[kRaysPerPacket] = {};
     for (;;) {
-        const int active = __builtin_popcount(unsigned(cur.lanes));
         if (cur.count > 0) {
             test_leaf(cur.first, cur.count, cur.lanes);
         } else {
             const WideNode& n = tree.wide.nodes[cur.first];
             PacketSlot entered[kWidth];
-            boxes += uint64_t(Avx2Slots::used(n)) * active;
+            const int used = Avx2Slots::used(n);
+            for (int m = cur.lanes; m != 0; m &= m - 1) boxes[__builtin_ctz(unsigned(m))] += used;
             const int k = test_node(n, r, cur.lanes, tmax, entered);
             for (int j = k - 1; j >= 1; --j) {
                 prefetch_slot(tree.wide, entered[j].first, entered[j].count, prefetch_leaf);
@@ -175,7 +174,10 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
         }
         if (cur.lanes == 0) break;
     }
-    counters.box_tests += boxes;
+    for (int m = lanes; m != 0; m &= m - 1) {
+        const int i = __builtin_ctz(unsigned(m));
+        counters[i].box_tests += boxes[i];
+    }
 }
 
 // The lanes of a packet: each ray's BoxRay constants in lanes, and what the walk needs of them.
@@ -249,13 +251,13 @@ DR_TARGET_AVX2 inline int enter_root_lanes(const MeshTraceTree& tree, const Pack
 // closest_hit_packet's walk; false (and nothing traced) when the rays cannot share one.
 template <class HitT, class Take>
 DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
-                                            HitT* best, Take& take, TraceCounters& counters) {
+                                            HitT* best, Take& take, TraceCounters* counters) {
     PacketSetup p;
     PacketRays r;
     if (!set_up_boxes(rays, n, best, p, r)) return false;
     const int lanes = enter_root_lanes(tree, r, p);
     if (lanes == 0) {
-        counters.box_tests += uint64_t(n);  // each ray's root box
+        for (int i = 0; i < n; ++i) counters[i].box_tests += 1;  // the root box
         return true;
     }
     // The triangle tests' constants, for the rays that enter. They must agree on the axis they
@@ -277,13 +279,12 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
     r.kx = sheared[lead].kx;
     r.ky = sheared[lead].ky;
     r.kz = sheared[lead].kz;
-    uint64_t tris = 0;
     // Each ray by itself against a leaf's triangles, as closest_hit tests it.
     auto test_leaf = [&](uint32_t first, uint32_t count, int leaf_lanes)
         __attribute__((always_inline)) {
         for (int m = leaf_lanes; m != 0; m &= m - 1) {
             const int i = __builtin_ctz(unsigned(m));
-            tris += count;
+            counters[i].tri_tests += count;
             for_candidates<PacketFilter::line>(
                 tree, leaf_rays[i], first, count, [&](const TrianglePacket& q, int j) {
                     TriangleHit th;
@@ -295,8 +296,8 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
                 });
         }
     };
+    for (int i = 0; i < n; ++i) counters[i].box_tests += 1;  // the root box
     walk_packet(tree, r, lanes, p.tmax, test_leaf, counters);
-    counters.tri_tests += tris;
     return true;
 }
 }  // namespace detail
@@ -306,17 +307,18 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
 // The rays walk together when the CPU has AVX2 and they share an origin, the signs of their
 // direction and the axis they are sheared along, as a camera's neighbouring pixels do (except
 // across the image's centre lines); otherwise one by one. Returns how many walked together (n or
-// 0). Counts, per ray, the boxes and triangles it was tested against.
+// 0). Adds to counters[i] the boxes and triangles that ray i was tested against.
 template <class HitT, class Take>
 int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* best, Take&& take,
-                       TraceCounters& counters) {
+                       TraceCounters* counters) {
     if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() == SimdIsa::avx2 &&
         detail::closest_hit_packet_avx2(tree, rays, n, best, take, counters))
         return n;
     for (int i = 0; i < n; ++i)
         closest_hit(
             tree, rays[i], best[i],
-            [&](uint32_t prim, const TriangleHit& th, HitT& b) { take(i, prim, th, b); }, counters);
+            [&](uint32_t prim, const TriangleHit& th, HitT& b) { take(i, prim, th, b); },
+            counters[i]);
     return 0;
 }
 
@@ -327,6 +329,7 @@ inline int trace_closest_packet(const MeshTraceTree& tree, const Ray* rays, int 
     int together = 0;
     for (int at = 0; at < n; at += kRaysPerPacket) {
         const int m = std::min(kRaysPerPacket, n - at);
+        TraceCounters work[kRaysPerPacket];
         for (int i = 0; i < m; ++i) {
             hits[at + i] = Hit{};
             hits[at + i].t = rays[at + i].tmax;
@@ -336,9 +339,11 @@ inline int trace_closest_packet(const MeshTraceTree& tree, const Ray* rays, int 
             [](int, uint32_t p, const TriangleHit& th, Hit& h) {
                 if (closer(th.t, p, h)) h = {th.t, p, th.u, th.v};
             },
-            counters);
-        for (int i = 0; i < m; ++i)
+            work);
+        for (int i = 0; i < m; ++i) {
+            counters += work[i];
             if (!hits[at + i].found()) hits[at + i].t = std::numeric_limits<float>::infinity();
+        }
     }
     return together;
 }

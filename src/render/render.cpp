@@ -72,18 +72,40 @@ glm::vec3 shade(const Scene& scene, const Ray& ray, const SceneHit& hit, RenderC
     return obj.color * light_sum;
 }
 
-glm::vec3 trace_pixel(const Scene& scene, const Camera& cam, const RenderSettings& s, uint32_t x,
-                      uint32_t y, RenderCounters& c, std::span<OccluderCache> caches) {
-    glm::vec3 sum(0);
-    const uint32_t n = uint32_t(s.samples);
-    for (uint32_t k = 0; k < n; ++k) {
-        const glm::vec2 o = n == 1 ? glm::vec2(0.5f) : sample_offset(x, y, s.frame, k, n);
-        const Ray ray = cam.ray(float(x) + o.x, float(y) + o.y);
-        ++c.primary_rays;
-        const SceneHit hit = trace_scene(scene, ray, c.primary);
-        sum += hit.found() ? shade(scene, ray, hit, c, caches) : scene.background;
+// One row's span of pixels [x0, x0 + n), n <= kTile, into `out`, with each pixel's work (box and
+// triangle tests of its rays, per sample) in `cost`. A sample's primary rays of the span are
+// traced as packets (trace_scene_packet); each pixel is then shaded in order, its shadow rays
+// along the span sharing the lights' caches.
+void render_span(const Scene& scene, const Camera& cam, const RenderSettings& s, int x0, int y,
+                 int n, RenderCounters& c, std::span<OccluderCache> caches, glm::vec3* out,
+                 float* cost) {
+    const uint32_t samples = uint32_t(s.samples);
+    glm::vec3 sum[kTile] = {};
+    uint64_t work[kTile] = {};
+    for (uint32_t k = 0; k < samples; ++k) {
+        Ray rays[kTile];
+        for (int i = 0; i < n; ++i) {
+            const uint32_t x = uint32_t(x0 + i);
+            const glm::vec2 o =
+                samples == 1 ? glm::vec2(0.5f) : sample_offset(x, uint32_t(y), s.frame, k, samples);
+            rays[i] = cam.ray(float(x) + o.x, float(y) + o.y);
+        }
+        SceneHit hits[kTile];
+        TraceCounters primary[kTile];
+        trace_scene_packet(scene, rays, n, hits, primary);
+        c.primary_rays += uint64_t(n);
+        for (int i = 0; i < n; ++i) {
+            c.primary += primary[i];
+            const uint64_t before = c.work();
+            sum[i] +=
+                hits[i].found() ? shade(scene, rays[i], hits[i], c, caches) : scene.background;
+            work[i] += primary[i].box_tests + primary[i].tri_tests + (c.work() - before);
+        }
     }
-    return sum / float(n);
+    for (int i = 0; i < n; ++i) {
+        out[i] = sum[i] / float(samples);
+        cost[i] = float(work[i]) / float(samples);
+    }
 }
 
 }  // namespace
@@ -126,15 +148,16 @@ Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& 
         for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
             for (int span = tile.cols().begin(); span < tile.cols().end(); ++span) {
                 std::fill(caches.begin(), caches.end(), OccluderCache{});
-                for (int x = span * kTile; x < std::min(s.width, (span + 1) * kTile); ++x) {
-                    const uint64_t before = c.work();
-                    const glm::vec3 v =
-                        trace_pixel(scene, cam, s, uint32_t(x), uint32_t(y), c, caches);
-                    const size_t pixel = size_t(y) * s.width + x;
-                    img.rgb[pixel * 3 + 0] = v.x;
-                    img.rgb[pixel * 3 + 1] = v.y;
-                    img.rgb[pixel * 3 + 2] = v.z;
-                    if (cost) (*cost)[pixel] = float(c.work() - before) / float(s.samples);
+                const int x0 = span * kTile, n = std::min(s.width, x0 + kTile) - x0;
+                glm::vec3 colour[kTile];
+                float work[kTile];
+                render_span(scene, cam, s, x0, y, n, c, caches, colour, work);
+                for (int i = 0; i < n; ++i) {
+                    const size_t pixel = size_t(y) * s.width + size_t(x0 + i);
+                    img.rgb[pixel * 3 + 0] = colour[i].x;
+                    img.rgb[pixel * 3 + 1] = colour[i].y;
+                    img.rgb[pixel * 3 + 2] = colour[i].z;
+                    if (cost) (*cost)[pixel] = work[i];
                 }
             }
     };

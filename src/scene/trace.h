@@ -3,7 +3,10 @@
 // tree (the wide tree derived from its binary one) in object space. The object-space direction is
 // not renormalised, so t means the same distance along the ray in every instance and hits compare
 // directly.
+#include <algorithm>
+
 #include "bvh/mesh_bvh.h"
+#include "bvh/ray_packet.h"
 #include "bvh/traverse.h"
 #include "scene/scene.h"
 
@@ -48,6 +51,42 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
         counters);
     if (!best.found()) best.t = std::numeric_limits<float>::infinity();
     return best;
+}
+
+// Scenes of at most this many instances trace a packet by walking each instance's mesh tree in
+// turn, whose root box test drops at once the rays that miss it; larger scenes trace packets ray
+// by ray through the top-level tree.
+inline constexpr size_t kPacketInstances = 8;
+
+// trace_scene for the rays of a camera's neighbouring pixels (ray_packet.h): hits[i] as
+// trace_scene(scene, rays[i]) gives it, work[i] the tests of ray i. Ties go to the same
+// (instance, primitive) as there, whatever the order in which instances are walked.
+inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits,
+                               TraceCounters* work) {
+    if (scene.instances.size() > kPacketInstances) {
+        for (int i = 0; i < n; ++i) hits[i] = trace_scene(scene, rays[i], work[i]);
+        return;
+    }
+    for (int at = 0; at < n; at += kRaysPerPacket) {
+        const int m = std::min(kRaysPerPacket, n - at);
+        for (int i = 0; i < m; ++i) {
+            hits[at + i] = SceneHit{};
+            hits[at + i].t = rays[at + i].tmax;
+        }
+        for (uint32_t k = 0; k < scene.instances.size(); ++k) {
+            const Instance& inst = scene.instances[k];
+            Ray local[kRaysPerPacket];
+            for (int i = 0; i < m; ++i) local[i] = to_object(inst, rays[at + i]);
+            closest_hit_packet(
+                scene.meshes[inst.mesh].trace, local, m, hits + at,
+                [k](int, uint32_t p, const TriangleHit& th, SceneHit& h) {
+                    if (closer(th.t, k, p, h)) h = {th.t, k, p, th.u, th.v};
+                },
+                work + at);
+        }
+        for (int i = 0; i < m; ++i)
+            if (!hits[at + i].found()) hits[at + i].t = std::numeric_limits<float>::infinity();
+    }
 }
 
 // With a cache (mesh_bvh.h), each instance's mesh tree tests the cached leaf first when it is
