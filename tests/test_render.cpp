@@ -482,7 +482,8 @@ Scene instanced_scene(int copies) {
 
 }  // namespace
 
-TEST_CASE("camera rays traced as packets through a scene hit what single rays hit", "[render]") {
+TEST_CASE("camera and shadow rays traced as packets through a scene hit what single rays hit",
+          "[render]") {
     const SimdIsa chosen = trace_isa();
     for (int copies : {1, 5, int(kPacketInstances) + 4}) {
         Scene s = instanced_scene(copies);
@@ -492,7 +493,7 @@ TEST_CASE("camera rays traced as packets through a scene hit what single rays hi
             if (!cpu_supports(isa)) continue;
             set_trace_isa(isa);
             INFO(copies << " instances, " << to_string(isa));
-            size_t differ = 0, hits = 0, spans = 0;
+            size_t differ = 0, hits = 0, spans = 0, shadow_differ = 0, shadowed = 0;
             for (int y = 0; y < 64; ++y)
                 for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
                     Ray rays[12];
@@ -502,6 +503,24 @@ TEST_CASE("camera rays traced as packets through a scene hit what single rays hi
                     TraceCounters work[12];
                     trace_scene_packet(s, rays, 12, packed, work);
                     ++spans;
+                    // The hits' shadow rays towards a sun, as packets and one by one.
+                    Ray shadows[12];
+                    int lit = 0;
+                    for (int i = 0; i < 12; ++i)
+                        if (packed[i].found()) {
+                            shadows[lit].origin =
+                                rays[i].origin + packed[i].t * rays[i].dir - rays[i].dir * 1e-3f;
+                            shadows[lit++].dir = glm::normalize(glm::vec3(0.4f, 1.f, 0.3f));
+                        }
+                    bool blocked[12];
+                    TraceCounters shadow_work[12];
+                    OccluderCache cache;
+                    occluded_packet(s, shadows, lit, blocked, shadow_work, &cache);
+                    for (int i = 0; i < lit; ++i) {
+                        TraceCounters c;
+                        shadow_differ += occluded(s, shadows[i], c) != blocked[i];
+                        shadowed += blocked[i];
+                    }
                     for (int i = 0; i < 12; ++i) {
                         TraceCounters c;
                         const SceneHit single = trace_scene(s, rays[i], c);
@@ -513,6 +532,9 @@ TEST_CASE("camera rays traced as packets through a scene hit what single rays hi
                 }
             CHECK(differ == 0);
             CHECK(hits > spans);  // the instances fill a good part of the image
+            CHECK(shadow_differ == 0);
+            CHECK(shadowed > 0);
+            CHECK(shadowed < hits);
         }
     }
     set_trace_isa(chosen);

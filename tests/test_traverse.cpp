@@ -916,6 +916,17 @@ TEST_CASE("an occluder cache changes the work of shadow rays, never their answer
     }
 }
 
+// Every mesh of traverse_meshes, at rest and deformed, with its trace tree: f(case, pose, tree).
+template <class F>
+void for_each_trace_tree(F&& f) {
+    for (Case& cs : traverse_meshes())
+        for (int pose = 0; pose < 2; ++pose) {
+            if (pose == 1) sine_deform(cs.mesh);
+            const MeshTraceTree tree = make_trace_tree(build_bvh(cs.mesh), cs.mesh);
+            f(cs, pose, tree);
+        }
+}
+
 // Packets of a camera's rays: eight neighbouring pixels of a row share the eye. The rows and
 // columns cross the image's centre lines, so some packets mix direction signs (and go one by one).
 std::vector<Ray> camera_rays(const TriangleMesh& mesh, int side, glm::vec3 offset) {
@@ -951,55 +962,50 @@ std::vector<Ray> with_varied_ranges(std::vector<Ray> rays, const TriangleMesh& m
 
 TEST_CASE("a packet of rays gets, ray by ray, what single rays and brute force get", "[traverse]") {
     const SimdIsa chosen = trace_isa();
-    for (Case& cs : traverse_meshes()) {
-        for (int pose = 0; pose < 2; ++pose) {
-            if (pose == 1) sine_deform(cs.mesh);
-            const Bvh bvh = build_bvh(cs.mesh);
-            const MeshTraceTree tree = make_trace_tree(bvh, cs.mesh);
-            std::vector<Ray> rays = camera_rays(cs.mesh, 40, {0.2f, 0.3f, 1.1f});
-            for (const Ray& r : camera_rays(cs.mesh, 24, {-0.7f, -0.4f, 0.5f})) rays.push_back(r);
-            // A packet with a zero direction component goes one by one.
-            for (Ray r : camera_rays(cs.mesh, 8, {0.f, 0.f, 1.5f})) {
-                if (rays.size() % 2) r.dir.x = 0.f;
-                rays.push_back(r);
+    for_each_trace_tree([&](const Case& cs, int pose, const MeshTraceTree& tree) {
+        std::vector<Ray> rays = camera_rays(cs.mesh, 40, {0.2f, 0.3f, 1.1f});
+        for (const Ray& r : camera_rays(cs.mesh, 24, {-0.7f, -0.4f, 0.5f})) rays.push_back(r);
+        // A packet with a zero direction component goes one by one.
+        for (Ray r : camera_rays(cs.mesh, 8, {0.f, 0.f, 1.5f})) {
+            if (rays.size() % 2) r.dir.x = 0.f;
+            rays.push_back(r);
+        }
+        rays = with_varied_ranges(rays, cs.mesh);
+        rays.resize(rays.size() - 3);  // a short last packet
+        for (SimdIsa isa : kSimdIsas) {
+            if (!cpu_supports(isa)) continue;
+            set_trace_isa(isa);
+            INFO(cs.name << (pose ? ", deformed" : ", rest") << ", " << to_string(isa));
+            std::vector<Hit> packed(rays.size());
+            TraceCounters pc, sc;
+            const int together =
+                trace_closest_packet(tree, rays.data(), int(rays.size()), packed.data(), pc);
+            size_t differ = 0, wrong = 0;
+            for (size_t i = 0; i < rays.size(); ++i) {
+                const Hit single = trace_closest(tree, rays[i], sc);
+                const Hit& p = packed[i];
+                differ += !(std::memcmp(&single, &p, sizeof(Hit)) == 0);
+                const Hit brute = drtest::brute_closest(cs.mesh, rays[i]);
+                wrong += brute.prim != p.prim || (brute.found() && brute.t != p.t);
             }
-            rays = with_varied_ranges(rays, cs.mesh);
-            rays.resize(rays.size() - 3);  // a short last packet
-            for (SimdIsa isa : kSimdIsas) {
-                if (!cpu_supports(isa)) continue;
-                set_trace_isa(isa);
-                INFO(cs.name << (pose ? ", deformed" : ", rest") << ", " << to_string(isa));
-                std::vector<Hit> packed(rays.size());
-                TraceCounters pc, sc;
-                const int together =
-                    trace_closest_packet(tree, rays.data(), int(rays.size()), packed.data(), pc);
-                size_t differ = 0, wrong = 0;
-                for (size_t i = 0; i < rays.size(); ++i) {
-                    const Hit single = trace_closest(tree, rays[i], sc);
-                    const Hit& p = packed[i];
-                    differ += !(std::memcmp(&single, &p, sizeof(Hit)) == 0);
-                    const Hit brute = drtest::brute_closest(cs.mesh, rays[i]);
-                    wrong += brute.prim != p.prim || (brute.found() && brute.t != p.t);
-                }
-                CHECK(differ == 0);
-                CHECK(wrong == 0);
-                // AVX2 walks most camera packets together, SSE2 none.
-                if (isa == SimdIsa::avx2)
-                    CHECK(together > int(rays.size()) / 2);
-                else
-                    CHECK(together == 0);
-                // Rays from different origins never walk together, and get the same answers.
-                const std::vector<Ray> apart = sun_rays(cs.mesh, 8);
-                std::vector<Hit> hits(apart.size());
-                CHECK(trace_closest_packet(tree, apart.data(), int(apart.size()), hits.data(),
-                                           pc) == 0);
-                for (size_t i = 0; i < apart.size(); ++i) {
-                    const Hit single = trace_closest(tree, apart[i], sc);
-                    CHECK(std::memcmp(&single, &hits[i], sizeof(Hit)) == 0);
-                }
+            CHECK(differ == 0);
+            CHECK(wrong == 0);
+            // AVX2 walks most camera packets together, SSE2 none.
+            if (isa == SimdIsa::avx2)
+                CHECK(together > int(rays.size()) / 2);
+            else
+                CHECK(together == 0);
+            // Rays from different origins never walk together, and get the same answers.
+            const std::vector<Ray> apart = sun_rays(cs.mesh, 8);
+            std::vector<Hit> hits(apart.size());
+            CHECK(trace_closest_packet(tree, apart.data(), int(apart.size()), hits.data(), pc) ==
+                  0);
+            for (size_t i = 0; i < apart.size(); ++i) {
+                const Hit single = trace_closest(tree, apart[i], sc);
+                CHECK(std::memcmp(&single, &hits[i], sizeof(Hit)) == 0);
             }
         }
-    }
+    });
     set_trace_isa(chosen);
 }
 
@@ -1033,4 +1039,151 @@ TEST_CASE("a packet counts, per ray, the boxes and triangles that ray was tested
         for (const Hit& h : hits) CHECK_FALSE(h.found());
     }
     set_trace_isa(chosen);
+}
+
+// Shadow rays in packets of eight from points close together inside one triangle (a row of
+// pixels on a surface), towards one sun, or towards slightly different directions; some packets
+// spread too far, or straddle an axis, to walk together.
+std::vector<Ray> shadow_packets(const TriangleMesh& mesh, int packets, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> unit(0.f, 1.f);
+    const float diagonal = glm::length(mesh.bounds().extent());
+    std::vector<Ray> rays;
+    for (int k = 0; k < packets; ++k) {
+        const glm::uvec3 t = mesh.indices[rng() % mesh.triangle_count()];
+        const glm::vec3 p0 = mesh.current[t.x], p1 = mesh.current[t.y], p2 = mesh.current[t.z];
+        glm::vec3 n = glm::cross(p1 - p0, p2 - p0);
+        n = glm::length(n) > 0 ? glm::normalize(n) : glm::vec3(0, 1, 0);
+        const glm::vec3 sun = glm::normalize(glm::vec3(0.3f, 1.f, 0.2f + 0.1f * float(k % 3)));
+        const float spread = k % 7 == 6 ? 0.2f : 0.01f;  // every seventh too far apart
+        for (int i = 0; i < kRaysPerPacket; ++i) {
+            const float u = 0.3f + 0.01f * unit(rng), v = 0.3f + 0.01f * unit(rng);
+            Ray r;
+            r.origin = p0 + u * (p1 - p0) + v * (p2 - p0) + n * (1e-4f * diagonal) +
+                       spread * diagonal * glm::vec3(unit(rng), unit(rng), unit(rng)) * 0.1f;
+            r.dir = k % 5 == 4 ? glm::normalize(sun + 0.05f * glm::vec3(unit(rng) - 0.5f)) : sun;
+            if (k % 11 == 10 && i % 2) r.dir.x = -r.dir.x;  // mixed signs: one by one
+            if (k % 4 == 3) r.tmax = diagonal * 0.05f * float(1 + i);
+            rays.push_back(r);
+        }
+    }
+    return rays;
+}
+
+TEST_CASE("a packet of shadow rays is blocked, ray by ray, where single rays and brute force are",
+          "[traverse]") {
+    const SimdIsa chosen = trace_isa();
+    for_each_trace_tree([&](const Case& cs, int pose, const MeshTraceTree& tree) {
+        std::vector<Ray> rays = shadow_packets(cs.mesh, 60, 5 + uint32_t(pose));
+        const size_t shadow = rays.size();
+        // A camera's rays as any-hit queries: one origin.
+        for (const Ray& r : camera_rays(cs.mesh, 16, {0.2f, 0.3f, 1.1f})) rays.push_back(r);
+        for (SimdIsa isa : kSimdIsas) {
+            if (!cpu_supports(isa)) continue;
+            set_trace_isa(isa);
+            INFO(cs.name << (pose ? ", deformed" : ", rest") << ", " << to_string(isa));
+            for (bool with_cache : {false, true}) {
+                INFO((with_cache ? "with an occluder cache" : "without a cache"));
+                OccluderCache cache;
+                int together = 0;
+                size_t wrong = 0, stale = 0;
+                for (size_t at = 0; at < rays.size(); at += kRaysPerPacket) {
+                    const int n = int(std::min<size_t>(kRaysPerPacket, rays.size() - at));
+                    bool blocked[kRaysPerPacket];
+                    TraceCounters work[kRaysPerPacket];
+                    const int walked = any_hit_packet(tree, &rays[at], n, blocked, work,
+                                                      with_cache ? &cache : nullptr);
+                    if (at < shadow) together += walked;
+                    for (int i = 0; i < n; ++i) {
+                        TraceCounters c;
+                        const bool single = trace_any(tree, rays[at + i], c);
+                        wrong += single != blocked[i];
+                        wrong += drtest::brute_any(cs.mesh, rays[at + i]) != blocked[i];
+                    }
+                    // A blocked last ray leaves the cache holding a leaf of this tree.
+                    if (with_cache && blocked[n - 1]) stale += cache.tree != tree.id;
+                }
+                CHECK(wrong == 0);
+                CHECK(stale == 0);
+                // AVX2 walks most shadow packets together (not those spread too far or
+                // mixing signs), SSE2 none.
+                INFO(together << " of " << shadow << " shadow rays together");
+                if (isa == SimdIsa::avx2)
+                    CHECK(together > int(shadow) * 3 / 4);
+                else
+                    CHECK(together == 0);
+            }
+        }
+    });
+    set_trace_isa(chosen);
+}
+
+// The frustum test's one promise: it admits every slot that some ray of the packet enters by its
+// own slab test. Boxes are placed to graze the rays: a corner or a face exactly where one ray
+// passes, at random distances, with packets of one origin and of spread origins.
+TEST_CASE("a packet's frustum test admits every slot that one of its rays enters", "[traverse]") {
+    if (!cpu_supports(SimdIsa::avx2)) return;
+    std::mt19937 rng(17);
+    std::uniform_real_distribution<float> unit(0.f, 1.f);
+    MeshTraceTree tree;  // only its root box matters: how far apart origins may lie
+    tree.wide.root_box = Aabb{glm::vec3(-100), glm::vec3(100)};
+    size_t entered = 0, missed_by_frustum = 0, packets = 0;
+    for (int k = 0; k < 3000; ++k) {
+        Ray rays[kRaysPerPacket];
+        const glm::vec3 base =
+            glm::normalize(glm::vec3(unit(rng) + 0.1f, unit(rng) + 0.1f, -(unit(rng) + 0.1f)));
+        const glm::vec3 eye(unit(rng), unit(rng), unit(rng));
+        const float spread = k % 2 ? 0.f : 0.5f * unit(rng);
+        for (Ray& r : rays) {
+            r.origin = eye + spread * glm::vec3(unit(rng), unit(rng), unit(rng));
+            r.dir = glm::normalize(base + 0.2f * glm::vec3(unit(rng), unit(rng), -unit(rng)));
+            r.tmin = k % 3 == 0 ? 0.5f * unit(rng) : 0.f;
+            r.tmax = k % 5 == 0 ? 2.f + 5.f * unit(rng) : std::numeric_limits<float>::infinity();
+        }
+        detail::PacketSetup setup;
+        detail::PacketRays packet;
+        float tmax[kRaysPerPacket];
+        for (int i = 0; i < kRaysPerPacket; ++i) tmax[i] = rays[i].tmax;
+        if (!detail::set_up_boxes(tree, rays, kRaysPerPacket, tmax, setup, packet)) continue;
+        ++packets;
+        WideNode node;
+        Node boxes[kWidth];
+        for (int s = 0; s < kWidth; ++s) {
+            const Ray& r = rays[rng() % kRaysPerPacket];
+            const glm::vec3 q = r.origin + (0.1f + 6.f * unit(rng)) * r.dir;
+            const glm::vec3 size(unit(rng), unit(rng), unit(rng));
+            Aabb box;
+            switch (s % 4) {
+                case 0:
+                    box = {q, q + size};
+                    break;  // a corner on the ray
+                case 1:
+                    box = {q - size, q};
+                    break;  // the opposite corner
+                case 2:
+                    box = {q - size * glm::vec3(1, 0, 1), q + size * glm::vec3(0, 1, 0)};
+                    break;
+                default:
+                    box = {q - 0.01f * size, q + 0.01f * size};
+                    break;  // a small box around
+            }
+            set_slot_box(node, s, box);
+            node.first[s] = 1;
+            node.count[s] = 1;
+            boxes[s] = Node{box.min, 0, box.max, 1};
+        }
+        float tmax_hi = 0;
+        for (float t : tmax) tmax_hi = std::max(tmax_hi, t);
+        const int frustum = detail::frustum_slots(node, packet, tmax_hi);
+        for (int s = 0; s < kWidth; ++s)
+            for (const Ray& r : rays) {
+                float entry;
+                if (!slab_test(boxes[s], BoxRay(r), r.tmax, entry)) continue;
+                ++entered;
+                missed_by_frustum += !(frustum >> s & 1);
+            }
+    }
+    CHECK(packets > 2000);
+    CHECK(entered > 10000);
+    CHECK(missed_by_frustum == 0);
 }

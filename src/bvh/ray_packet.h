@@ -30,11 +30,11 @@ namespace detail {
 // take part.
 struct PacketRays {
     __m256 origin[3], inv_dir[3], tmin;
-    // The packet's bounds, broadcast: the shared origin, and per axis the least and greatest
-    // inverse direction (of one sign), for a test of all eight slots at once (frustum_slots).
-    __m256 inv_lo[3], inv_hi[3], tmin_lo;
+    // The packet's bounds, broadcast: per axis the least and greatest origin and inverse
+    // direction (of one sign), for a test of all eight slots at once (frustum_slots).
+    __m256 origin_lo[3], origin_hi[3], inv_lo[3], inv_hi[3], tmin_lo;
+    bool one_origin;  // origin_lo == origin_hi (a camera's rays)
     RowOffsets rows;  // shared: the rays' direction signs agree
-    int kx, ky, kz;
 };
 static_assert(kRaysPerPacket == 8, "a ray per AVX lane");
 
@@ -53,6 +53,34 @@ DR_TARGET_AVX2 inline __m256 widen_lanes(__m256 t) {
     return _mm256_mul_ps(t, _mm256_set1_ps(1.f + 2.f * kGamma3));
 }
 
+DR_TARGET_AVX2 inline bool all_lanes(__m256 mask) {
+    return _mm256_movemask_ps(mask) == 0xff;
+}
+
+// A count per lane, added to for a mask of lanes at once (the box tests of each ray).
+struct LaneCounts {
+    __m256i counts;
+    DR_TARGET_AVX2 LaneCounts() : counts(_mm256_setzero_si256()) {}
+    DR_TARGET_AVX2 void add(int lanes, int n) {
+        const __m256i bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        const __m256i in =
+            _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(lanes), bits), bits);
+        counts = _mm256_add_epi32(counts, _mm256_and_si256(in, _mm256_set1_epi32(n)));
+    }
+    DR_TARGET_AVX2 uint32_t of(int lane) const {
+        alignas(32) uint32_t c[kRaysPerPacket];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(c), counts);
+        return c[lane];
+    }
+};
+
+// The least of the lanes (none NaN).
+DR_TARGET_AVX2 inline float lanes_min(__m256 v) {
+    __m128 m = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+    return _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps(m, m, 1)));
+}
+
 // slab_test of traverse.h on every lane, against the box with the given near and far planes.
 DR_TARGET_AVX2 inline int slab_lanes(const PacketRays& r, const float near[3], const float far[3],
                                      __m256 tmax, __m256& entry) {
@@ -69,26 +97,51 @@ DR_TARGET_AVX2 inline int slab_lanes(const PacketRays& r, const float near[3], c
     return _mm256_movemask_ps(_mm256_cmp_ps(t0, widen_lanes(t1), _CMP_LE_OQ));
 }
 
-// The slots of n that some ray of the packet may enter: a superset of those its rays' own slab
-// tests enter, so a slot outside it can be skipped for every ray. The rays share their origin o,
-// so (plane - o) is one rounded value per slot; rounded multiplication is monotone in each
-// factor, so the entry of every ray lies between (plane - o) times the least and the greatest
-// inverse direction, and so does its exit. Entry and exit bound below and above, the test is
-// the slab test's, and max, min and widen are monotone: whenever a ray's own test passes, this
-// one does. `tmax_hi` is the greatest tmax of the rays in play.
-DR_TARGET_AVX2 inline int frustum_slots(const WideNode& n, const PacketRays& r, float tmax_hi) {
+// The least and the greatest of (plane - o) * inv over the packet's bounds of o and inv, for the
+// eight slots' planes: rounded subtraction and multiplication are monotone in each operand, so
+// every ray's own rounded value lies between the two, and the extremes are at the corners (two
+// of them when the rays share their origin).
+template <bool OneOrigin>
+DR_TARGET_AVX2 inline void plane_distance_bounds(const PacketRays& r, int a, __m256 plane,
+                                                 __m256& lo, __m256& hi) {
+    if constexpr (OneOrigin) {
+        const __m256 d = _mm256_sub_ps(plane, r.origin_lo[a]);
+        const __m256 p = _mm256_mul_ps(d, r.inv_lo[a]), q = _mm256_mul_ps(d, r.inv_hi[a]);
+        lo = _mm256_min_ps(p, q);
+        hi = _mm256_max_ps(p, q);
+    } else {
+        const __m256 d0 = _mm256_sub_ps(plane, r.origin_hi[a]);
+        const __m256 d1 = _mm256_sub_ps(plane, r.origin_lo[a]);
+        const __m256 p0 = _mm256_mul_ps(d0, r.inv_lo[a]), p1 = _mm256_mul_ps(d0, r.inv_hi[a]);
+        const __m256 p2 = _mm256_mul_ps(d1, r.inv_lo[a]), p3 = _mm256_mul_ps(d1, r.inv_hi[a]);
+        lo = _mm256_min_ps(_mm256_min_ps(p0, p1), _mm256_min_ps(p2, p3));
+        hi = _mm256_max_ps(_mm256_max_ps(p0, p1), _mm256_max_ps(p2, p3));
+    }
+}
+
+template <bool OneOrigin>
+DR_TARGET_AVX2 inline int frustum_slots_of(const WideNode& n, const PacketRays& r, float tmax_hi) {
     __m256 t0 = r.tmin_lo, t1 = _mm256_set1_ps(tmax_hi);
     for (int a = 0; a < 3; ++a) {
-        const __m256 dn = _mm256_sub_ps(_mm256_load_ps(row_at(n, r.rows.near[a], 0)), r.origin[a]);
-        const __m256 df = _mm256_sub_ps(_mm256_load_ps(row_at(n, r.rows.far[a], 0)), r.origin[a]);
-        const __m256 tn =
-            _mm256_min_ps(_mm256_mul_ps(dn, r.inv_lo[a]), _mm256_mul_ps(dn, r.inv_hi[a]));
-        const __m256 tf =
-            _mm256_max_ps(_mm256_mul_ps(df, r.inv_lo[a]), _mm256_mul_ps(df, r.inv_hi[a]));
+        __m256 tn, unused, tf;
+        plane_distance_bounds<OneOrigin>(r, a, _mm256_load_ps(row_at(n, r.rows.near[a], 0)), tn,
+                                         unused);
+        plane_distance_bounds<OneOrigin>(r, a, _mm256_load_ps(row_at(n, r.rows.far[a], 0)), unused,
+                                         tf);
         t0 = _mm256_max_ps(tn, t0);
         t1 = _mm256_min_ps(tf, t1);
     }
     return _mm256_movemask_ps(_mm256_cmp_ps(t0, widen_lanes(t1), _CMP_LE_OQ));
+}
+
+// The slots of n that some ray of the packet may enter: a superset of those its rays' own slab
+// tests enter, so a slot outside it can be skipped for every ray. Each ray's entry and exit per
+// axis lie within plane_distance_bounds; the test is the slab test's on the lower bounds of
+// entries and the upper bounds of exits, and max, min and widen are monotone, so whenever a
+// ray's own test passes, this one does. `tmax_hi` is the greatest tmax of the rays in play.
+DR_TARGET_AVX2 inline int frustum_slots(const WideNode& n, const PacketRays& r, float tmax_hi) {
+    return r.one_origin ? frustum_slots_of<true>(n, r, tmax_hi)
+                        : frustum_slots_of<false>(n, r, tmax_hi);
 }
 
 // The greatest of the lanes' tmax among `lanes`.
@@ -98,15 +151,15 @@ inline float greatest_tmax(const float* tmax, int lanes) {
     return t;
 }
 
-// Tests the slots of node n against the rays of `lanes`; returns how many any ray entered, in
-// `out`, nearest (by the entry of the lowest ray that entered) first.
-DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int lanes,
-                                    const float* tmax, PacketSlot* out) {
+// on_slot(s, lanes_in, entry) for each slot s of n that some ray of `lanes` enters by its own slab
+// test (lanes_in those rays, entry[i] ray i's entry distance), in slot order; frustum_slots skips
+// the slots that none can enter. Slots in use come first; an unused one (first 0, count 0: node
+// 0 is no one's child) has the empty box, which the single-ray walk tests and no ray enters.
+template <class OnSlot>
+DR_TARGET_AVX2 void for_entered_slots(const WideNode& n, const PacketRays& r, int lanes,
+                                      const float* tmax, OnSlot&& on_slot) {
     const __m256 t = load_lanes(tmax);
     const int maybe = frustum_slots(n, r, greatest_tmax(tmax, lanes));
-    int k = 0;
-    // Slots in use come first; an unused one (first 0, count 0: node 0 is no one's child) has the
-    // empty box, which the single-ray walk tests and no ray enters.
     for (int s = 0; s < kWidth && (n.count[s] > 0 || n.first[s] != 0); ++s) {
         if (!(maybe >> s & 1)) continue;
         float near[3], far[3];
@@ -117,8 +170,20 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
         __m256 entry;
         const int hit = slab_lanes(r, near, far, t, entry) & lanes;
         if (hit == 0) continue;
+        float entries[kRaysPerPacket];
+        _mm256_storeu_ps(entries, entry);
+        on_slot(s, hit, entries);
+    }
+}
+
+// Tests the slots of node n against the rays of `lanes`; returns how many any ray entered, in
+// `out`, nearest (by the entry of the lowest ray that entered) first.
+DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int lanes,
+                                    const float* tmax, PacketSlot* out) {
+    int k = 0;
+    for_entered_slots(n, r, lanes, tmax, [&](int s, int hit, const float* entry) {
         PacketSlot e;
-        _mm256_storeu_ps(e.entry, entry);
+        std::copy(entry, entry + kRaysPerPacket, e.entry);
         e.first = n.first[s];
         e.count = n.count[s];
         e.lanes = hit;
@@ -127,7 +192,7 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
         for (; j > 0 && out[j - 1].entry[__builtin_ctz(unsigned(out[j - 1].lanes))] > key; --j)
             out[j] = out[j - 1];
         out[j] = e;
-    }
+    });
     return k;
 }
 
@@ -145,7 +210,7 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
     cur.first = 0;
     cur.count = 0;
     cur.lanes = lanes;
-    uint64_t boxes[kRaysPerPacket] = {};
+    LaneCounts boxes;
     for (;;) {
         if (cur.count > 0) {
             test_leaf(cur.first, cur.count, cur.lanes);
@@ -153,7 +218,7 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
             const WideNode& n = tree.wide.nodes[cur.first];
             PacketSlot entered[kWidth];
             const int used = Avx2Slots::used(n);
-            for (int m = cur.lanes; m != 0; m &= m - 1) boxes[__builtin_ctz(unsigned(m))] += used;
+            boxes.add(cur.lanes, used);
             const int k = test_node(n, r, cur.lanes, tmax, entered);
             for (int j = k - 1; j >= 1; --j) {
                 prefetch_slot(tree.wide, entered[j].first, entered[j].count, prefetch_leaf);
@@ -176,7 +241,7 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
     }
     for (int m = lanes; m != 0; m &= m - 1) {
         const int i = __builtin_ctz(unsigned(m));
-        counters[i].box_tests += boxes[i];
+        counters[i].box_tests += boxes.of(i);
     }
 }
 
@@ -188,50 +253,62 @@ struct PacketSetup {
     bool negative[3];  // the rays' shared direction signs (BoxRay::neg)
 };
 
-// Loads the rays into lanes (lanes past n repeat ray 0) and makes r's box-test constants; false
-// when the rays cannot share a walk: frustum_slots needs one origin, one sign per axis of the
-// direction, and inverse directions finite and not zero.
-template <class HitT>
-DR_TARGET_AVX2 bool set_up_boxes(const Ray* rays, int n, const HitT* best, PacketSetup& p,
-                                 PacketRays& r) {
+// How far apart, as a fraction of the tree's diagonal, the origins of rays that walk together may
+// lie: beyond it the packet's bounds admit most slots, and the rays go one by one. Shadow rays of
+// a sun from neighbouring pixels, frame 19, one thread, packets against single rays: W1 0.98,
+// 0.93, 0.97 of the time with 1/200, 1/32 and 1/10; twist 1.02, 0.90, 0.90; explode (whose
+// pixels' surfaces fly apart) 1.45 with no limit, 1.01 with 1/32.
+inline constexpr float kPacketSpread = 1.f / 32.f;
+
+// Loads the rays into lanes (lanes past n repeat ray 0), with tmax[i] as ray i's, and makes r's
+// box-test constants; false when the rays cannot share a walk: frustum_slots needs finite
+// origins within kPacketSpread of each other, one sign per axis of the direction, and inverse
+// directions finite and not zero.
+DR_TARGET_AVX2 inline bool set_up_boxes(const MeshTraceTree& tree, const Ray* rays, int n,
+                                        const float* tmax, PacketSetup& p, PacketRays& r) {
     for (int i = 0; i < kRaysPerPacket; ++i) {
         const Ray& ray = rays[i < n ? i : 0];
         for (int a = 0; a < 3; ++a) {
-            if (!(ray.origin[a] == rays[0].origin[a]) || !std::isfinite(ray.origin[a]))
-                return false;
             p.lane[a][i] = ray.origin[a];
             p.lane[3 + a][i] = ray.dir[a];
         }
         p.lane[6][i] = ray.tmin;
-        p.tmax[i] = best[i < n ? i : 0].t;
+        p.tmax[i] = tmax[i < n ? i : 0];
     }
     p.valid = (1 << n) - 1;
-    const __m256 limit = _mm256_set1_ps(std::numeric_limits<float>::max());
-    int neg[3];
+    const __m256 magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+    const __m256 largest = _mm256_set1_ps(std::numeric_limits<float>::max());
+    r.one_origin = true;
+    glm::vec3 spread;
     for (int a = 0; a < 3; ++a) {
         r.origin[a] = _mm256_load_ps(p.lane[a]);
+        if (!all_lanes(_mm256_cmp_ps(_mm256_and_ps(r.origin[a], magnitude), largest, _CMP_LE_OQ)))
+            return false;  // not finite
+        r.origin_lo[a] = _mm256_set1_ps(lanes_min(r.origin[a]));
+        r.origin_hi[a] =
+            _mm256_set1_ps(-lanes_min(_mm256_sub_ps(_mm256_setzero_ps(), r.origin[a])));
+        spread[a] = _mm256_cvtss_f32(_mm256_sub_ps(r.origin_hi[a], r.origin_lo[a]));
+        r.one_origin = r.one_origin && spread[a] == 0.f;
         // 1 / d per lane, rounded once as BoxRay's scalar division is.
         r.inv_dir[a] = _mm256_div_ps(_mm256_set1_ps(1.f), _mm256_load_ps(p.lane[3 + a]));
-        neg[a] = _mm256_movemask_ps(r.inv_dir[a]);  // std::signbit, as BoxRay::neg
-        const __m256 size = _mm256_andnot_ps(_mm256_set1_ps(-0.f), r.inv_dir[a]);
-        const int usable =
-            _mm256_movemask_ps(_mm256_and_ps(_mm256_cmp_ps(size, limit, _CMP_LE_OQ),
-                                             _mm256_cmp_ps(size, _mm256_setzero_ps(), _CMP_GT_OQ)));
-        if (neg[a] != 0 && neg[a] != 0xff) return false;
-        if (usable != 0xff) return false;
-        alignas(32) float inv[kRaysPerPacket];
-        _mm256_store_ps(inv, r.inv_dir[a]);
-        const auto [lo, hi] = std::minmax_element(inv, inv + kRaysPerPacket);
-        r.inv_lo[a] = _mm256_set1_ps(*lo);
-        r.inv_hi[a] = _mm256_set1_ps(*hi);
+        const int neg = _mm256_movemask_ps(r.inv_dir[a]);  // std::signbit, as BoxRay::neg
+        const __m256 size = _mm256_and_ps(r.inv_dir[a], magnitude);
+        if ((neg != 0 && neg != 0xff) ||
+            !all_lanes(_mm256_and_ps(_mm256_cmp_ps(size, largest, _CMP_LE_OQ),
+                                     _mm256_cmp_ps(size, _mm256_setzero_ps(), _CMP_GT_OQ))))
+            return false;
+        p.negative[a] = neg != 0;
+        r.inv_lo[a] = _mm256_set1_ps(lanes_min(r.inv_dir[a]));
+        r.inv_hi[a] = _mm256_set1_ps(-lanes_min(_mm256_sub_ps(_mm256_setzero_ps(), r.inv_dir[a])));
     }
+    const glm::vec3 diagonal = tree.wide.root_box.extent();
+    if (!r.one_origin &&
+        !(glm::dot(spread, spread) <= kPacketSpread * kPacketSpread * glm::dot(diagonal, diagonal)))
+        return false;
     r.tmin = _mm256_load_ps(p.lane[6]);
-    float tmin_lo = p.lane[6][0];
-    for (int i = 1; i < kRaysPerPacket; ++i) tmin_lo = std::min(tmin_lo, p.lane[6][i]);
-    r.tmin_lo = _mm256_set1_ps(tmin_lo);
-    const BoxRay signs(rays[0]);
-    r.rows = row_offsets(signs);
-    for (int a = 0; a < 3; ++a) p.negative[a] = signs.neg[a];
+    if (!all_lanes(_mm256_cmp_ps(r.tmin, r.tmin, _CMP_EQ_OQ))) return false;  // a NaN
+    r.tmin_lo = _mm256_set1_ps(lanes_min(r.tmin));
+    r.rows = row_offsets(p.negative);
     return true;
 }
 
@@ -248,37 +325,44 @@ DR_TARGET_AVX2 inline int enter_root_lanes(const MeshTraceTree& tree, const Pack
     return slab_lanes(r, near, far, load_lanes(p.tmax), entry) & p.valid;
 }
 
+// The triangle tests' constants of the rays of `lanes`, each ray its own (ShearedRay, and its
+// PacketRay for the leaves' packets), made only for the rays that enter the tree.
+class LeafRays {
+  public:
+    DR_TARGET_AVX2 LeafRays(const Ray* rays, int lanes) {
+        for (int m = lanes; m != 0; m &= m - 1) {
+            const int i = __builtin_ctz(unsigned(m));
+            new (&sheared()[i]) ShearedRay(rays[i]);
+            new (&packet_rays()[i]) PacketRay<AvxLanes>(sheared()[i]);
+        }
+    }
+    ShearedRay* sheared() { return reinterpret_cast<ShearedRay*>(sheared_); }
+    const ShearedRay* sheared() const { return reinterpret_cast<const ShearedRay*>(sheared_); }
+    PacketRay<AvxLanes>* packet_rays() { return reinterpret_cast<PacketRay<AvxLanes>*>(packet_); }
+    const PacketRay<AvxLanes>* packet_rays() const {
+        return reinterpret_cast<const PacketRay<AvxLanes>*>(packet_);
+    }
+
+  private:
+    alignas(ShearedRay) unsigned char sheared_[kRaysPerPacket][sizeof(ShearedRay)];
+    alignas(32) unsigned char packet_[kRaysPerPacket][sizeof(PacketRay<AvxLanes>)];
+};
+
 // closest_hit_packet's walk; false (and nothing traced) when the rays cannot share one.
 template <class HitT, class Take>
 DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
                                             HitT* best, Take& take, TraceCounters* counters) {
     PacketSetup p;
     PacketRays r;
-    if (!set_up_boxes(rays, n, best, p, r)) return false;
+    float tmax[kRaysPerPacket];
+    for (int i = 0; i < kRaysPerPacket; ++i) tmax[i] = best[i < n ? i : 0].t;
+    if (!set_up_boxes(tree, rays, n, tmax, p, r)) return false;
+    for (int i = 0; i < n; ++i) counters[i].box_tests += 1;  // the root box
     const int lanes = enter_root_lanes(tree, r, p);
-    if (lanes == 0) {
-        for (int i = 0; i < n; ++i) counters[i].box_tests += 1;  // the root box
-        return true;
-    }
-    // The triangle tests' constants, for the rays that enter. They must agree on the axis they
-    // are sheared along, by which the leaves' rows are read.
-    alignas(ShearedRay) unsigned char sheared_bytes[kRaysPerPacket][sizeof(ShearedRay)];
-    alignas(32) unsigned char leaf_bytes[kRaysPerPacket][sizeof(PacketRay<AvxLanes>)];
-    auto* sheared = reinterpret_cast<ShearedRay*>(sheared_bytes);
-    auto* leaf_rays = reinterpret_cast<PacketRay<AvxLanes>*>(leaf_bytes);
-    const int lead = __builtin_ctz(unsigned(lanes));
-    for (int m = lanes; m != 0; m &= m - 1) {
-        const int i = __builtin_ctz(unsigned(m));
-        new (&sheared[i]) ShearedRay(rays[i]);
-        if (sheared[i].kx != sheared[lead].kx || sheared[i].ky != sheared[lead].ky) return false;
-    }
-    for (int m = lanes; m != 0; m &= m - 1) {
-        const int i = __builtin_ctz(unsigned(m));
-        new (&leaf_rays[i]) PacketRay<AvxLanes>(sheared[i]);
-    }
-    r.kx = sheared[lead].kx;
-    r.ky = sheared[lead].ky;
-    r.kz = sheared[lead].kz;
+    if (lanes == 0) return true;
+    const LeafRays leaf(rays, lanes);
+    const ShearedRay* sheared = leaf.sheared();
+    const PacketRay<AvxLanes>* leaf_rays = leaf.packet_rays();
     // Each ray by itself against a leaf's triangles, as closest_hit tests it.
     auto test_leaf = [&](uint32_t first, uint32_t count, int leaf_lanes)
         __attribute__((always_inline)) {
@@ -296,8 +380,118 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
                 });
         }
     };
-    for (int i = 0; i < n; ++i) counters[i].box_tests += 1;  // the root box
     walk_packet(tree, r, lanes, p.tmax, test_leaf, counters);
+    return true;
+}
+
+// Any hit's walk for a packet, as walk_any's for one ray: tmax is fixed, so slots keep no
+// entries; the lowest slot that some ray enters is visited next and the others are pushed.
+// test_leaf(first, count, lanes) returns the lanes whose rays a leaf blocks; a blocked ray takes
+// part in nothing after. Returns the lanes blocked.
+template <class TestLeaf>
+DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& r, int lanes,
+                                   const float* tmax, TestLeaf& test_leaf,
+                                   TraceCounters* counters) {
+    struct Ref {
+        uint32_t first, count;  // as SlotRef
+        int lanes;
+    };
+    const auto prefetch_leaf = leaf_prefetcher(tree);
+    Ref stack[kWideStack];
+    int top = 0;
+    Ref cur{0, 0, lanes};
+    int blocked = 0;
+    LaneCounts boxes;
+    for (;;) {
+        const int live = cur.lanes & ~blocked;
+        if (live != 0 && cur.count > 0) {
+            blocked |= test_leaf(cur.first, cur.count, live);
+            if ((lanes & ~blocked) == 0) break;
+        } else if (live != 0) {
+            const WideNode& n = tree.wide.nodes[cur.first];
+            const int used = Avx2Slots::used(n);
+            boxes.add(live, used);
+            Ref next{0, 0, 0};
+            for_entered_slots(n, r, live, tmax, [&](int s, int hit, const float*) {
+                const Ref e{n.first[s], n.count[s], hit};
+                if (next.lanes == 0) {
+                    next = e;
+                } else {
+                    prefetch_slot(tree.wide, e.first, e.count, prefetch_leaf);
+                    stack[top++] = e;
+                }
+            });
+            if (next.lanes != 0) {
+                cur = next;
+                continue;
+            }
+        }
+        if (top == 0) break;
+        cur = stack[--top];
+    }
+    for (int m = lanes; m != 0; m &= m - 1) {
+        const int i = __builtin_ctz(unsigned(m));
+        counters[i].box_tests += boxes.of(i);
+    }
+    return blocked;
+}
+
+// any_hit_packet's walk; false (and nothing traced) when the rays cannot share one.
+DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
+                                               bool* blocked, TraceCounters* counters,
+                                               OccluderCache* cache) {
+    PacketSetup p;
+    PacketRays r;
+    float tmax[kRaysPerPacket];
+    for (int i = 0; i < kRaysPerPacket; ++i) tmax[i] = rays[i < n ? i : 0].tmax;
+    if (!set_up_boxes(tree, rays, n, tmax, p, r)) return false;
+    for (int i = 0; i < n; ++i) {
+        blocked[i] = false;
+        counters[i].box_tests += 1;  // the root box
+    }
+    const int lanes = enter_root_lanes(tree, r, p);
+    if (lanes == 0) return true;
+    const LeafRays leaf(rays, lanes);
+    // The leaf that blocked each ray (for the cache).
+    uint32_t blocker_first[kRaysPerPacket] = {}, blocker_count[kRaysPerPacket] = {};
+    // Each ray by itself against a leaf's triangles, as any_hit tests it (and counts: up to the
+    // triangle that blocks).
+    auto test_leaf = [&](uint32_t first, uint32_t count, int leaf_lanes)
+        __attribute__((always_inline)) {
+        int now = 0;
+        for (int m = leaf_lanes; m != 0; m &= m - 1) {
+            const int i = __builtin_ctz(unsigned(m));
+            uint32_t at = count;
+            const bool hit = for_candidates<PacketFilter::line_and_behind>(
+                tree, leaf.packet_rays()[i], first, count, [&](const TrianglePacket& q, int j) {
+                    TriangleHit th;
+                    if (!intersect_lane(leaf.sheared()[i], q, j, p.tmax[i], th)) return false;
+                    at = uint32_t(&q - &tree.packets[first]) * kPacketLanes + uint32_t(j) + 1;
+                    return true;
+                });
+            counters[i].tri_tests += at;
+            if (hit) {
+                now |= 1 << i;
+                blocker_first[i] = first;
+                blocker_count[i] = count;
+            }
+        }
+        return now;
+    };
+    int done = 0;
+    // Each ray first tests the leaf that blocked the last ray before the packet.
+    if (cache && cache->tree == tree.id && tree.id != 0)
+        done = test_leaf(cache->first, cache->count, lanes);
+    if (lanes & ~done) done |= walk_packet_any(tree, r, lanes & ~done, p.tmax, test_leaf, counters);
+    for (int m = done; m != 0; m &= m - 1) blocked[__builtin_ctz(unsigned(m))] = true;
+    // Left as one ray after another would leave it: with the leaf that blocked the last ray, or
+    // empty when that ray is free.
+    if (cache) {
+        if (blocked[n - 1])
+            *cache = {tree.id, blocker_first[n - 1], blocker_count[n - 1]};
+        else
+            cache->tree = 0;
+    }
     return true;
 }
 }  // namespace detail
@@ -319,6 +513,20 @@ int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* 
             tree, rays[i], best[i],
             [&](uint32_t prim, const TriangleHit& th, HitT& b) { take(i, prim, th, b); },
             counters[i]);
+    return 0;
+}
+
+// any_hit of mesh_bvh.h for rays[0, n), n <= kRaysPerPacket: blocked[i] is whether ray i is
+// blocked within its tmax. The rays walk together when the CPU has AVX2 and they share the signs
+// of their direction (a sun's shadow rays from neighbouring pixels do), otherwise one by one.
+// With a cache, each ray first tests its leaf, and it is left as the rays one after another
+// would leave it. Returns how many walked together (n or 0); adds to counters[i] ray i's tests.
+inline int any_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
+                          TraceCounters* counters, OccluderCache* cache = nullptr) {
+    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() == SimdIsa::avx2 &&
+        detail::any_hit_packet_avx2(tree, rays, n, blocked, counters, cache))
+        return n;
+    for (int i = 0; i < n; ++i) blocked[i] = any_hit(tree, rays[i], counters[i], cache);
     return 0;
 }
 

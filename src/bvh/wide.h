@@ -80,15 +80,18 @@ namespace detail {
 struct RowOffsets {
     uint32_t near[3], far[3];
 };
-inline RowOffsets row_offsets(const BoxRay& r) {
+inline RowOffsets row_offsets(const bool (&neg)[3]) {
     RowOffsets rows;
     for (int a = 0; a < 3; ++a) {
         const auto lo = uint32_t(offsetof(WideNode, lo) + a * sizeof(WideNode::lo[0]));
         const auto hi = uint32_t(offsetof(WideNode, hi) + a * sizeof(WideNode::hi[0]));
-        rows.near[a] = r.neg[a] ? hi : lo;
-        rows.far[a] = r.neg[a] ? lo : hi;
+        rows.near[a] = neg[a] ? hi : lo;
+        rows.far[a] = neg[a] ? lo : hi;
     }
     return rows;
+}
+inline RowOffsets row_offsets(const BoxRay& r) {
+    return row_offsets(r.neg);
 }
 
 // Row `offset` of n (RowOffsets), from slot g on.

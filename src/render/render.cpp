@@ -39,43 +39,71 @@ ShadingPoint shading_point(const Scene& scene, const Ray& ray, const SceneHit& h
     return {ray.origin + hit.t * ray.dir, n};
 }
 
-// `caches`: one per light (OccluderCache), for its shadow rays.
-glm::vec3 shade(const Scene& scene, const Ray& ray, const SceneHit& hit, RenderCounters& c,
-                std::span<OccluderCache> caches) {
-    const ShadingPoint sp = shading_point(scene, ray, hit);
-    const MeshObject& obj = scene.meshes[scene.instances[hit.inst].mesh];
-    // Offsetting along the normal keeps a shadow ray from hitting its own triangle.
-    const glm::vec3 origin = sp.position + sp.normal * (1e-4f * scene.scale);
-    glm::vec3 light_sum = scene.ambient;
-    for (size_t l = 0; l < scene.lights.size(); ++l) {
-        const Light& light = scene.lights[l];
-        glm::vec3 to_light = light.direction;
-        float dist = std::numeric_limits<float>::infinity();
-        float falloff = 1.f;
-        if (light.type == Light::Type::point) {
-            to_light = light.position - origin;
-            dist = glm::length(to_light);
-            if (dist <= 0.f) continue;
-            to_light /= dist;
-            falloff = light.intensity / (dist * dist);
-        }
-        const float cos_theta = glm::dot(sp.normal, to_light);
-        if (cos_theta <= 0.f) continue;  // the light is behind the surface
-        Ray shadow;
-        shadow.origin = origin;
-        shadow.dir = to_light;
-        shadow.tmax = dist;
-        ++c.shadow_rays;
-        if (occluded(scene, shadow, c.shadow, &caches[l])) continue;
-        light_sum += light.color * (cos_theta * falloff);
+// A shadow ray towards `light` from a surface point, and what the light adds there unless the
+// ray is blocked; false when the light is behind the surface (or at the point).
+bool shadow_ray(const Light& light, const glm::vec3& origin, const glm::vec3& normal, Ray& ray,
+                glm::vec3& contribution) {
+    glm::vec3 to_light = light.direction;
+    float dist = std::numeric_limits<float>::infinity();
+    float falloff = 1.f;
+    if (light.type == Light::Type::point) {
+        to_light = light.position - origin;
+        dist = glm::length(to_light);
+        if (dist <= 0.f) return false;
+        to_light /= dist;
+        falloff = light.intensity / (dist * dist);
     }
-    return obj.color * light_sum;
+    const float cos_theta = glm::dot(normal, to_light);
+    if (cos_theta <= 0.f) return false;  // the light is behind the surface
+    ray.origin = origin;
+    ray.dir = to_light;
+    ray.tmax = dist;
+    contribution = light.color * (cos_theta * falloff);
+    return true;
+}
+
+// The colours of a span's pixels for one sample, from their primary rays and hits, and each
+// pixel's shadow-ray work added to `work`. For each light in turn, the shadow rays of the span's
+// lit pixels are traced as packets (occluded_packet), in pixel order with the light's cache; each
+// pixel adds its lights in their order, as one pixel at a time would.
+void shade_span(const Scene& scene, const Ray* rays, const SceneHit* hits, int n, RenderCounters& c,
+                std::span<OccluderCache> caches, glm::vec3* colour, uint64_t* work) {
+    glm::vec3 origin[kTile], normal[kTile], light_sum[kTile];
+    for (int i = 0; i < n; ++i) {
+        if (!hits[i].found()) continue;
+        const ShadingPoint sp = shading_point(scene, rays[i], hits[i]);
+        // Offsetting along the normal keeps a shadow ray from hitting its own triangle.
+        origin[i] = sp.position + sp.normal * (1e-4f * scene.scale);
+        normal[i] = sp.normal;
+        light_sum[i] = scene.ambient;
+    }
+    for (size_t l = 0; l < scene.lights.size(); ++l) {
+        Ray shadow[kTile];
+        glm::vec3 contribution[kTile];
+        int pixel[kTile], m = 0;
+        for (int i = 0; i < n; ++i)
+            if (hits[i].found() &&
+                shadow_ray(scene.lights[l], origin[i], normal[i], shadow[m], contribution[m]))
+                pixel[m++] = i;
+        bool blocked[kTile];
+        TraceCounters tests[kTile];
+        occluded_packet(scene, shadow, m, blocked, tests, &caches[l]);
+        c.shadow_rays += uint64_t(m);
+        for (int j = 0; j < m; ++j) {
+            c.shadow += tests[j];
+            work[pixel[j]] += tests[j].box_tests + tests[j].tri_tests;
+            if (!blocked[j]) light_sum[pixel[j]] += contribution[j];
+        }
+    }
+    for (int i = 0; i < n; ++i)
+        colour[i] = hits[i].found()
+                        ? scene.meshes[scene.instances[hits[i].inst].mesh].color * light_sum[i]
+                        : scene.background;
 }
 
 // One row's span of pixels [x0, x0 + n), n <= kTile, into `out`, with each pixel's work (box and
 // triangle tests of its rays, per sample) in `cost`. A sample's primary rays of the span are
-// traced as packets (trace_scene_packet); each pixel is then shaded in order, its shadow rays
-// along the span sharing the lights' caches.
+// traced as packets (trace_scene_packet), and then its shadow rays (shade_span).
 void render_span(const Scene& scene, const Camera& cam, const RenderSettings& s, int x0, int y,
                  int n, RenderCounters& c, std::span<OccluderCache> caches, glm::vec3* out,
                  float* cost) {
@@ -96,11 +124,11 @@ void render_span(const Scene& scene, const Camera& cam, const RenderSettings& s,
         c.primary_rays += uint64_t(n);
         for (int i = 0; i < n; ++i) {
             c.primary += primary[i];
-            const uint64_t before = c.work();
-            sum[i] +=
-                hits[i].found() ? shade(scene, rays[i], hits[i], c, caches) : scene.background;
-            work[i] += primary[i].box_tests + primary[i].tri_tests + (c.work() - before);
+            work[i] += primary[i].box_tests + primary[i].tri_tests;
         }
+        glm::vec3 colour[kTile];
+        shade_span(scene, rays, hits, n, c, caches, colour, work);
+        for (int i = 0; i < n; ++i) sum[i] += colour[i];
     }
     for (int i = 0; i < n; ++i) {
         out[i] = sum[i] / float(samples);

@@ -103,4 +103,36 @@ inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters
         counters);
 }
 
+// occluded for shadow rays of neighbouring pixels (ray_packet.h): blocked[i] as occluded(scene,
+// rays[i]) gives it, work[i] the tests of ray i. Scenes of up to kPacketInstances instances walk
+// each instance's mesh tree in turn with the rays not yet blocked; larger ones go ray by ray.
+inline void occluded_packet(const Scene& scene, const Ray* rays, int n, bool* blocked,
+                            TraceCounters* work, OccluderCache* cache = nullptr) {
+    if (scene.instances.size() > kPacketInstances) {
+        for (int i = 0; i < n; ++i) blocked[i] = occluded(scene, rays[i], work[i], cache);
+        return;
+    }
+    for (int at = 0; at < n; at += kRaysPerPacket) {
+        const int m = std::min(kRaysPerPacket, n - at);
+        for (int i = 0; i < m; ++i) blocked[at + i] = false;
+        for (const Instance& inst : scene.instances) {
+            Ray local[kRaysPerPacket];
+            int ray_of[kRaysPerPacket], open = 0;
+            for (int i = 0; i < m; ++i)
+                if (!blocked[at + i]) {
+                    ray_of[open] = at + i;
+                    local[open++] = to_object(inst, rays[at + i]);
+                }
+            if (open == 0) break;
+            bool hit[kRaysPerPacket];
+            TraceCounters tests[kRaysPerPacket];
+            any_hit_packet(scene.meshes[inst.mesh].trace, local, open, hit, tests, cache);
+            for (int j = 0; j < open; ++j) {
+                blocked[ray_of[j]] = hit[j];
+                work[ray_of[j]] += tests[j];
+            }
+        }
+    }
+}
+
 }  // namespace dr

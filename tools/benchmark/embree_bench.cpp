@@ -79,7 +79,8 @@ struct PassTimes {
 };
 
 // Engine: closest(origin, dirs, n, hits, counters) fills hits[0, n) for n neighbouring pixels of a
-// row; occluded(origin, dir, counters) -> bool.
+// row; occluded(origins, dir, n, blocked, counters) fills blocked[0, n) for the shadow rays of n
+// hit pixels of a row, in order.
 template <class Engine>
 PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Camera& cam,
                       const Shadow& shadow, Frame& out) {
@@ -110,7 +111,17 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
         tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
             TraceCounters& tc = work.local();
             uint64_t& n = rays.local();
-            for (int y = r.begin(); y < r.end(); ++y)
+            glm::vec3 origins[kRaysPerPacket];
+            size_t pixels[kRaysPerPacket];
+            int pending = 0;
+            auto flush = [&] {
+                bool blocked[kRaysPerPacket];
+                engine.occluded(origins, shadow.sun, pending, blocked, tc);
+                for (int j = 0; j < pending; ++j) out.shadowed[pixels[j]] = blocked[j];
+                n += uint64_t(pending);
+                pending = 0;
+            };
+            for (int y = r.begin(); y < r.end(); ++y) {
                 for (int x = 0; x < res; ++x) {
                     const size_t i = size_t(y) * res + x;
                     const PixelHit h = out.hits[i];
@@ -122,10 +133,12 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
                     const float len = glm::length(ng);
                     ng = len > 0 ? ng / len : glm::vec3(0);
                     if (glm::dot(ng, d) > 0) ng = -ng;
-                    const glm::vec3 origin = cam.eye + h.t * d + shadow.offset * ng;
-                    out.shadowed[i] = engine.occluded(origin, shadow.sun, tc);
-                    ++n;
+                    origins[pending] = cam.eye + h.t * d + shadow.offset * ng;
+                    pixels[pending] = i;
+                    if (++pending == kRaysPerPacket) flush();
                 }
+                if (pending > 0) flush();  // packets stay within a row
+            }
         });
         pt.shadow_ms = clock.ms();
         for (uint64_t n : rays) pt.shadow_rays += n;
@@ -175,15 +188,25 @@ class DeformrayEngine {
         for (int i = 0; i < n; ++i)
             out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim} : PixelHit{};
     }
-    bool occluded(const glm::vec3& o, const glm::vec3& d, TraceCounters& tc) const {
-        Ray r;
-        r.origin = o;
-        r.dir = d;
-        // One cache per thread, as the renderer keeps one per light and span of pixels
-        // (render.cpp): each thread's rays are rows of pixels. Embree's rtcOccluded1 has no
-        // counterpart; --no-occluder-cache measures without it.
+    // Packets of a row's shadow rays, as the renderer traces a span's; one cache per thread, as
+    // the renderer keeps one per light and span of pixels (render.cpp): each thread's rays are
+    // rows of pixels. Embree's rtcOccluded1 has no counterpart to either; --no-packets and
+    // --no-occluder-cache measure without them.
+    void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
+                  TraceCounters& tc) const {
         thread_local OccluderCache cache;
-        return trace_any(trace_, r, tc, occluder_cache_ ? &cache : nullptr);
+        OccluderCache* c = occluder_cache_ ? &cache : nullptr;
+        Ray rays[kRaysPerPacket];
+        TraceCounters work[kRaysPerPacket];
+        for (int i = 0; i < n; ++i) {
+            rays[i].origin = origins[i];
+            rays[i].dir = d;
+        }
+        if (packets_)
+            any_hit_packet(trace_, rays, n, blocked, work, c);
+        else
+            for (int i = 0; i < n; ++i) blocked[i] = trace_any(trace_, rays[i], work[i], c);
+        for (int i = 0; i < n; ++i) tc += work[i];
     }
 
   private:
@@ -285,6 +308,10 @@ class EmbreeEngine {
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
         for (int i = 0; i < n; ++i) out[i] = closest(o, dirs[i], tc);
+    }
+    void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
+                  TraceCounters& tc) const {
+        for (int i = 0; i < n; ++i) blocked[i] = occluded(origins[i], d, tc);
     }
     PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters&) const {
         RTCIntersectContext context;
@@ -727,7 +754,8 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
     app.add_flag("!--no-occluder-cache", a.occluder_cache,
                  "deformray: shadow rays without the leaf that blocked the thread's last one");
     app.add_flag("!--no-packets", a.packets,
-                 "deformray: primary rays one by one, not in packets of a row's 8 pixels");
+                 "deformray: primary and shadow rays one by one, not in packets of a row's 8 "
+                 "pixels");
 }
 
 int run_embree_bench(const EmbreeArgs& a) {
@@ -755,10 +783,10 @@ int run_embree_bench(const EmbreeArgs& a) {
     EmbreeDevice device(a.threads);
     std::printf(
         "deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
-        "(rtcIntersect1/rtcOccluded1), deformray %s traversal (primary rays %s, shadow rays %s), "
+        "(rtcIntersect1/rtcOccluded1), deformray %s traversal (primary %s, shadow rays %s), "
         "%s leaf size %d, %d bins; median of %d runs\n",
         threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING, to_string(trace_isa()),
-        a.packets ? "in packets of 8" : "one by one",
+        a.packets ? "and shadow rays in packets of 8" : "and shadow rays one by one",
         a.occluder_cache ? "with an occluder cache" : "without the occluder cache",
         to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
     for (const std::string& n : names) run_workload(a, device, n);
