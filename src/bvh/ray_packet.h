@@ -1,14 +1,16 @@
 #pragma once
-// Closest hit for a packet of coherent rays: up to eight rays that share an origin (a camera's
-// neighbouring pixels) walk the trace tree together, a ray per AVX lane, so that they share each
-// node's memory and every traversal decision. Each ray's answer is the one closest_hit gives it,
-// bit for bit: a ray takes part in a slot only where its own slab test (traverse.h's, the same
-// IEEE operations) enters it, its leaves are tested by it alone as closest_hit tests them, and
+// Packets of coherent rays: up to eight rays (a camera's neighbouring pixels, or a sun's shadow
+// rays from them) walk the trace tree together, a ray per AVX lane, so that they share each
+// node's memory and every traversal decision; closest hit (closest_hit_packet) and any hit
+// (any_hit_packet). Each ray's answer is the one it gets alone, bit for bit: a ray takes part in
+// a slot only where its own slab test (traverse.h's, the same IEEE operations) enters it, within
+// its own best hit, its leaves are tested by it alone as the single-ray walks test them, and
 // ties go to the caller's closer(). One test of all eight slots against the packet's bounds
 // (frustum_slots) first skips the slots that no ray can enter.
 //
-// W1 and twist frame 19, 512x512 primary rays on one thread, alternating 21 times (medians):
-// single rays 17.8 and 11.6 ms, packets 16.1 and 9.2 ms, Embree's rtcIntersect1 20.6 and 15.2.
+// Frame 19, one thread, 21 alternating passes (medians), packets against single rays: primary
+// rays W1 13.7 against 14.7 ms, twist 9.2 against 11.4 (Embree's rtcIntersect1 19.5 and 15.2);
+// shadow rays W1 10.1 against 10.9, twist 6.8 against 7.6 (rtcOccluded1 11.0 and 8.0).
 #include <immintrin.h>
 
 #include <algorithm>
