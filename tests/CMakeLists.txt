@@ -37,7 +37,7 @@ add_test(NAME slurm_job_array
           ${PROJECT_SOURCE_DIR})
 set_tests_properties(slurm_job_array PROPERTIES TIMEOUT 300)
 if(DEFORMRAY_SANITIZE)
-  # The kill-mid-frame step needs a frame of seconds: 128 samples at 800x600 take about 17 s in
-  # Release but 160 s under AddressSanitizer (measured), past the timeout; 16 take about 20 s.
+  # The kill-mid-frame step needs a frame of seconds: 128 samples at 800x600 took about 160 s
+  # under AddressSanitizer (measured), past the timeout; 16 take about 20 s. (Release uses 384.)
   set_tests_properties(slurm_job_array PROPERTIES ENVIRONMENT DEFORMRAY_SLURM_SLOW_SAMPLES=16)
 endif()
