@@ -1142,9 +1142,8 @@ TEST_CASE("a packet's frustum test admits every slot that one of its rays enters
         }
         detail::PacketSetup setup;
         detail::PacketRays packet;
-        float tmax[kRaysPerPacket];
-        for (int i = 0; i < kRaysPerPacket; ++i) tmax[i] = rays[i].tmax;
-        if (!detail::set_up_boxes(tree, rays, kRaysPerPacket, tmax, setup, packet)) continue;
+        const auto tmax_of = [&rays](int i) { return rays[i].tmax; };
+        if (!detail::set_up_boxes(tree, rays, kRaysPerPacket, tmax_of, setup, packet)) continue;
         ++packets;
         WideNode node;
         Node boxes[kWidth];
@@ -1173,7 +1172,7 @@ TEST_CASE("a packet's frustum test admits every slot that one of its rays enters
             boxes[s] = Node{box.min, 0, box.max, 1};
         }
         float tmax_hi = 0;
-        for (float t : tmax) tmax_hi = std::max(tmax_hi, t);
+        for (const Ray& r : rays) tmax_hi = std::max(tmax_hi, r.tmax);
         const int frustum = detail::frustum_slots(node, packet, tmax_hi);
         for (int s = 0; s < kWidth; ++s)
             for (const Ray& r : rays) {

@@ -69,10 +69,14 @@ struct LaneCounts {
             _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(lanes), bits), bits);
         counts = _mm256_add_epi32(counts, _mm256_and_si256(in, _mm256_set1_epi32(n)));
     }
-    DR_TARGET_AVX2 uint32_t of(int lane) const {
+    // Adds each lane's count to the box tests of its ray's counters, for the rays of `lanes`.
+    DR_TARGET_AVX2 void add_box_tests(int lanes, TraceCounters* counters) const {
         alignas(32) uint32_t c[kRaysPerPacket];
         _mm256_store_si256(reinterpret_cast<__m256i*>(c), counts);
-        return c[lane];
+        for (int m = lanes; m != 0; m &= m - 1) {
+            const int i = __builtin_ctz(unsigned(m));
+            counters[i].box_tests += c[i];
+        }
     }
 };
 
@@ -241,10 +245,7 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
         }
         if (cur.lanes == 0) break;
     }
-    for (int m = lanes; m != 0; m &= m - 1) {
-        const int i = __builtin_ctz(unsigned(m));
-        counters[i].box_tests += boxes.of(i);
-    }
+    boxes.add_box_tests(lanes, counters);
 }
 
 // The lanes of a packet: each ray's BoxRay constants in lanes, and what the walk needs of them.
@@ -262,20 +263,22 @@ struct PacketSetup {
 // pixels' surfaces fly apart) 1.45 with no limit, 1.01 with 1/32.
 inline constexpr float kPacketSpread = 1.f / 32.f;
 
-// Loads the rays into lanes (lanes past n repeat ray 0), with tmax[i] as ray i's, and makes r's
-// box-test constants; false when the rays cannot share a walk: frustum_slots needs finite
-// origins within kPacketSpread of each other, one sign per axis of the direction, and inverse
-// directions finite and not zero.
-DR_TARGET_AVX2 inline bool set_up_boxes(const MeshTraceTree& tree, const Ray* rays, int n,
-                                        const float* tmax, PacketSetup& p, PacketRays& r) {
+// Loads the rays into lanes (lanes past n repeat ray 0), with tmax_of(i) as ray i's tmax, and
+// makes r's box-test constants; false when the rays cannot share a walk: frustum_slots needs
+// finite origins within kPacketSpread of each other, one sign per axis of the direction, and
+// inverse directions finite and not zero.
+template <class TmaxOf>
+DR_TARGET_AVX2 bool set_up_boxes(const MeshTraceTree& tree, const Ray* rays, int n,
+                                 const TmaxOf& tmax_of, PacketSetup& p, PacketRays& r) {
     for (int i = 0; i < kRaysPerPacket; ++i) {
-        const Ray& ray = rays[i < n ? i : 0];
+        const int from = i < n ? i : 0;
+        const Ray& ray = rays[from];
         for (int a = 0; a < 3; ++a) {
             p.lane[a][i] = ray.origin[a];
             p.lane[3 + a][i] = ray.dir[a];
         }
         p.lane[6][i] = ray.tmin;
-        p.tmax[i] = tmax[i < n ? i : 0];
+        p.tmax[i] = tmax_of(from);
     }
     p.valid = (1 << n) - 1;
     const __m256 magnitude = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
@@ -314,9 +317,10 @@ DR_TARGET_AVX2 inline bool set_up_boxes(const MeshTraceTree& tree, const Ray* ra
     return true;
 }
 
-// The lanes that enter the tree's root box.
+// The lanes that enter the tree's root box; counts that box test for each of the packet's rays.
 DR_TARGET_AVX2 inline int enter_root_lanes(const MeshTraceTree& tree, const PacketRays& r,
-                                           const PacketSetup& p) {
+                                           const PacketSetup& p, TraceCounters* counters) {
+    for (int m = p.valid; m != 0; m &= m - 1) counters[__builtin_ctz(unsigned(m))].box_tests += 1;
     const Aabb& root = tree.wide.root_box;
     float near[3], far[3];
     for (int a = 0; a < 3; ++a) {
@@ -356,11 +360,10 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
                                             HitT* best, Take& take, TraceCounters* counters) {
     PacketSetup p;
     PacketRays r;
-    float tmax[kRaysPerPacket];
-    for (int i = 0; i < kRaysPerPacket; ++i) tmax[i] = best[i < n ? i : 0].t;
-    if (!set_up_boxes(tree, rays, n, tmax, p, r)) return false;
-    for (int i = 0; i < n; ++i) counters[i].box_tests += 1;  // the root box
-    const int lanes = enter_root_lanes(tree, r, p);
+    if (!set_up_boxes(
+            tree, rays, n, [best](int i) { return best[i].t; }, p, r))
+        return false;
+    const int lanes = enter_root_lanes(tree, r, p, counters);
     if (lanes == 0) return true;
     const LeafRays leaf(rays, lanes);
     const ShearedRay* sheared = leaf.sheared();
@@ -431,10 +434,7 @@ DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& 
         if (top == 0) break;
         cur = stack[--top];
     }
-    for (int m = lanes; m != 0; m &= m - 1) {
-        const int i = __builtin_ctz(unsigned(m));
-        counters[i].box_tests += boxes.of(i);
-    }
+    boxes.add_box_tests(lanes, counters);
     return blocked;
 }
 
@@ -444,16 +444,15 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
                                                OccluderCache* cache) {
     PacketSetup p;
     PacketRays r;
-    float tmax[kRaysPerPacket];
-    for (int i = 0; i < kRaysPerPacket; ++i) tmax[i] = rays[i < n ? i : 0].tmax;
-    if (!set_up_boxes(tree, rays, n, tmax, p, r)) return false;
-    for (int i = 0; i < n; ++i) {
-        blocked[i] = false;
-        counters[i].box_tests += 1;  // the root box
-    }
-    const int lanes = enter_root_lanes(tree, r, p);
+    if (!set_up_boxes(
+            tree, rays, n, [rays](int i) { return rays[i].tmax; }, p, r))
+        return false;
+    for (int i = 0; i < n; ++i) blocked[i] = false;
+    const int lanes = enter_root_lanes(tree, r, p, counters);
     if (lanes == 0) return true;
     const LeafRays leaf(rays, lanes);
+    const ShearedRay* sheared = leaf.sheared();
+    const PacketRay<AvxLanes>* leaf_rays = leaf.packet_rays();
     // The leaf that blocked each ray (for the cache).
     uint32_t blocker_first[kRaysPerPacket] = {}, blocker_count[kRaysPerPacket] = {};
     // Each ray by itself against a leaf's triangles, as any_hit tests it (and counts: up to the
@@ -465,9 +464,9 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
             const int i = __builtin_ctz(unsigned(m));
             uint32_t at = count;
             const bool hit = for_candidates<PacketFilter::line_and_behind>(
-                tree, leaf.packet_rays()[i], first, count, [&](const TrianglePacket& q, int j) {
+                tree, leaf_rays[i], first, count, [&](const TrianglePacket& q, int j) {
                     TriangleHit th;
-                    if (!intersect_lane(leaf.sheared()[i], q, j, p.tmax[i], th)) return false;
+                    if (!intersect_lane(sheared[i], q, j, p.tmax[i], th)) return false;
                     at = uint32_t(&q - &tree.packets[first]) * kPacketLanes + uint32_t(j) + 1;
                     return true;
                 });
