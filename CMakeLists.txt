@@ -20,6 +20,8 @@ require_package(glm libglm-dev CONFIG)
 require_package(OpenMesh libopenmesh-dev CONFIG)
 require_package(TBB libtbb-dev CONFIG)
 require_package(CLI11 libcli11-dev CONFIG)
+# zlib's CRC-32 checks every chunk of a PNG frame before libpng decodes it (io/image_io.cpp).
+require_package(ZLIB zlib1g-dev)
 find_package(PkgConfig QUIET)
 if(NOT PkgConfig_FOUND)
   message(FATAL_ERROR "pkg-config not found: install the Debian package pkg-config")
@@ -95,7 +97,7 @@ add_library(deformray_core
 target_include_directories(deformray_core PUBLIC src)
 target_compile_options(deformray_core PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_core PUBLIC deformray_anim deformray_geom TBB::tbb OpenMeshCore
-  PkgConfig::OIIO PkgConfig::TOMLPP PkgConfig::ASSIMP)
+  PkgConfig::OIIO PkgConfig::TOMLPP PkgConfig::ASSIMP ZLIB::ZLIB)
 
 # Deformers know geometry only (glm), not trees or scenes.
 add_library(deformray_anim

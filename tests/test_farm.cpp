@@ -104,20 +104,27 @@ TEST_CASE("verify: names missing and cut-short frames and the chunks to resubmit
     CHECK_THAT(r.out, Catch::Contains("8 complete, 0 missing, 0 incomplete"));
     CHECK_THAT(r.out, !Catch::Contains("resubmit"));
 
-    // Chunk 0 loses frame 1; chunk 3's frame 7 is cut short (a header, no pixels) and chunk 2's
-    // frame 4 has the wrong size for --resolution.
+    // Chunk 0 loses frame 1; chunk 3's frame 7 is cut short (a header, no pixels), chunk 1's
+    // frame 2 is damaged in place (its size kept, a byte of its pixel data flipped), and chunk
+    // 2's frame 4 has the wrong size for --resolution.
     fs::remove(d.path() / "out" / frame_name("f", 1, ".png"));
     const std::string seven = d.file("out/" + frame_name("f", 7, ".png"));
     const std::string bytes = read_text(seven);
     d.write("out/" + frame_name("f", 7, ".png"), bytes.substr(0, bytes.size() / 3));
+    std::string two = read_text(d.file("out/" + frame_name("f", 2, ".png")));
+    const size_t pixels = two.find("IDAT");
+    REQUIRE(pixels != std::string::npos);
+    two[pixels + 10] = char(two[pixels + 10] ^ 0x55);
+    d.write("out/" + frame_name("f", 2, ".png"), two);
     r = run_deformray(d, verify);
     CHECK(r.code == 5);
     CHECK_THAT(r.out, Catch::Contains("chunk 0 (frames 0:1): 1 missing (1)\n"));
+    CHECK_THAT(r.out, Catch::Contains("chunk 1 (frames 2:3): 1 incomplete (2)\n"));
     CHECK_THAT(r.out, Catch::Contains("chunk 3 (frames 6:7): 1 incomplete (7)\n"));
-    CHECK_THAT(r.out, Catch::Contains("6 complete, 1 missing, 1 incomplete"));
-    CHECK_THAT(r.out, Catch::EndsWith("resubmit: --array=0,3\n"));
-    // The report is ours alone: libpng, left to decode the cut frame, would print its own
-    // "libpng error: ..." line to stderr.
+    CHECK_THAT(r.out, Catch::Contains("5 complete, 1 missing, 2 incomplete"));
+    CHECK_THAT(r.out, Catch::EndsWith("resubmit: --array=0-1,3\n"));
+    // The report is ours alone: libpng, left to decode the cut or damaged frame, would print its
+    // own "libpng error: ..." line to stderr.
     CHECK(r.err.empty());
 
     // Every frame checked against another size: all four chunks, as one Slurm range.
@@ -126,7 +133,7 @@ TEST_CASE("verify: names missing and cut-short frames and the chunks to resubmit
     CHECK_THAT(r.out, Catch::EndsWith("resubmit: --array=0-3\n"));
 
     // Resuming only the named chunks completes the sequence.
-    for (int k : {0, 3})
+    for (int k : {0, 1, 3})
         REQUIRE(run_deformray(
                     d, "render " + sq(seq) + " -q --resume --chunk " + std::to_string(k) + "/4")
                     .code == 0);

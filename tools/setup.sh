@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 packages=(
   build-essential cmake pkg-config
   libglm-dev libopenmesh-dev libopenimageio-dev libtbb-dev libcli11-dev libtomlplusplus-dev
-  catch2 libassimp-dev libembree-dev
+  catch2 libassimp-dev libembree-dev zlib1g-dev
   libcgal-demo assimp-testmodels python3-matplotlib
   slurm-wlm munge
   clang libclang-rt-14-dev

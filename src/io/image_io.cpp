@@ -4,6 +4,7 @@
 #include <OpenImageIO/imageio.h>
 #include <fcntl.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -20,6 +21,10 @@ namespace dr {
 namespace {
 
 namespace fs = std::filesystem;
+
+uint32_t big_endian_u32(const unsigned char* b) {
+    return uint32_t(b[0]) << 24 | uint32_t(b[1]) << 16 | uint32_t(b[2]) << 8 | uint32_t(b[3]);
+}
 
 bool keeps_float(const std::string& path) {
     const std::string ext = lower_extension(path);
@@ -117,11 +122,12 @@ void write_complete_file(const Image& img, const std::string& temp, const std::s
     }
 }
 
-// Whether the PNG file at `path` holds its whole chunk structure: the signature, then chunks
-// whose declared lengths all fit, up to IEND. A frame cut short (a copy interrupted, a full disk)
-// fails this. It is checked before libpng sees the file because libpng meets a short read by
-// printing "libpng error: ..." to stderr and longjmp-ing out of OpenImageIO's read callback,
-// past the destructor of the message string it was building (a leak LeakSanitizer reports).
+// Whether the PNG file at `path` holds its whole chunk structure intact: the signature, then
+// chunks whose declared lengths all fit and whose CRCs match, up to IEND. A frame cut short (a
+// copy interrupted, a full disk) or damaged in place fails this. It is checked before libpng sees
+// the file because libpng meets a short read or a corrupt chunk by printing "libpng error: ..."
+// to stderr (a second line beside ours) and longjmp-ing out of OpenImageIO's read callback, past
+// the destructor of the message string it was building (a leak LeakSanitizer reports).
 bool png_chunks_complete(const std::string& path) {
     std::error_code ec;
     const uint64_t size = fs::file_size(path, ec);
@@ -130,15 +136,19 @@ bool png_chunks_complete(const std::string& path) {
     static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
     if (ec || !in.read(reinterpret_cast<char*>(head), 8) || std::memcmp(head, kSignature, 8) != 0)
         return false;
+    std::vector<unsigned char> chunk;  // type, data, CRC
     for (uint64_t at = 8;;) {
-        unsigned char chunk[8];  // data length (big-endian), then type; data and CRC follow
-        if (!in.seekg(std::streamoff(at)) || !in.read(reinterpret_cast<char*>(chunk), 8))
-            return false;
-        const uint64_t length = uint64_t(chunk[0]) << 24 | uint64_t(chunk[1]) << 16 |
-                                uint64_t(chunk[2]) << 8 | uint64_t(chunk[3]);
-        at += 12 + length;
+        unsigned char length_bytes[4];  // big-endian, as the CRC below
+        if (!in.read(reinterpret_cast<char*>(length_bytes), 4)) return false;
+        const uint32_t length = big_endian_u32(length_bytes);
+        at += 12 + uint64_t(length);
         if (at > size) return false;
-        if (std::memcmp(chunk + 4, "IEND", 4) == 0) return true;
+        chunk.resize(size_t(length) + 8);
+        if (!in.read(reinterpret_cast<char*>(chunk.data()), std::streamsize(chunk.size())))
+            return false;
+        const uLong crc = crc32(crc32(0L, Z_NULL, 0), chunk.data(), uInt(length + 4));
+        if (crc != big_endian_u32(chunk.data() + length + 4)) return false;
+        if (std::memcmp(chunk.data(), "IEND", 4) == 0) return true;
     }
 }
 
