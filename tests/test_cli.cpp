@@ -167,20 +167,22 @@ TEST_CASE("raycast output equals in-process brute force for every builder and le
     const std::vector<std::string> flag_sets = {"", "--builder midpoint --leaf-size 1",
                                                 "--builder sah --leaf-size 1 --bins 2",
                                                 "--builder midpoint --leaf-size 255 --bins 256"};
-    for (size_t k = 0; k < flag_sets.size(); ++k) {
-        const std::string& flags = flag_sets[k];
-        INFO("flags: " << flags);
-        const Run c =
-            run_cli(dir, "raycast " + q(mesh_path) + " --rays " + q(rays_path) + " -q " + flags);
-        CHECK(c.code == 0);
-        CHECK(c.err.empty());
-        CHECK(c.out == closest);
-        if (k >= 2) continue;  // any-hit for some of them (each run starts a process)
-        const Run a = run_cli(
-            dir, "raycast " + q(mesh_path) + " --rays " + q(rays_path) + " -q --any " + flags);
-        CHECK(a.code == 0);
-        CHECK(a.out == any);
-    }
+    // The renderer's trace tree (the default walk) and the binary tree print the same lines.
+    for (const std::string walk : {"wide", "binary"})
+        for (size_t k = 0; k < flag_sets.size(); ++k) {
+            const std::string flags = flag_sets[k] + " --walk " + walk;
+            INFO("flags: " << flags);
+            const Run c = run_cli(
+                dir, "raycast " + q(mesh_path) + " --rays " + q(rays_path) + " -q " + flags);
+            CHECK(c.code == 0);
+            CHECK(c.err.empty());
+            CHECK(c.out == closest);
+            if (k >= 2) continue;  // any-hit for some of them (each run starts a process)
+            const Run a = run_cli(
+                dir, "raycast " + q(mesh_path) + " --rays " + q(rays_path) + " -q --any " + flags);
+            CHECK(a.code == 0);
+            CHECK(a.out == any);
+        }
 }
 
 TEST_CASE("raycast --build-on a deformed copy prints what a tree built on MESH prints", "[cli]") {
@@ -194,7 +196,8 @@ TEST_CASE("raycast --build-on a deformed copy prints what a tree built on MESH p
     const std::string bent_path = dir.write("bent.off", off_text(m));
     const std::string rays_path = dir.write("i.rays", rays_text(random_rays(m, 1000, 9)));
     const std::vector<Ray> rays = load_rays(rays_path);
-    for (const std::string flags : {"--builder sah", "--builder midpoint --leaf-size 1"}) {
+    for (const std::string flags :
+         {"--builder sah", "--builder midpoint --leaf-size 1", "--builder sah --walk binary"}) {
         INFO("flags: " << flags);
         for (const auto& [mesh, other] :
              {std::pair{bent_path, rest_path}, std::pair{rest_path, bent_path}}) {
