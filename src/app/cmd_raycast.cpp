@@ -1,8 +1,8 @@
 // `deformray raycast`: trace rays from a file against one mesh and print one line per ray, for
 // checking the tree from outside the program (and, with --build-on, a refit tree against a fresh
 // one).
-#include <algorithm>
 #include <cstdio>
+#include <memory>
 
 #include "app/commands.h"
 #include "base/stopwatch.h"
@@ -24,7 +24,7 @@ struct RaycastArgs {
 
 // The rays' answers on the binary tree itself, the tree the contract is stated on (DESIGN.md).
 void trace_binary(const Bvh& bvh, const TriangleMesh& mesh, const std::vector<Ray>& rays, bool any,
-                  std::vector<Hit>& hits, std::vector<uint8_t>& blocked, TraceCounters& total) {
+                  std::vector<Hit>& hits, bool* blocked, TraceCounters& total) {
     for (size_t i = 0; i < rays.size(); ++i) {
         if (any)
             blocked[i] = trace_any(bvh, mesh, rays[i], total);
@@ -36,21 +36,11 @@ void trace_binary(const Bvh& bvh, const TriangleMesh& mesh, const std::vector<Ra
 // The same on the renderer's trace tree (8-wide, triangle packets), in packets of eight rays
 // where they can share a walk: the same answers, bit for bit.
 void trace_wide(const MeshTraceTree& tree, const std::vector<Ray>& rays, bool any,
-                std::vector<Hit>& hits, std::vector<uint8_t>& blocked, TraceCounters& total) {
-    if (!any) {
+                std::vector<Hit>& hits, bool* blocked, TraceCounters& total) {
+    if (any)
+        trace_any_packet(tree, rays.data(), int(rays.size()), blocked, total);
+    else
         trace_closest_packet(tree, rays.data(), int(rays.size()), hits.data(), total);
-        return;
-    }
-    for (size_t at = 0; at < rays.size(); at += kRaysPerPacket) {
-        const int n = int(std::min<size_t>(kRaysPerPacket, rays.size() - at));
-        bool b[kRaysPerPacket];
-        TraceCounters work[kRaysPerPacket];
-        any_hit_packet(tree, rays.data() + at, n, b, work);
-        for (int i = 0; i < n; ++i) {
-            blocked[at + i] = b[i];
-            total += work[i];
-        }
-    }
 }
 
 int run_raycast(const RaycastArgs& a) {
@@ -82,13 +72,13 @@ int run_raycast(const RaycastArgs& a) {
     const double build_ms = build_clock.ms() - refit_ms;
 
     std::vector<Hit> hits(rays.size());
-    std::vector<uint8_t> blocked(rays.size());
+    const auto blocked = std::make_unique<bool[]>(rays.size());
     TraceCounters total;
     Stopwatch trace_clock;
     if (wide)
-        trace_wide(tree, rays, a.any, hits, blocked, total);
+        trace_wide(tree, rays, a.any, hits, blocked.get(), total);
     else
-        trace_binary(bvh, mesh, rays, a.any, hits, blocked, total);
+        trace_binary(bvh, mesh, rays, a.any, hits, blocked.get(), total);
     const double trace_ms = trace_clock.ms();
     for (size_t i = 0; i < rays.size(); ++i) {
         if (a.any)

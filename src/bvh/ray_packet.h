@@ -557,4 +557,18 @@ inline int trace_closest_packet(const MeshTraceTree& tree, const Ray* rays, int 
     return together;
 }
 
+// trace_any of mesh_bvh.h for rays[0, n), kRaysPerPacket at a time, without a cache: blocked[i]
+// is what trace_any(tree, rays[i]) returns. Returns how many rays walked in packets.
+inline int trace_any_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
+                            TraceCounters& counters) {
+    int together = 0;
+    for (int at = 0; at < n; at += kRaysPerPacket) {
+        const int m = std::min(kRaysPerPacket, n - at);
+        TraceCounters work[kRaysPerPacket];
+        together += any_hit_packet(tree, rays + at, m, blocked + at, work);
+        for (int i = 0; i < m; ++i) counters += work[i];
+    }
+    return together;
+}
+
 }  // namespace dr
