@@ -12,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 
 #include "geom/mesh.h"
 #include "io/file_checks.h"
@@ -122,12 +123,135 @@ void write_complete_file(const Image& img, const std::string& temp, const std::s
     }
 }
 
-// Whether the PNG file at `path` holds its whole chunk structure intact: the signature, then
-// chunks whose declared lengths all fit and whose CRCs match, up to IEND. A frame cut short (a
-// copy interrupted, a full disk) or damaged in place fails this. It is checked before libpng sees
-// the file because libpng meets a short read or a corrupt chunk by printing "libpng error: ..."
-// to stderr (a second line beside ours) and longjmp-ing out of OpenImageIO's read callback, past
-// the destructor of the message string it was building (a leak LeakSanitizer reports).
+// What a PNG's IHDR declares, where libpng would refuse it (png_handle_IHDR), false.
+struct PngHeader {
+    uint32_t width = 0, height = 0;
+    int bits_per_pixel = 0;
+    bool interlaced = false, needs_palette = false;
+};
+bool read_png_header(const unsigned char* data, uint32_t length, PngHeader& h) {
+    if (length != 13) return false;
+    h.width = big_endian_u32(data);
+    h.height = big_endian_u32(data + 4);
+    const int depth = data[8], colour = data[9];
+    // libpng's default limits (PNG_USER_WIDTH_MAX and PNG_USER_HEIGHT_MAX).
+    constexpr uint32_t kLargest = 1000000;
+    if (h.width == 0 || h.height == 0 || h.width > kLargest || h.height > kLargest) return false;
+    int channels = 0;  // the PNG specification's table of allowed depths per colour type
+    const bool depth_8_16 = depth == 8 || depth == 16;
+    if (colour == 0 && (depth == 1 || depth == 2 || depth == 4 || depth_8_16)) channels = 1;
+    if (colour == 2 && depth_8_16) channels = 3;
+    if (colour == 3 && (depth == 1 || depth == 2 || depth == 4 || depth == 8)) channels = 1;
+    if (colour == 4 && depth_8_16) channels = 2;
+    if (colour == 6 && depth_8_16) channels = 4;
+    if (channels == 0 || data[10] != 0 || data[11] != 0 || data[12] > 1) return false;
+    h.bits_per_pixel = channels * depth;
+    h.interlaced = data[12] == 1;
+    h.needs_palette = colour == 3;
+    return true;
+}
+
+// Inflates a PNG's IDAT stream as it comes and checks what libpng would stop at: zlib data that
+// does not decode or fails its Adler-32, a row whose filter type is not 0-4, and more or less
+// data than the header's rows (per Adam7 pass when interlaced) hold.
+class PngPixelCheck {
+  public:
+    explicit PngPixelCheck(const PngHeader& h) : header_(h) {
+        if (inflateInit(&z_) != Z_OK) failed_ = true;
+        enter_pass(0);
+    }
+    ~PngPixelCheck() { inflateEnd(&z_); }
+    PngPixelCheck(const PngPixelCheck&) = delete;
+    PngPixelCheck& operator=(const PngPixelCheck&) = delete;
+
+    // The data of the next IDAT chunk. Inflates until the chunk is used up and nothing is left
+    // pending (the output buffer was not filled), or the stream ends.
+    void feed(unsigned char* data, uint32_t length) {
+        z_.next_in = data;
+        z_.avail_in = length;
+        if (ended_ && length > 0) failed_ = true;  // data after the end of the stream
+        for (bool pending = true; !failed_ && !ended_ && (z_.avail_in > 0 || pending);) {
+            unsigned char out[1 << 16];
+            z_.next_out = out;
+            z_.avail_out = sizeof(out);
+            const int rc = inflate(&z_, Z_NO_FLUSH);
+            if (rc == Z_BUF_ERROR && z_.avail_in == 0) break;  // waits for the next chunk
+            if (rc != Z_OK && rc != Z_STREAM_END) failed_ = true;
+            ended_ = rc == Z_STREAM_END;
+            if (ended_ && z_.avail_in > 0) failed_ = true;
+            pending = z_.avail_out == 0;
+            take(out, sizeof(out) - z_.avail_out);
+        }
+    }
+    // At IEND: whether the stream ended with every row and nothing more.
+    bool whole() const { return !failed_ && ended_ && pass_ == passes(); }
+
+  private:
+    struct Pass {
+        uint32_t x0, y0, dx, dy;
+    };
+    int passes() const { return header_.interlaced ? 7 : 1; }
+    // Enters the first pass from p on that has pixels; pass_ == passes() once none is left.
+    void enter_pass(int p) {
+        static constexpr Pass kAdam7[7] = {{0, 0, 8, 8}, {4, 0, 8, 8}, {0, 4, 4, 8}, {2, 0, 4, 4},
+                                           {0, 2, 2, 4}, {1, 0, 2, 2}, {0, 1, 1, 2}};
+        static constexpr Pass kWhole = {0, 0, 1, 1};
+        for (pass_ = p; pass_ < passes(); ++pass_) {
+            const Pass& q = header_.interlaced ? kAdam7[pass_] : kWhole;
+            const uint64_t w = header_.width > q.x0 ? (header_.width - q.x0 + q.dx - 1) / q.dx : 0;
+            rows_left_ = header_.height > q.y0 ? (header_.height - q.y0 + q.dy - 1) / q.dy : 0;
+            row_bytes_ = 1 + (w * uint64_t(header_.bits_per_pixel) + 7) / 8;
+            if (w > 0 && rows_left_ > 0) return;
+        }
+    }
+    void take(const unsigned char* out, size_t n) {
+        for (size_t at = 0; at < n && !failed_;) {
+            if (left_in_row_ == 0) {
+                if (pass_ == passes() || out[at] > 4) {  // past the last row, or a filter type
+                    failed_ = true;
+                    return;
+                }
+                left_in_row_ = row_bytes_;
+            }
+            const uint64_t step = std::min<uint64_t>(left_in_row_, n - at);
+            left_in_row_ -= step;
+            at += size_t(step);
+            if (left_in_row_ == 0 && --rows_left_ == 0) enter_pass(pass_ + 1);
+        }
+    }
+
+    PngHeader header_;
+    z_stream z_{};
+    bool failed_ = false, ended_ = false;
+    int pass_ = 0;
+    uint64_t rows_left_ = 0, row_bytes_ = 0, left_in_row_ = 0;
+};
+
+// The next chunk of a PNG file of `size` bytes, from offset `at` (moved past it), into `chunk`
+// (type, data, CRC) with its data's length; false when it is cut short or fails its CRC.
+bool read_png_chunk(std::ifstream& in, uint64_t size, uint64_t& at,
+                    std::vector<unsigned char>& chunk, uint32_t& length) {
+    unsigned char length_bytes[4];  // big-endian, as the CRC below
+    if (!in.read(reinterpret_cast<char*>(length_bytes), 4)) return false;
+    length = big_endian_u32(length_bytes);
+    at += 12 + uint64_t(length);
+    if (at > size) return false;
+    chunk.resize(size_t(length) + 8);
+    if (!in.read(reinterpret_cast<char*>(chunk.data()), std::streamsize(chunk.size())))
+        return false;
+    const uLong crc = crc32(crc32(0L, Z_NULL, 0), chunk.data(), uInt(length + 4));
+    return crc == big_endian_u32(chunk.data() + length + 4);
+}
+
+// Whether the PNG file at `path` is whole and will decode: the signature, then chunks whose
+// declared lengths all fit and whose CRCs match, in the order the specification gives (IHDR
+// first, a palette before the pixel data where the colour type needs one, the IDAT chunks in one
+// run, no critical chunk but those four), up to IEND, with pixel data that inflates to the rows
+// the header declares (PngPixelCheck). A frame cut short (a copy interrupted, a full disk) or
+// damaged in place fails this. It is checked before libpng sees the file because libpng meets
+// each of these by printing "libpng error: ..." to stderr (a second line beside ours) and
+// longjmp-ing out of OpenImageIO's read callback, past the destructor of the message string it
+// was building (a leak LeakSanitizer reports).
 bool png_chunks_complete(const std::string& path) {
     std::error_code ec;
     const uint64_t size = fs::file_size(path, ec);
@@ -137,18 +261,34 @@ bool png_chunks_complete(const std::string& path) {
     if (ec || !in.read(reinterpret_cast<char*>(head), 8) || std::memcmp(head, kSignature, 8) != 0)
         return false;
     std::vector<unsigned char> chunk;  // type, data, CRC
+    PngHeader header;
+    std::unique_ptr<PngPixelCheck> pixels;
+    bool palette = false, after_pixels = false;
     for (uint64_t at = 8;;) {
-        unsigned char length_bytes[4];  // big-endian, as the CRC below
-        if (!in.read(reinterpret_cast<char*>(length_bytes), 4)) return false;
-        const uint32_t length = big_endian_u32(length_bytes);
-        at += 12 + uint64_t(length);
-        if (at > size) return false;
-        chunk.resize(size_t(length) + 8);
-        if (!in.read(reinterpret_cast<char*>(chunk.data()), std::streamsize(chunk.size())))
-            return false;
-        const uLong crc = crc32(crc32(0L, Z_NULL, 0), chunk.data(), uInt(length + 4));
-        if (crc != big_endian_u32(chunk.data() + length + 4)) return false;
-        if (std::memcmp(chunk.data(), "IEND", 4) == 0) return true;
+        const bool first = at == 8;
+        uint32_t length;
+        if (!read_png_chunk(in, size, at, chunk, length)) return false;
+        const std::string type(chunk.begin(), chunk.begin() + 4);
+        if (first != (type == "IHDR")) return false;
+        if (first) {
+            if (!read_png_header(chunk.data() + 4, length, header)) return false;
+            continue;
+        }
+        if (type == "IDAT") {
+            if (after_pixels || (header.needs_palette && !palette)) return false;
+            if (!pixels) pixels = std::make_unique<PngPixelCheck>(header);
+            pixels->feed(chunk.data() + 4, length);
+            continue;
+        }
+        if (pixels) after_pixels = true;
+        if (type == "IEND") return pixels && pixels->whole();
+        if (type == "PLTE") {
+            if (pixels || palette || length == 0 || length % 3 != 0 || length > 3 * 256)
+                return false;
+            palette = true;
+        } else if (!(type[0] & 0x20)) {
+            return false;  // a critical chunk libpng does not know
+        }
     }
 }
 
