@@ -155,6 +155,8 @@ TEST_CASE("image_complete: a PNG against the specification or not decoding whole
                                   chunk("IDAT", data.substr(5)) + chunk("IEND", "")},
         {"an unknown critical chunk",
          head + chunk("IDAT", data) + chunk("QUUX", "") + chunk("IEND", "")},
+        {"a chunk type with a digit",
+         head + chunk("IDAT", data) + chunk("tEX1", "") + chunk("IEND", "")},
         {"IHDR not first", kSignature + chunk("tEXt", std::string("a\0b", 3)) + ihdr(kRgb) +
                                chunk("IDAT", data) + chunk("IEND", "")},
         {"a palette image without PLTE",

@@ -245,13 +245,13 @@ bool read_png_chunk(std::ifstream& in, uint64_t size, uint64_t& at,
 
 // Whether the PNG file at `path` is whole and will decode: the signature, then chunks whose
 // declared lengths all fit and whose CRCs match, in the order the specification gives (IHDR
-// first, a palette before the pixel data where the colour type needs one, the IDAT chunks in one
-// run, no critical chunk but those four), up to IEND, with pixel data that inflates to the rows
-// the header declares (PngPixelCheck). A frame cut short (a copy interrupted, a full disk) or
-// damaged in place fails this. It is checked before libpng sees the file because libpng meets
-// each of these by printing "libpng error: ..." to stderr (a second line beside ours) and
-// longjmp-ing out of OpenImageIO's read callback, past the destructor of the message string it
-// was building (a leak LeakSanitizer reports).
+// first, every type four letters, a palette before the pixel data where the colour type needs
+// one, the IDAT chunks in one run, no critical chunk but those four), up to IEND, with pixel data
+// that inflates to the rows the header declares (PngPixelCheck). A frame cut short (a copy
+// interrupted, a full disk) or damaged in place fails this. It is checked before libpng sees the
+// file because libpng meets each of these by printing "libpng error: ..." to stderr (a second line
+// beside ours) and longjmp-ing out of OpenImageIO's read callback, past the destructor of the
+// message string it was building (a leak LeakSanitizer reports).
 bool png_chunks_complete(const std::string& path) {
     std::error_code ec;
     const uint64_t size = fs::file_size(path, ec);
@@ -269,6 +269,9 @@ bool png_chunks_complete(const std::string& path) {
         uint32_t length;
         if (!read_png_chunk(in, size, at, chunk, length)) return false;
         const std::string type(chunk.begin(), chunk.begin() + 4);
+        if (!std::all_of(type.begin(), type.end(),
+                         [](char c) { return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z'); }))
+            return false;  // a chunk type is four ASCII letters
         if (first != (type == "IHDR")) return false;
         if (first) {
             if (!read_png_header(chunk.data() + 4, length, header)) return false;
