@@ -226,9 +226,9 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
             const int used = Avx2Slots::used(n);
             boxes.add(cur.lanes, used);
             const int k = test_node(n, r, cur.lanes, tmax, entered);
-            for (int j = k - 1; j >= 1; --j) {
+            for (int j = k - 1; j >= 0; --j) {
                 prefetch_slot(tree.wide, entered[j].first, entered[j].count, prefetch_leaf);
-                stack[top++] = entered[j];
+                if (j > 0) stack[top++] = entered[j];
             }
             if (k > 0) {
                 cur = entered[0];
@@ -419,12 +419,11 @@ DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& 
             Ref next{0, 0, 0};
             for_entered_slots(n, r, live, tmax, [&](int s, int hit, const float*) {
                 const Ref e{n.first[s], n.count[s], hit};
-                if (next.lanes == 0) {
+                prefetch_slot(tree.wide, e.first, e.count, prefetch_leaf);
+                if (next.lanes == 0)
                     next = e;
-                } else {
-                    prefetch_slot(tree.wide, e.first, e.count, prefetch_leaf);
+                else
                     stack[top++] = e;
-                }
             });
             if (next.lanes != 0) {
                 cur = next;

@@ -220,7 +220,10 @@ template <class T>
 }
 
 // Asks for the memory of a slot that will be visited: traversal waits on memory more than on
-// arithmetic, so the misses of every slot to be visited should overlap.
+// arithmetic, so the misses of every slot to be visited should overlap. That includes the slot
+// visited next, at once: its lines are then all on their way before the first is used (one
+// thread, benchmark, two runs each side by side: shadow rays on explode's rebuilt tree 0.84 ->
+// 0.91 of Embree, W1 and twist 1-4% faster).
 template <class PrefetchLeaf>
 [[gnu::always_inline]] inline void prefetch_slot(const WideBvh& tree, uint32_t first,
                                                  uint32_t count, PrefetchLeaf& prefetch_leaf) {
@@ -292,6 +295,7 @@ template <class Slots, class Leaf, class PrefetchLeaf>
             if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
                 const int s = __builtin_ctz(unsigned(hit));
                 cur = {n.first[s], n.count[s], entry[s]};
+                prefetch_slot(tree, cur.first, cur.count, prefetch_leaf);
                 continue;
             }
             top += push_nearest_last(tree, n, hit, entry, stack + top, prefetch_leaf);
@@ -339,6 +343,7 @@ template <class Slots, class Leaf, class PrefetchLeaf>
             if (hit != 0) {
                 const int s = __builtin_ctz(unsigned(hit));
                 cur = {n.first[s], n.count[s]};
+                prefetch_slot(tree, cur.first, cur.count, prefetch_leaf);
                 for (hit &= hit - 1; hit != 0; hit &= hit - 1) {
                     const SlotRef e{n.first[__builtin_ctz(unsigned(hit))],
                                     n.count[__builtin_ctz(unsigned(hit))]};
