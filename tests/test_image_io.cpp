@@ -169,4 +169,7 @@ TEST_CASE("image_complete: a PNG against the specification or not decoding whole
         CHECK_FALSE(ok);
         CHECK(err.empty());
     }
+    // A whole PNG of another size than the one asked for.
+    CHECK_FALSE(complete(d, png(kRgb, data), {8, 5, 8, 2, 3, false}).first);
+    CHECK_FALSE(complete(d, png(kRgb, data), {7, 4, 8, 2, 3, false}).first);
 }

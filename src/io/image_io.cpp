@@ -248,11 +248,12 @@ bool read_png_chunk(std::ifstream& in, uint64_t size, uint64_t& at,
 // first, every type four letters, a palette before the pixel data where the colour type needs
 // one, the IDAT chunks in one run, no critical chunk but those four), up to IEND, with pixel data
 // that inflates to the rows the header declares (PngPixelCheck). A frame cut short (a copy
-// interrupted, a full disk) or damaged in place fails this. It is checked before libpng sees the
-// file because libpng meets each of these by printing "libpng error: ..." to stderr (a second line
-// beside ours) and longjmp-ing out of OpenImageIO's read callback, past the destructor of the
-// message string it was building (a leak LeakSanitizer reports).
-bool png_chunks_complete(const std::string& path) {
+// interrupted, a full disk) or damaged in place fails this, and so does one of another size
+// than width x height, before any inflating (which that size bounds). It is checked before libpng
+// sees the file because libpng meets each of these by printing "libpng error: ..." to stderr (a
+// second line beside ours) and longjmp-ing out of OpenImageIO's read callback, past the destructor
+// of the message string it was building (a leak LeakSanitizer reports).
+bool png_chunks_complete(const std::string& path, uint32_t width, uint32_t height) {
     std::error_code ec;
     const uint64_t size = fs::file_size(path, ec);
     std::ifstream in(path, std::ios::binary);
@@ -274,7 +275,9 @@ bool png_chunks_complete(const std::string& path) {
             return false;  // a chunk type is four ASCII letters
         if (first != (type == "IHDR")) return false;
         if (first) {
-            if (!read_png_header(chunk.data() + 4, length, header)) return false;
+            if (!read_png_header(chunk.data() + 4, length, header) || header.width != width ||
+                header.height != height)
+                return false;
             continue;
         }
         if (type == "IDAT") {
@@ -340,7 +343,9 @@ std::vector<std::string> partial_files(const std::string& path) {
 }
 
 bool image_complete(const std::string& path, int width, int height) {
-    if (lower_extension(path) == ".png" && !png_chunks_complete(path)) return false;
+    if (lower_extension(path) == ".png" &&
+        !png_chunks_complete(path, uint32_t(width), uint32_t(height)))
+        return false;
     // A frame that does not decode is an answer here, not an error, so OpenImageIO's error
     // messages are taken and dropped. They must be taken: OpenImageIO keeps each one in a
     // thread-local table until retrieved, even after the ImageInput is gone, so a `verify` of
