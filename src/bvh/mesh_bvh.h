@@ -137,11 +137,12 @@ template <PacketFilter Filter, class Lanes, class OnLane>
     return false;
 }
 
-// Asks for the packets of a leaf (usually one) ahead of their test. Always inlined: see
-// prefetch_lines.
-inline auto leaf_prefetcher(const MeshTraceTree& tree) {
-    return [&tree](uint32_t first, uint32_t count) __attribute__((always_inline)) {
-        for (uint32_t k = 0; k < packets_for(count); ++k) prefetch_lines(&tree.packets[first + k]);
+// The address of a leaf slot's packets, for the walks to ask for (prefetch_slot). An integer,
+// since the walks form it for node slots too and then choose.
+inline auto leaf_memory_of(const MeshTraceTree& tree) {
+    return [packets = uintptr_t(tree.packets.data())](uint32_t first)
+        __attribute__((always_inline)) {
+        return packets + uintptr_t(first) * sizeof(TrianglePacket);
     };
 }
 
@@ -171,7 +172,7 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
                     });
             };
         },
-        detail::leaf_prefetcher(tree), counters);
+        detail::leaf_memory_of(tree), counters);
     counters.tri_tests += tris;
 }
 
@@ -207,7 +208,7 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
         leaf_test(SseLanes{})(cache->first, cache->count);
     if (!blocked) {
         detail::walk<detail::Query::any>(tree.wide, br, root_entry, ray.tmax, leaf_test,
-                                         detail::leaf_prefetcher(tree), counters);
+                                         detail::leaf_memory_of(tree), counters);
         if (!blocked && cache) cache->tree = 0;  // a free ray: its neighbours are likely free too
     }
     counters.tri_tests += tris;

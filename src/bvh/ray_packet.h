@@ -209,7 +209,7 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
 template <class TestLeaf>
 DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, int lanes,
                                 const float* tmax, TestLeaf& test_leaf, TraceCounters* counters) {
-    const auto prefetch_leaf = leaf_prefetcher(tree);
+    const auto leaf_memory = leaf_memory_of(tree);
     PacketSlot stack[kWideStack];
     int top = 0;
     PacketSlot cur;
@@ -227,7 +227,7 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
             boxes.add(cur.lanes, used);
             const int k = test_node(n, r, cur.lanes, tmax, entered);
             for (int j = k - 1; j >= 0; --j) {
-                prefetch_slot(tree.wide, entered[j].first, entered[j].count, prefetch_leaf);
+                prefetch_slot(tree.wide, entered[j].first, entered[j].count, leaf_memory);
                 if (j > 0) stack[top++] = entered[j];
             }
             if (k > 0) {
@@ -401,7 +401,7 @@ DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& 
         uint32_t first, count;  // as SlotRef
         int lanes;
     };
-    const auto prefetch_leaf = leaf_prefetcher(tree);
+    const auto leaf_memory = leaf_memory_of(tree);
     Ref stack[kWideStack];
     int top = 0;
     Ref cur{0, 0, lanes};
@@ -419,7 +419,7 @@ DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& 
             Ref next{0, 0, 0};
             for_entered_slots(n, r, live, tmax, [&](int s, int hit, const float*) {
                 const Ref e{n.first[s], n.count[s], hit};
-                prefetch_slot(tree.wide, e.first, e.count, prefetch_leaf);
+                prefetch_slot(tree.wide, e.first, e.count, leaf_memory);
                 if (next.lanes == 0)
                     next = e;
                 else

@@ -223,28 +223,33 @@ template <class T>
 // arithmetic, so the misses of every slot to be visited should overlap. That includes the slot
 // visited next, at once: its lines are then all on their way before the first is used (one
 // thread, benchmark, two runs each side by side: shadow rays on explode's rebuilt tree 0.84 ->
-// 0.91 of Embree, W1 and twist 1-4% faster).
-template <class PrefetchLeaf>
+// 0.91 of Embree, W1 and twist 1-4% faster). The first four lines from the slot's memory
+// (leaf_memory(first) for a leaf, see walk_closest), chosen without a branch: a node is four
+// lines, and a leaf's first four hold its first packet and most of its second. Choosing by a
+// branch, with a loop over the leaf's packets, cost more in mispredictions than it gained (the
+// same benchmark, two pairs of runs: explode's shadow rays 0.78 / 0.78 -> 0.81 / 0.79 of Embree
+// on the refit tree, 0.91 / 0.91 -> 0.93 / 0.92 on the rebuilt one; W1 and twist within noise).
+template <class LeafMemory>
 [[gnu::always_inline]] inline void prefetch_slot(const WideBvh& tree, uint32_t first,
-                                                 uint32_t count, PrefetchLeaf& prefetch_leaf) {
-    if (count > 0)
-        prefetch_leaf(first, count);
-    else
-        prefetch_lines(&tree.nodes[first]);
+                                                 uint32_t count, LeafMemory& leaf_memory) {
+    const uintptr_t node = uintptr_t(tree.nodes.data()) + uintptr_t(first) * sizeof(WideNode);
+    const uintptr_t at = count > 0 ? leaf_memory(first) : node;
+    for (uintptr_t line = 0; line < sizeof(WideNode); line += 64)
+        _mm_prefetch(reinterpret_cast<const char*>(at + line), _MM_HINT_T0);
 }
 
 // Pushes the slots of `hit`, nearest on top, and asks for the memory of each. Equal entries may
 // come in any order: ties between hits are settled by the caller's closer(), never by visiting
 // order.
-template <class PrefetchLeaf>
+template <class LeafMemory>
 [[gnu::always_inline]] inline int push_nearest_last(const WideBvh& tree, const WideNode& n, int hit,
                                                     const float entry[kWidth], WideEntry* out,
-                                                    PrefetchLeaf& prefetch_leaf) {
+                                                    LeafMemory& leaf_memory) {
     int k = 0;
     for (int m = hit; m != 0; m &= m - 1) {
         const int s = __builtin_ctz(unsigned(m));
         const WideEntry e{n.first[s], n.count[s], entry[s]};
-        prefetch_slot(tree, e.first, e.count, prefetch_leaf);
+        prefetch_slot(tree, e.first, e.count, leaf_memory);
         int j = k++;
         for (; j > 0 && out[j - 1].entry < e.entry; --j) out[j] = out[j - 1];
         out[j] = e;
@@ -269,15 +274,14 @@ inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float
 // distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as leaves
 // are tested. leaf(Slots::Lanes{}) makes the ray's leaf test once per walk (its constants in
 // those lanes), which is then called as test(first, count) on each leaf slot's primitives (their
-// triangle packets, if any), and prefetch_leaf(first, count) may ask for their memory ahead of
-// that. Box tests are counted here, in a local added once per ray. Slots is Sse2Slots
-// or Avx2Slots; the walk is always inlined into an entry point compiled for that ISA (walk
-// below).
-template <class Slots, class Leaf, class PrefetchLeaf>
+// triangle packets, if any), and leaf_memory(first) is the address of a leaf slot's memory, which
+// is asked for ahead of that (prefetch_slot). Box tests are counted here, in a local added once per
+// ray. Slots is Sse2Slots or Avx2Slots; the walk is always inlined into an entry point compiled for
+// that ISA (walk below).
+template <class Slots, class Leaf, class LeafMemory>
 [[gnu::always_inline]] inline void walk_closest(const WideBvh& tree, const BoxRay& br,
                                                 float root_entry, const float& tmax, Leaf& leaf,
-                                                PrefetchLeaf& prefetch_leaf,
-                                                TraceCounters& counters) {
+                                                LeafMemory& leaf_memory, TraceCounters& counters) {
     uint64_t boxes = 0;
     const auto wr = Slots::ray(br);
     auto test_leaf = leaf(typename Slots::Lanes{});
@@ -295,10 +299,10 @@ template <class Slots, class Leaf, class PrefetchLeaf>
             if (hit != 0 && (hit & (hit - 1)) == 0) {  // one slot: nothing to order
                 const int s = __builtin_ctz(unsigned(hit));
                 cur = {n.first[s], n.count[s], entry[s]};
-                prefetch_slot(tree, cur.first, cur.count, prefetch_leaf);
+                prefetch_slot(tree, cur.first, cur.count, leaf_memory);
                 continue;
             }
-            top += push_nearest_last(tree, n, hit, entry, stack + top, prefetch_leaf);
+            top += push_nearest_last(tree, n, hit, entry, stack + top, leaf_memory);
         }
         // The nearest slot left that does not start beyond tmax.
         more = false;
@@ -322,10 +326,10 @@ struct SlotRef {
 // next and the others are pushed. Nearest first cost more than it saved: on W1 frame 19 (one
 // thread) shadow rays traced 2.64 Mrays/s near first and 2.92 in slot order (twist: 3.50 and
 // 3.98); and this walk against walk_closest's loop in slot order: 11.45 -> 10.85 ms.
-template <class Slots, class Leaf, class PrefetchLeaf>
+template <class Slots, class Leaf, class LeafMemory>
 [[gnu::always_inline]] inline void walk_any(const WideBvh& tree, const BoxRay& br, float,
                                             const float& tmax_ref, Leaf& leaf,
-                                            PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
+                                            LeafMemory& leaf_memory, TraceCounters& counters) {
     uint64_t boxes = 0;
     const float tmax = tmax_ref;
     const auto wr = Slots::ray(br);
@@ -343,11 +347,11 @@ template <class Slots, class Leaf, class PrefetchLeaf>
             if (hit != 0) {
                 const int s = __builtin_ctz(unsigned(hit));
                 cur = {n.first[s], n.count[s]};
-                prefetch_slot(tree, cur.first, cur.count, prefetch_leaf);
+                prefetch_slot(tree, cur.first, cur.count, leaf_memory);
                 for (hit &= hit - 1; hit != 0; hit &= hit - 1) {
                     const SlotRef e{n.first[__builtin_ctz(unsigned(hit))],
                                     n.count[__builtin_ctz(unsigned(hit))]};
-                    prefetch_slot(tree, e.first, e.count, prefetch_leaf);
+                    prefetch_slot(tree, e.first, e.count, leaf_memory);
                     stack[top++] = e;
                 }
                 continue;
@@ -362,40 +366,39 @@ template <class Slots, class Leaf, class PrefetchLeaf>
 // Which walk: closest hit's or any hit's.
 enum class Query { closest, any };
 
-template <Query Q, class Slots, class Leaf, class PrefetchLeaf>
+template <Query Q, class Slots, class Leaf, class LeafMemory>
 [[gnu::always_inline]] inline void walk_query(const WideBvh& tree, const BoxRay& ray,
                                               float root_entry, const float& tmax, Leaf& leaf,
-                                              PrefetchLeaf& prefetch_leaf,
-                                              TraceCounters& counters) {
+                                              LeafMemory& leaf_memory, TraceCounters& counters) {
     if constexpr (Q == Query::closest)
-        walk_closest<Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+        walk_closest<Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
     else
-        walk_any<Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+        walk_any<Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
 }
 
-template <Query Q, class Leaf, class PrefetchLeaf>
+template <Query Q, class Leaf, class LeafMemory>
 void walk_sse2(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax,
-               Leaf& leaf, PrefetchLeaf& prefetch_leaf, TraceCounters& counters) {
-    walk_query<Q, Sse2Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+               Leaf& leaf, LeafMemory& leaf_memory, TraceCounters& counters) {
+    walk_query<Q, Sse2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
 }
 
 // The same walk compiled for AVX2, leaf tests included (they inline into it).
-template <Query Q, class Leaf, class PrefetchLeaf>
+template <Query Q, class Leaf, class LeafMemory>
 DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const BoxRay& ray, float root_entry,
-                              const float& tmax, Leaf& leaf, PrefetchLeaf& prefetch_leaf,
+                              const float& tmax, Leaf& leaf, LeafMemory& leaf_memory,
                               TraceCounters& counters) {
-    walk_query<Q, Avx2Slots>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+    walk_query<Q, Avx2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
 }
 
 // Walks with the instruction set chosen for tracing (simd_isa.h). Both give the same answer for
 // every ray, box tests included.
-template <Query Q, class Leaf, class PrefetchLeaf>
+template <Query Q, class Leaf, class LeafMemory>
 void walk(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax, Leaf&& leaf,
-          PrefetchLeaf&& prefetch_leaf, TraceCounters& counters) {
+          LeafMemory&& leaf_memory, TraceCounters& counters) {
     if (trace_isa() == SimdIsa::avx2)
-        walk_avx2<Q>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+        walk_avx2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
     else
-        walk_sse2<Q>(tree, ray, root_entry, tmax, leaf, prefetch_leaf, counters);
+        walk_sse2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
 }
 
 }  // namespace detail
