@@ -7,6 +7,7 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <limits>
 #include <map>
 
 #include "test_support.h"
@@ -196,4 +197,72 @@ TEST_CASE("wide tree: collapse and refit give the same bits on one thread and on
                       one.packets.size() * sizeof(TrianglePacket)) == 0);
     wave(mesh, 1.3f);
     CHECK(check_trace_tree(all, bvhn, mesh) == 0);
+}
+
+namespace {
+
+// Every frontier of at most kWidth slots of binary node n's subtree: {n}, or a frontier of each
+// child side by side. Brute force, for small trees.
+std::vector<std::vector<uint32_t>> frontiers(const Bvh& bvh, uint32_t n) {
+    std::vector<std::vector<uint32_t>> all{{n}};
+    if (bvh.nodes[n].is_leaf()) return all;
+    const uint32_t c = bvh.nodes[n].first;
+    const auto left = frontiers(bvh, c), right = frontiers(bvh, c + 1);
+    for (const auto& a : left)
+        for (const auto& b : right) {
+            if (a.size() + b.size() > size_t(kWidth)) continue;
+            all.push_back(a);
+            all.back().insert(all.back().end(), b.begin(), b.end());
+        }
+    return all;
+}
+
+// The least summed surface area of the wide nodes of any wide tree of the subtree at n, with n's
+// own wide node: over every frontier of n's children, each interior slot its own best.
+double best_wide_area(const Bvh& bvh, uint32_t n, std::map<uint32_t, double>& memo) {
+    if (auto it = memo.find(n); it != memo.end()) return it->second;
+    double best = std::numeric_limits<double>::infinity();
+    for (const auto& f : frontiers(bvh, n)) {
+        if (f.size() == 1 && f[0] == n) continue;  // a wide node opens its binary node
+        double sum = 0;
+        for (uint32_t s : f)
+            if (!bvh.nodes[s].is_leaf()) sum += best_wide_area(bvh, s, memo);
+        best = std::min(best, sum);
+    }
+    return memo[n] = double(bvh.nodes[n].box().area()) + best;
+}
+
+// The summed surface area of a wide tree's nodes: the root's box and every interior slot's.
+double wide_area(const WideBvh& w) {
+    double sum = double(w.root_box.area());
+    for (const WideNode& n : w.nodes)
+        for (int k = 0; k < kWidth; ++k)
+            if (n.count[k] == 0 && !slot_box(n, k).empty()) sum += double(slot_box(n, k).area());
+    return sum;
+}
+
+}  // namespace
+
+TEST_CASE("wide tree: its nodes' summed area is the least of any wide tree (brute force)",
+          "[wide]") {
+    for (int seed = 1; seed <= 6; ++seed)
+        for (int leaf_size : {1, 2}) {
+            const TriangleMesh mesh =
+                make_triangle_soup(uint32_t(24 + 7 * seed), 0.2f, uint32_t(seed));
+            BuildOptions o;
+            o.leaf_size = leaf_size;
+            const Bvh bvh = build_bvh(mesh, o);
+            INFO("seed " << seed << ", leaf size " << leaf_size << ", " << bvh.nodes.size()
+                         << " binary nodes");
+            const MeshTraceTree tree = make_trace_tree(bvh, mesh);
+            REQUIRE(check_trace_tree(tree, bvh, mesh) == 0);
+            std::map<uint32_t, double> memo;
+            const double best = best_wide_area(bvh, 0, memo);
+            CHECK(wide_area(tree.wide) == Approx(best).epsilon(1e-5));
+            // Not vacuous: a wide node per binary interior node costs more.
+            double every_node = 0;
+            for (const Node& n : bvh.nodes)
+                if (!n.is_leaf()) every_node += double(n.box().area());
+            CHECK(best < every_node);
+        }
 }

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cassert>
+#include <limits>
 #include <utility>
 
 #include "base/huge_pages.h"
@@ -14,31 +15,79 @@ namespace dr {
 
 namespace {
 
-// The binary nodes that one wide node stands for: `b` opened, largest surface area first, while
-// an interior node is left and opening it (one slot becomes two) still fits. Ties go to the
-// lower slot, so the same binary tree always collapses the same way.
-int open_slots(const Bvh& bvh, uint32_t b, uint32_t slots[kWidth]) {
-    int n = 1;
-    slots[0] = b;
-    while (n < kWidth) {
-        int widest = -1;
-        float widest_area = -1.f;
-        for (int k = 0; k < n; ++k) {
-            const Node& node = bvh.nodes[slots[k]];
-            if (node.is_leaf()) continue;
-            const float a = node.box().area();
-            if (a > widest_area) {
-                widest = k;
-                widest_area = a;
+// Which binary nodes become wide nodes is chosen to minimise the summed surface area of the wide
+// nodes, the expected number of wide nodes a ray visits (every leaf is a slot of some node
+// either way, so the leaves' costs do not depend on the choice). Per binary node n and number of
+// slots k, cost(n, k) is the least such sum for n's subtree standing in a wide node as at most k
+// slots: one slot (a leaf costs nothing more, an interior node costs its own wide node), or n
+// opened into its children's slots. A bottom-up sweep fills the table; opening a wide node then
+// follows the table's choices. (The former rule, opening the largest slot until eight, left 43%
+// of W1's wide nodes with two slots.)
+class SlotCosts {
+  public:
+    // Fills the table for `bvh` into `table` (kWidth floats per binary node, reused across builds).
+    SlotCosts(const Bvh& bvh, std::vector<float>& table) : bvh_(bvh), cost_(table) {
+        resize_on_huge_pages(cost_, bvh.nodes.size() * kWidth);
+        for (size_t n = bvh.nodes.size(); n-- > 0;) fill(uint32_t(n));
+    }
+
+    // The slots of the wide node of binary node b: its subtree's frontier in at most kWidth.
+    int open(uint32_t b, uint32_t slots[kWidth]) const {
+        int n = 0;
+        if (bvh_.nodes[b].is_leaf())
+            slots[n++] = b;
+        else
+            emit_children(b, kWidth, slots, n);
+        return n;
+    }
+
+  private:
+    const float* row(uint32_t n) const { return &cost_[size_t(n) * kWidth]; }
+
+    // The best cost of n's two children in k slots (2 <= k), and the first child's share of them.
+    float children_cost(uint32_t n, int k, int& first_slots) const {
+        const uint32_t c = bvh_.nodes[n].first;
+        const float *a = row(c), *b = row(c + 1);
+        float best = std::numeric_limits<float>::infinity();
+        for (int k1 = 1; k1 < k; ++k1) {
+            const float sum = a[k1 - 1] + b[k - k1 - 1];
+            if (sum < best) {
+                best = sum;
+                first_slots = k1;
             }
         }
-        if (widest < 0) break;
-        const uint32_t c = bvh.nodes[slots[widest]].first;
-        slots[widest] = c;
-        slots[n++] = c + 1;
+        return best;
     }
-    return n;
-}
+
+    void fill(uint32_t n) {
+        float* out = &cost_[size_t(n) * kWidth];
+        if (bvh_.nodes[n].is_leaf()) return std::fill(out, out + kWidth, 0.f);
+        int unused;
+        const float own = bvh_.nodes[n].box().area() + children_cost(n, kWidth, unused);
+        out[0] = own;
+        for (int k = 2; k <= kWidth; ++k) out[k - 1] = std::min(own, children_cost(n, k, unused));
+    }
+
+    // Appends the frontier of n's subtree in at most k slots. Opening wins ties: the same visits
+    // in fewer wide nodes.
+    void emit(uint32_t n, int k, uint32_t slots[kWidth], int& count) const {
+        int first_slots;
+        if (k >= 2 && !bvh_.nodes[n].is_leaf() && children_cost(n, k, first_slots) <= row(n)[0])
+            emit_children(n, k, slots, count);
+        else
+            slots[count++] = n;
+    }
+    void emit_children(uint32_t n, int k, uint32_t slots[kWidth], int& count) const {
+        int first_slots = 1;
+        children_cost(n, k, first_slots);
+        const uint32_t c = bvh_.nodes[n].first;
+        emit(c, first_slots, slots, count);
+        emit(c + 1, k - first_slots, slots, count);
+    }
+
+    const Bvh& bvh_;
+    std::vector<float>& cost_;
+};
 
 // Below this depth of the wide tree the marking hands subtrees to other threads; beyond it each
 // thread walks its subtree alone (4^6 tasks at most, plenty for a few cores).
@@ -46,7 +95,7 @@ constexpr int kTaskDepth = 6;
 
 // Sets marks[b] = 1 for every binary node that a wide node takes. Which nodes those are depends
 // only on the tree, so the marks come out the same in any order of work.
-void mark_wide_roots(const Bvh& bvh, std::vector<uint32_t>& marks) {
+void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, std::vector<uint32_t>& marks) {
     struct Pending {
         uint32_t node;
         int depth;
@@ -59,7 +108,7 @@ void mark_wide_roots(const Bvh& bvh, std::vector<uint32_t>& marks) {
             const uint32_t b = stack[--top];
             marks[b] = 1;
             uint32_t slots[kWidth];
-            const int n = open_slots(bvh, b, slots);
+            const int n = costs.open(b, slots);
             for (int k = 0; k < n; ++k)
                 if (!bvh.nodes[slots[k]].is_leaf()) stack[top++] = slots[k];
         }
@@ -69,17 +118,17 @@ void mark_wide_roots(const Bvh& bvh, std::vector<uint32_t>& marks) {
         if (p.depth >= kTaskDepth) return mark_subtree(p.node);
         marks[p.node] = 1;
         uint32_t slots[kWidth];
-        const int n = open_slots(bvh, p.node, slots);
+        const int n = costs.open(p.node, slots);
         for (int k = 0; k < n; ++k)
             if (!bvh.nodes[slots[k]].is_leaf()) feeder.add({slots[k], p.depth + 1});
     });
 }
 
 // The wide node of binary node `b` (a marked one); `rank` numbers the marked nodes.
-WideNode wide_node_of(const Bvh& bvh, uint32_t b, const std::vector<uint32_t>& rank,
-                      WideBvh& wide) {
+WideNode wide_node_of(const Bvh& bvh, const SlotCosts& costs, uint32_t b,
+                      const std::vector<uint32_t>& rank, WideBvh& wide) {
     uint32_t slots[kWidth];
-    const int n = open_slots(bvh, b, slots);
+    const int n = costs.open(b, slots);
     WideNode node{};
     const uint32_t w = rank[b];
     for (int k = 0; k < kWidth; ++k) {
@@ -118,16 +167,17 @@ void collapse_into(const Bvh& bvh, WideBvh& wide) {
     std::fill(rank.begin(), rank.end(), 0);
     resize_on_huge_pages(wide.slot_of, n);
     std::fill(wide.slot_of.begin(), wide.slot_of.end(), kNoSource);
-    mark_wide_roots(bvh, rank);
+    const SlotCosts costs(bvh, wide.cost_scratch);
+    mark_wide_roots(bvh, costs, rank);
     uint32_t count = 0;
     for (size_t b = 0; b <= n; ++b) count += std::exchange(rank[b], count);
     resize_on_huge_pages(wide.nodes, count);
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096),
-                      [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t b = r.begin(); b < r.end(); ++b)
-                              if (rank[b + 1] != rank[b])
-                                  wide.nodes[rank[b]] = wide_node_of(bvh, uint32_t(b), rank, wide);
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, n, 4096), [&](const tbb::blocked_range<size_t>& r) {
+            for (size_t b = r.begin(); b < r.end(); ++b)
+                if (rank[b + 1] != rank[b])
+                    wide.nodes[rank[b]] = wide_node_of(bvh, costs, uint32_t(b), rank, wide);
+        });
 }
 
 }  // namespace dr

@@ -45,14 +45,16 @@ struct WideBvh {
     Aabb root_box;
     // The collapse's own scratch (per binary node, plus one), kept to spare rebuilds page faults.
     std::vector<uint32_t> rank_scratch;
+    std::vector<float> cost_scratch;
 
     bool empty() const { return nodes.empty(); }
 };
 
-// The wide tree of a binary one: each wide node takes a binary node and opens its interior
-// descendants, largest surface area first, until it has kWidth slots or only leaves. Wide nodes
-// are numbered in the order of the binary nodes they take, so children follow their parent and
-// the result does not depend on the number of threads.
+// The wide tree of a binary one: each wide node takes a binary node and opens its descendants
+// into at most kWidth slots, chosen so that the wide nodes' summed surface area (the wide nodes a
+// ray is expected to visit) is the least any such tree has (wide.cpp). Wide nodes are numbered in
+// the order of the binary nodes they take, so children follow their parent and the result does
+// not depend on the number of threads.
 WideBvh collapse(const Bvh& bvh);
 // The same into `wide`, keeping its storage: an animation rebuilds often, and fresh memory for
 // every rebuild costs page faults comparable to the collapse itself.
