@@ -62,7 +62,7 @@ class SlotCosts {
     void fill(uint32_t n) {
         float* out = &cost_[size_t(n) * kWidth];
         if (bvh_.nodes[n].is_leaf()) return std::fill(out, out + kWidth, 0.f);
-        int unused;
+        int unused = 1;
         const float own = bvh_.nodes[n].box().area() + children_cost(n, kWidth, unused);
         out[0] = own;
         for (int k = 2; k <= kWidth; ++k) out[k - 1] = std::min(own, children_cost(n, k, unused));
@@ -71,7 +71,7 @@ class SlotCosts {
     // Appends the frontier of n's subtree in at most k slots. Opening wins ties: the same visits
     // in fewer wide nodes.
     void emit(uint32_t n, int k, uint32_t slots[kWidth], int& count) const {
-        int first_slots;
+        int first_slots = 1;
         if (k >= 2 && !bvh_.nodes[n].is_leaf() && children_cost(n, k, first_slots) <= row(n)[0])
             emit_children(n, k, slots, count);
         else
