@@ -34,10 +34,13 @@ class SlotCosts {
     // The slots of the wide node of binary node b: its subtree's frontier in at most kWidth.
     int open(uint32_t b, uint32_t slots[kWidth]) const {
         int n = 0;
-        if (bvh_.nodes[b].is_leaf())
+        int first_slots = 1;
+        if (bvh_.nodes[b].is_leaf()) {
             slots[n++] = b;
-        else
-            emit_children(b, kWidth, slots, n);
+        } else {
+            children_cost(b, kWidth, first_slots);
+            emit_children(b, kWidth, first_slots, slots, n);
+        }
         return n;
     }
 
@@ -63,9 +66,11 @@ class SlotCosts {
         float* out = &cost_[size_t(n) * kWidth];
         if (bvh_.nodes[n].is_leaf()) return std::fill(out, out + kWidth, 0.f);
         int unused = 1;
-        const float own = bvh_.nodes[n].box().area() + children_cost(n, kWidth, unused);
+        float split[kWidth + 1];  // split[k]: the children's best in k slots
+        for (int k = 2; k <= kWidth; ++k) split[k] = children_cost(n, k, unused);
+        const float own = bvh_.nodes[n].box().area() + split[kWidth];
         out[0] = own;
-        for (int k = 2; k <= kWidth; ++k) out[k - 1] = std::min(own, children_cost(n, k, unused));
+        for (int k = 2; k <= kWidth; ++k) out[k - 1] = std::min(own, split[k]);
     }
 
     // Appends the frontier of n's subtree in at most k slots. Opening wins ties: the same visits
@@ -73,13 +78,13 @@ class SlotCosts {
     void emit(uint32_t n, int k, uint32_t slots[kWidth], int& count) const {
         int first_slots = 1;
         if (k >= 2 && !bvh_.nodes[n].is_leaf() && children_cost(n, k, first_slots) <= row(n)[0])
-            emit_children(n, k, slots, count);
+            emit_children(n, k, first_slots, slots, count);
         else
             slots[count++] = n;
     }
-    void emit_children(uint32_t n, int k, uint32_t slots[kWidth], int& count) const {
-        int first_slots = 1;
-        children_cost(n, k, first_slots);
+    // The children's frontiers, the first in first_slots of the k.
+    void emit_children(uint32_t n, int k, int first_slots, uint32_t slots[kWidth],
+                       int& count) const {
         const uint32_t c = bvh_.nodes[n].first;
         emit(c, first_slots, slots, count);
         emit(c + 1, k - first_slots, slots, count);
