@@ -72,9 +72,10 @@ inline bool trace_any(const Bvh& bvh, const TriangleMesh& mesh, const Ray& ray,
 }
 
 // What rays walk: the wide tree of a mesh's binary tree, with each leaf's triangles copied into
-// packets of four (their current vertices and ids, in leaf order), so that a leaf is one or two
-// runs of memory tested a packet at a time rather than scattered vertices through the index
-// array. A wide leaf slot's `first` is its first packet; its count is still its triangles.
+// packets of eight (their current vertices and ids, in leaf order), so that a leaf is one or two
+// runs of memory tested a packet (AVX2) or half a packet (SSE2) at a time rather than scattered
+// vertices through the index array. A wide leaf slot's `first` is its first packet; its count is
+// still its triangles.
 struct MeshTraceTree {
     WideBvh wide;
     std::vector<TrianglePacket> packets;
@@ -111,28 +112,26 @@ void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh);
 
 namespace detail {
 
-// The lanes in use of the packets from packet k on of a leaf of `count` triangles, up to `lanes`.
+// The lanes in use of a leaf of `count` triangles from its lane k on, up to `lanes`.
 inline int valid_lanes(uint32_t k, uint32_t count, int lanes) {
-    const uint32_t left = count - k * kPacketLanes;
+    const uint32_t left = count - k;
     return left >= uint32_t(lanes) ? (1 << lanes) - 1 : (1 << left) - 1;
 }
 
 // on_lane(packet, lane) for every lane of the leaf's packets that may be hit, in leaf order;
 // stops when it returns true. Returns whether it did. Lanes is the walk's (SseLanes or AvxLanes,
-// see wide.h): the packets are tested Lanes::kPackets at a time.
+// see wide.h): the triangles are tested Lanes::kLanes at a time.
 template <PacketFilter Filter, class Lanes, class OnLane>
 [[gnu::always_inline]] inline bool for_candidates(const MeshTraceTree& tree,
                                                   const PacketRay<Lanes>& pr, uint32_t first,
                                                   uint32_t count, OnLane&& on_lane) {
-    constexpr int step = Lanes::kPackets;
-    const uint32_t packets = packets_for(count);
-    for (uint32_t k = 0; k < packets; k += step) {
-        const TrianglePacket* p = &tree.packets[first + k];
-        const int valid = valid_lanes(k, count, step * kPacketLanes);
-        for (int m = candidate_lanes<Filter>(p, int(packets - k), pr, valid); m != 0; m &= m - 1) {
-            const int lane = __builtin_ctz(unsigned(m));
-            if (on_lane(p[lane / kPacketLanes], lane % kPacketLanes)) return true;
-        }
+    constexpr int step = Lanes::kLanes;
+    for (uint32_t k = 0; k < count; k += step) {
+        const TrianglePacket* p = &tree.packets[first + k / kPacketLanes];
+        const int from = int(k % kPacketLanes);
+        const int valid = valid_lanes(k, count, step);
+        for (int m = candidate_lanes<Filter>(p, from, pr, valid); m != 0; m &= m - 1)
+            if (on_lane(*p, from + __builtin_ctz(unsigned(m)))) return true;
     }
     return false;
 }

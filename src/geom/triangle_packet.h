@@ -1,6 +1,6 @@
 #pragma once
-// Four triangles in SSE lanes, for a leaf's triangles to be tested at once. The packet test is a
-// filter in front of intersect_triangle, never a second definition of a hit: it forms the edge
+// Eight triangles as rows of lanes, for a leaf's triangles to be tested at once. The packet test is
+// a filter in front of intersect_triangle, never a second definition of a hit: it forms the edge
 // functions of the watertight test with the same float operations in the same order, and drops
 // only the lanes where all three are non-zero and of mixed sign. intersect_triangle rejects
 // exactly those lanes on its float path, so every hit, tie and miss is decided by the scalar test
@@ -15,11 +15,11 @@
 
 namespace dr {
 
-inline constexpr int kPacketLanes = 4;
+inline constexpr int kPacketLanes = 8;
 // gamma(3) of float arithmetic (Higham): the relative error bound of a sum of three rounded terms.
 inline constexpr float kGammaFloat3 = 3.f * 0x1p-24f / (1.f - 3.f * 0x1p-24f);
 
-struct alignas(16) TrianglePacket {
+struct alignas(32) TrianglePacket {
     float p[3][3][kPacketLanes];  // [vertex][axis][lane]
     uint32_t prim[kPacketLanes];  // the triangles' ids; lanes past a leaf's end are unused
 
@@ -40,19 +40,21 @@ inline uint32_t packets_for(uint32_t count) {
 }
 
 // The packet test at two widths, written once (candidate_lanes) in GCC's vector extensions:
-// SseLanes tests one packet in SSE lanes, AvxLanes two consecutive packets in AVX lanes. Lane by
-// lane both make the same IEEE operations (no FMA: see base/simd_target.h), so they drop the
-// same lanes. (The pair halves the tests of a leaf of 16: W1 frame 19, one thread, side by side,
-// shadow rays 11.6 -> 11.3 ms.) The arithmetic is operators, which compile to whatever the
-// function they end up in is compiled for; only loads and the sign mask need instructions of
-// their own, and AvxLanes' take no AVX vector by value: clang refuses such calls from baseline
-// code, and the kernel is baseline code until it is inlined into the AVX2 walk.
+// SseLanes tests half a packet in SSE lanes, AvxLanes a whole one in AVX lanes. Lane by lane both
+// make the same IEEE operations (no FMA: see base/simd_target.h), so they drop the same lanes.
+// (Eight lanes to a packet rather than four: a row is one AVX load, not two halves put together.
+// Benchmark, one thread, two alternating pairs of runs: twist's shadow rays 1.06 -> 1.11-1.15 of
+// Embree, explode's primary rays on the refit tree 1.17 -> 1.25, W1 within noise; 8 more bytes
+// per triangle.) The arithmetic is operators, which compile to whatever the function they end
+// up in is compiled for; only loads and the sign mask need instructions of their own, and
+// AvxLanes' take no AVX vector by value: clang refuses such calls from baseline code, and the
+// kernel is baseline code until it is inlined into the AVX2 walk.
 struct SseLanes {
     using V = __m128;
-    static constexpr int kPackets = 1;
-    // Row [v][axis] of the packets from `p` on.
-    static void row(const TrianglePacket* p, int, int v, int a, V& out) {
-        out = _mm_load_ps(p->p[v][a]);
+    static constexpr int kLanes = 4;
+    // Row [v][axis] of packet p, from lane `lane` on.
+    static void row(const TrianglePacket* p, int lane, int v, int a, V& out) {
+        out = _mm_load_ps(p->p[v][a] + lane);
     }
     static void splat(float x, V& out) { out = _mm_set1_ps(x); }
     template <class M>
@@ -63,13 +65,9 @@ struct SseLanes {
 
 struct AvxLanes {
     using V = __m256;
-    static constexpr int kPackets = 2;
-    // `packets` of them left from `p`: a lone last packet fills both halves (its upper lanes are
-    // masked off by the caller), so nothing past the leaf is read.
-    DR_TARGET_AVX2 static void row(const TrianglePacket* p, int packets, int v, int a, V& out) {
-        const TrianglePacket* q = packets > 1 ? p + 1 : p;
-        out = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(p->p[v][a])),
-                                   _mm_load_ps(q->p[v][a]), 1);
+    static constexpr int kLanes = 8;
+    DR_TARGET_AVX2 static void row(const TrianglePacket* p, int, int v, int a, V& out) {
+        out = _mm256_load_ps(p->p[v][a]);
     }
     DR_TARGET_AVX2 static void splat(float x, V& out) { out = _mm256_set1_ps(x); }
     template <class M>
@@ -101,10 +99,9 @@ struct PacketRay {
 // test made primary rays about 3% faster (W1 frame 19, one thread, side by side).
 enum class PacketFilter { line, line_and_behind };
 
-// The lanes among `valid` (a bit per lane) of the Lanes::kPackets packets from `p` (of which
-// `packets` are left in the leaf) that intersect_triangle might hit. Two kinds of lane are
-// dropped, both ones the scalar test rejects on its float path (the second only with
-// PacketFilter::line_and_behind):
+// The lanes among `valid` (a bit per lane) of packet `p`, Lanes::kLanes of them from lane
+// `lane` on, that intersect_triangle might hit. Two kinds of lane are dropped, both ones the scalar
+// test rejects on its float path (the second only with PacketFilter::line_and_behind):
 // - all three edge functions non-zero and of mixed sign: the ray's line misses the triangle;
 // - all three non-zero and of one sign, and the distance provably behind the origin (when tmin
 //   >= 0): a shadow ray meets its own triangle, and the far side of the mesh, there. The scalar
@@ -117,16 +114,16 @@ enum class PacketFilter { line, line_and_behind };
 // call it cost the walk its vector registers (all caller-saved) on every packet; W1 frame 19,
 // one thread, side by side: shadow rays 11.9 -> 11.5 ms.
 template <PacketFilter Filter, class Lanes>
-[[gnu::always_inline]] inline int candidate_lanes(const TrianglePacket* p, int packets,
+[[gnu::always_inline]] inline int candidate_lanes(const TrianglePacket* p, int lane,
                                                   const PacketRay<Lanes>& r, int valid) {
     using V = typename Lanes::V;
     using M = decltype(V{} < V{});  // a lane mask: all bits set or clear
     V ex[3], ey[3], ez[3];          // a, b, c of intersect_triangle, sheared
     for (int v = 0; v < 3; ++v) {
         V x, y, z;
-        Lanes::row(p, packets, v, r.kx, x);
-        Lanes::row(p, packets, v, r.ky, y);
-        Lanes::row(p, packets, v, r.kz, z);
+        Lanes::row(p, lane, v, r.kx, x);
+        Lanes::row(p, lane, v, r.ky, y);
+        Lanes::row(p, lane, v, r.kz, z);
         const V dx = x - r.origin[r.kx], dy = y - r.origin[r.ky], dz = z - r.origin[r.kz];
         ex[v] = dx - r.sx * dz;
         ey[v] = dy - r.sy * dz;
