@@ -21,10 +21,10 @@ struct BuildOptions {
     // (SAH cost 51.0, 50.8, 50.7, 50.5) while the build takes 0.96, 0.98, 1.32 and 1.79 s.
     int sah_bins = 10;
     // A node with at most this many primitives becomes a leaf. Since the trace tree tests a
-    // leaf's triangles several at a time (then four, now eight), big leaves trace faster: W1 frame 19 (832k triangles),
-    // one thread, primary / shadow Mrays/s for leaf sizes 4, 8, 16: 12.4 / 1.70, 14.2 / 2.05,
-    // 15.1 / 2.19; the twist and explode workloads rank them the same. Fewer nodes also make
-    // builds and refits cheaper.
+    // leaf's triangles several at a time (four then, eight now), big leaves trace faster. W1
+    // frame 19 (832k triangles), one thread, primary / shadow Mrays/s for leaf sizes 4, 8, 16:
+    // 12.4 / 1.70, 14.2 / 2.05, 15.1 / 2.19; the twist and explode workloads rank them the same.
+    // Fewer nodes also make builds and refits cheaper.
     int leaf_size = 16;
 };
 

@@ -227,10 +227,11 @@ template <class T>
 // thread, benchmark, two runs each side by side: shadow rays on explode's rebuilt tree 0.84 ->
 // 0.91 of Embree, W1 and twist 1-4% faster). The first four lines from the slot's memory
 // (leaf_memory(first) for a leaf, see walk_closest), chosen without a branch: a node is four
-// lines, and a leaf's first four hold its first packet but for the ids and the last row's tail. Choosing by a
-// branch, with a loop over the leaf's packets, cost more in mispredictions than it gained (the
-// same benchmark, two pairs of runs: explode's shadow rays 0.78 / 0.78 -> 0.81 / 0.79 of Embree
-// on the refit tree, 0.91 / 0.91 -> 0.93 / 0.92 on the rebuilt one; W1 and twist within noise).
+// lines, and a leaf's first four hold its first packet but for the ids and the last row's tail.
+// Choosing by a branch, with a loop over the leaf's packets, cost more in mispredictions than it
+// gained (the same benchmark, two pairs of runs: explode's shadow rays 0.78 / 0.78 -> 0.81 / 0.79
+// of Embree on the refit tree, 0.91 / 0.91 -> 0.93 / 0.92 on the rebuilt one; W1 and twist within
+// noise).
 template <class LeafMemory>
 [[gnu::always_inline]] inline void prefetch_slot(const WideBvh& tree, uint32_t first,
                                                  uint32_t count, LeafMemory& leaf_memory) {
