@@ -1121,13 +1121,14 @@ TEST_CASE("a packet of shadow rays is blocked, ray by ray, where single rays and
 // The frustum test's one promise: it admits every slot that some ray of the packet enters by its
 // own slab test. Boxes are placed to graze the rays: a corner or a face exactly where one ray
 // passes, at random distances, with packets of one origin and of spread origins.
+// Also that it admits no unused slot (the empty box): the packet walks loop over its bits alone.
 TEST_CASE("a packet's frustum test admits every slot that one of its rays enters", "[traverse]") {
     if (!cpu_supports(SimdIsa::avx2)) return;
     std::mt19937 rng(17);
     std::uniform_real_distribution<float> unit(0.f, 1.f);
     MeshTraceTree tree;  // only its root box matters: how far apart origins may lie
     tree.wide.root_box = Aabb{glm::vec3(-100), glm::vec3(100)};
-    size_t entered = 0, missed_by_frustum = 0, packets = 0;
+    size_t entered = 0, missed_by_frustum = 0, packets = 0, unused = 0, unused_admitted = 0;
     for (int k = 0; k < 3000; ++k) {
         Ray rays[kRaysPerPacket];
         const glm::vec3 base =
@@ -1171,9 +1172,17 @@ TEST_CASE("a packet's frustum test admits every slot that one of its rays enters
             node.count[s] = 1;
             boxes[s] = Node{box.min, 0, box.max, 1};
         }
+        const int in_use = k % 4 == 0 ? 1 + int(rng() % (kWidth - 1)) : kWidth;
+        for (int s = in_use; s < kWidth; ++s) {
+            set_slot_box(node, s, Aabb{});
+            node.first[s] = node.count[s] = 0;
+            boxes[s] = Node{Aabb{}.min, 0, Aabb{}.max, 0};
+        }
         float tmax_hi = 0;
         for (const Ray& r : rays) tmax_hi = std::max(tmax_hi, r.tmax);
         const int frustum = detail::frustum_slots(node, packet, tmax_hi);
+        unused += size_t(kWidth - in_use);
+        unused_admitted += size_t(__builtin_popcount(unsigned(frustum) >> in_use));
         for (int s = 0; s < kWidth; ++s)
             for (const Ray& r : rays) {
                 float entry;
@@ -1185,4 +1194,6 @@ TEST_CASE("a packet's frustum test admits every slot that one of its rays enters
     CHECK(packets > 2000);
     CHECK(entered > 10000);
     CHECK(missed_by_frustum == 0);
+    CHECK(unused > 1000);
+    CHECK(unused_admitted == 0);
 }

@@ -159,15 +159,19 @@ inline float greatest_tmax(const float* tmax, int lanes) {
 
 // on_slot(s, lanes_in, entry) for each slot s of n that some ray of `lanes` enters by its own slab
 // test (lanes_in those rays, entry[i] ray i's entry distance), in slot order; frustum_slots skips
-// the slots that none can enter. Slots in use come first; an unused one (first 0, count 0: node
-// 0 is no one's child) has the empty box, which the single-ray walk tests and no ray enters.
+// the slots that none can enter, unused ones among them: their box is empty (+inf .. -inf), so
+// the bound of their entry is +inf (the rays' inverse directions are finite and not zero). The
+// loop runs over that mask's bits, not over the slots in use, so that it branches once per slot
+// worth testing (one thread, two alternating pairs of runs against the loop over the slots: W1's
+// shadow rays 1.00 / 1.05 -> 1.09 / 1.06 of Embree on the rebuilt tree, twist's 1.09 -> 1.20 /
+// 1.23, primary rays 3-10% faster on all three workloads).
 template <class OnSlot>
 DR_TARGET_AVX2 void for_entered_slots(const WideNode& n, const PacketRays& r, int lanes,
                                       const float* tmax, OnSlot&& on_slot) {
     const __m256 t = load_lanes(tmax);
-    const int maybe = frustum_slots(n, r, greatest_tmax(tmax, lanes));
-    for (int s = 0; s < kWidth && (n.count[s] > 0 || n.first[s] != 0); ++s) {
-        if (!(maybe >> s & 1)) continue;
+    for (int maybe = frustum_slots(n, r, greatest_tmax(tmax, lanes)); maybe != 0;
+         maybe &= maybe - 1) {
+        const int s = __builtin_ctz(unsigned(maybe));
         float near[3], far[3];
         for (int a = 0; a < 3; ++a) {
             near[a] = row_at(n, r.rows.near[a], s)[0];
