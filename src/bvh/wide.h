@@ -231,12 +231,17 @@ template <class T>
 // Choosing by a branch, with a loop over the leaf's packets, cost more in mispredictions than it
 // gained (the same benchmark, two pairs of runs: explode's shadow rays 0.78 / 0.78 -> 0.81 / 0.79
 // of Embree on the refit tree, 0.91 / 0.91 -> 0.93 / 0.92 on the rebuilt one; W1 and twist within
-// noise).
+// noise). The choice is a mask, since GCC had compiled `count > 0 ? leaf : node` into a branch
+// again (objdump); two alternating pairs of runs, one thread: W1's shadow rays 1.05 / 1.03 ->
+// 1.09 / 1.08 of Embree on the rebuilt tree, explode's within noise (0.87 / 0.88 -> 0.89 / 0.88
+// on the refit tree). Asking for 320 or 640 bytes of a leaf (its whole first packet, or both) was
+// no better: explode's refit tree 0.84 / 0.88 and 0.83 / 0.86 against 0.86 / 0.87.
 template <class LeafMemory>
 [[gnu::always_inline]] inline void prefetch_slot(const WideBvh& tree, uint32_t first,
                                                  uint32_t count, LeafMemory& leaf_memory) {
     const uintptr_t node = uintptr_t(tree.nodes.data()) + uintptr_t(first) * sizeof(WideNode);
-    const uintptr_t at = count > 0 ? leaf_memory(first) : node;
+    const uintptr_t leaf_mask = uintptr_t(0) - uintptr_t(count > 0);
+    const uintptr_t at = node ^ ((node ^ leaf_memory(first)) & leaf_mask);
     for (uintptr_t line = 0; line < sizeof(WideNode); line += 64)
         _mm_prefetch(reinterpret_cast<const char*>(at + line), _MM_HINT_T0);
 }
