@@ -164,7 +164,7 @@ inline float greatest_tmax(const float* tmax, int lanes) {
 // loop runs over that mask's bits, not over the slots in use, so that it branches once per slot
 // worth testing (one thread, two alternating pairs of runs against the loop over the slots: W1's
 // shadow rays 1.00 / 1.05 -> 1.09 / 1.06 of Embree on the rebuilt tree, twist's 1.09 -> 1.20 /
-// 1.23, primary rays 3-10% faster on all three workloads).
+// 1.23; primary rays' ratios 0-7% higher on W1 and twist, 7-12% on explode).
 template <class OnSlot>
 DR_TARGET_AVX2 void for_entered_slots(const WideNode& n, const PacketRays& r, int lanes,
                                       const float* tmax, OnSlot&& on_slot) {
