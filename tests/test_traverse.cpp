@@ -1197,3 +1197,59 @@ TEST_CASE("a packet's frustum test admits every slot that one of its rays enters
     CHECK(unused > 1000);
     CHECK(unused_admitted == 0);
 }
+
+// Any hit's walk tells the leaf test which leaves the ray enters beyond tmin (kEntersAhead in
+// wide.h), so that it skips the part of the packet test for triangles behind the origin there.
+// Both instruction sets must mark exactly the slots whose entry by the scalar slab test lies
+// beyond tmin, and never a node's slot (whose count must stay 0 to mean a node).
+TEST_CASE("any hit marks the leaves a ray enters beyond its start, in both instruction sets",
+          "[traverse]") {
+    std::mt19937 rng(23);
+    std::uniform_real_distribution<float> unit(0.f, 1.f);
+    size_t ahead = 0, around = 0, wrong = 0;
+    for (int k = 0; k < 2000; ++k) {
+        Ray r;
+        r.origin = glm::vec3(unit(rng), unit(rng), unit(rng));
+        r.dir = drtest::random_unit(rng);
+        r.tmin = k % 3 == 0 ? 0.3f * unit(rng) : 0.f;
+        const BoxRay br(r);
+        WideNode node;
+        Node boxes[kWidth];
+        for (int s = 0; s < kWidth; ++s) {
+            // Boxes around the origin, ahead along the ray, and behind it.
+            const float along = s % 3 == 0 ? 0.f : (s % 3 == 1 ? 2.f : -2.f) * unit(rng);
+            const glm::vec3 c = r.origin + along * r.dir;
+            const glm::vec3 half = 0.05f + 0.5f * glm::vec3(unit(rng), unit(rng), unit(rng));
+            const Aabb box{c - half, c + half};
+            set_slot_box(node, s, box);
+            node.first[s] = 0;
+            node.count[s] = uint32_t(s % 2);  // leaves and nodes
+            boxes[s] = Node{box.min, 0, box.max, 1};
+        }
+        auto check = [&](int hit, int marks) {
+            for (int s = 0; s < kWidth; ++s) {
+                float entry;
+                const bool enters = slab_test(boxes[s], br, r.tmax, entry);
+                wrong += enters != bool(hit >> s & 1);
+                if (!enters) continue;
+                const bool beyond = entry > r.tmin;
+                (beyond ? ahead : around) += 1;
+                const uint32_t count = detail::mark_entered_ahead(node.count[s], marks >> s);
+                wrong += (count & ~detail::kEntersAhead) != node.count[s];
+                wrong += bool(count & detail::kEntersAhead) != (beyond && node.count[s] != 0);
+            }
+        };
+        int marks = 0;
+        const int sse = detail::Sse2Slots::test<false>(node, detail::Sse2Slots::ray(br), r.tmax,
+                                                       nullptr, &marks);
+        check(sse, marks);
+        if (cpu_supports(SimdIsa::avx2)) {
+            const int avx = detail::Avx2Slots::test<false>(node, detail::Avx2Slots::ray(br), r.tmax,
+                                                           nullptr, &marks);
+            check(avx, marks);
+        }
+    }
+    CHECK(ahead > 2000);
+    CHECK(around > 2000);
+    CHECK(wrong == 0);
+}

@@ -188,16 +188,27 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
     bool blocked = false;
     // The ray's leaf test in `Lanes`: whether a leaf's triangles block it, remembered in the cache.
     auto leaf_test = [&]<class Lanes>(Lanes) __attribute__((always_inline)) {
-        return [&, pr = PacketRay<Lanes>(sr) ](uint32_t first, uint32_t count)
+        return [&, pr = PacketRay<Lanes>(sr) ](uint32_t first, uint32_t flagged)
             __attribute__((always_inline)) {
+            const uint32_t count = flagged & ~detail::kEntersAhead;
             uint32_t at = count;
-            blocked = detail::for_candidates<PacketFilter::line_and_behind>(
-                tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
-                    TriangleHit th;
-                    if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;
-                    at = uint32_t(&p - &tree.packets[first]) * kPacketLanes + uint32_t(lane) + 1;
-                    return true;
-                });
+            auto on_lane = [&](const TrianglePacket& p, int lane) {
+                TriangleHit th;
+                if (!intersect_lane(sr, p, lane, ray.tmax, th)) return false;
+                at = uint32_t(&p - &tree.packets[first]) * kPacketLanes + uint32_t(lane) + 1;
+                return true;
+            };
+            // A leaf entered beyond the origin has no triangle behind it to drop. Skipping that
+            // part of the test cannot change an answer (it drops only lanes intersect_triangle
+            // rejects). One thread, two alternating pairs of runs: explode's shadow rays 0.878 /
+            // 0.858 -> 0.907 / 0.909 of Embree on the refit tree, 0.999 / 0.997 -> 1.022 / 1.028 on
+            // the rebuilt one; W1 and twist within noise.
+            if (flagged & detail::kEntersAhead)
+                blocked =
+                    detail::for_candidates<PacketFilter::line>(tree, pr, first, count, on_lane);
+            else
+                blocked = detail::for_candidates<PacketFilter::line_and_behind>(tree, pr, first,
+                                                                                count, on_lane);
             tris += at;
             if (blocked && cache) *cache = {tree.id, first, count};
             return blocked;

@@ -117,7 +117,8 @@ struct AvxRay {
 // The slab test of traverse.h on the slots [g, g + 4) in SSE lanes: _mm_max_ps(a, b) is
 // `a > b ? a : b` and _mm_min_ps(a, b) is `a < b ? a : b`, exactly the scalar selections, so NaN
 // lanes are ignored the same way. Entry distances go to `entry` when Entries (closest hit orders
-// and culls by them; any hit needs none); returns the mask of lanes hit.
+// and culls by them; any hit needs none); returns the mask of lanes hit. With `ahead`, it also gets
+// the lanes whose entry lies beyond tmin (the ray starts outside the box, before it).
 struct Sse2Slots {
     using Lanes = SseLanes;  // how the leaves' triangle packets are tested
     static SseRay ray(const BoxRay& r) {
@@ -131,8 +132,10 @@ struct Sse2Slots {
         return w;
     }
     template <bool Entries>
-    static int test(const WideNode& n, const SseRay& r, float tmax, float entry[kWidth]) {
+    static int test(const WideNode& n, const SseRay& r, float tmax, float entry[kWidth],
+                    int* ahead = nullptr) {
         int hit = 0;
+        if (ahead) *ahead = 0;
         for (int g = 0; g < kWidth; g += 4) {
             __m128 t0 = r.tmin, t1 = _mm_set1_ps(tmax);
             for (int a = 0; a < 3; ++a) {
@@ -146,6 +149,7 @@ struct Sse2Slots {
             if constexpr (Entries) _mm_storeu_ps(entry + g, t0);
             const __m128 exit = _mm_mul_ps(t1, _mm_set1_ps(1.f + 2.f * kGamma3));  // widen()
             hit |= _mm_movemask_ps(_mm_cmple_ps(t0, exit)) << g;
+            if (ahead) *ahead |= _mm_movemask_ps(_mm_cmpgt_ps(t0, r.tmin)) << g;
         }
         return hit;
     }
@@ -180,7 +184,7 @@ struct Avx2Slots {
     }
     template <bool Entries>
     DR_TARGET_AVX2 static int test(const WideNode& n, const AvxRay& r, float tmax,
-                                   float entry[kWidth]) {
+                                   float entry[kWidth], int* ahead = nullptr) {
         __m256 t0 = r.tmin, t1 = _mm256_set1_ps(tmax);
         for (int a = 0; a < 3; ++a) {
             const __m256 lo = _mm256_load_ps(row_at(n, r.rows.near[a], 0));
@@ -192,6 +196,7 @@ struct Avx2Slots {
         }
         if constexpr (Entries) _mm256_storeu_ps(entry, t0);
         const __m256 exit = _mm256_mul_ps(t1, _mm256_set1_ps(1.f + 2.f * kGamma3));  // widen()
+        if (ahead) *ahead = _mm256_movemask_ps(_mm256_cmp_ps(t0, r.tmin, _CMP_GT_OQ));
         return _mm256_movemask_ps(_mm256_cmp_ps(t0, exit, _CMP_LE_OQ));
     }
     // Sse2Slots::used in three instructions.
@@ -327,6 +332,16 @@ struct SlotRef {
     uint32_t first, count;
 };
 
+// Set in the count of a leaf slot (never a node's: its count stays 0) that the ray enters beyond
+// tmin, as any hit's walk hands it to the leaf test; a leaf holds at most 255 triangles, so the bit
+// is free. Every triangle of such a leaf lies in its box, which the ray's line meets only beyond
+// tmin >= 0, so the leaf test may skip the packet test's part for triangles behind the origin
+// (any_hit in mesh_bvh.h).
+inline constexpr uint32_t kEntersAhead = 0x80000000u;
+inline uint32_t mark_entered_ahead(uint32_t count, int ahead_bit) {
+    return count | ((uint32_t(ahead_bit & 1) & uint32_t(count != 0)) << 31);
+}
+
 // Any hit's walk, the same contract as walk_closest's except that tmax is fixed and the leaf
 // test returns true to end the walk (pbrt's IntersectP). A fixed
 // tmax never culls a slot the ray entered, so the walk keeps no entry distances; and since the
@@ -351,14 +366,15 @@ template <class Slots, class Leaf, class LeafMemory>
         } else {
             const WideNode& n = tree.nodes[cur.first];
             boxes += Slots::used(n);
-            int hit = Slots::template test<false>(n, wr, tmax, nullptr);
+            int ahead;
+            int hit = Slots::template test<false>(n, wr, tmax, nullptr, &ahead);
             if (hit != 0) {
                 const int s = __builtin_ctz(unsigned(hit));
-                cur = {n.first[s], n.count[s]};
+                cur = {n.first[s], mark_entered_ahead(n.count[s], ahead >> s)};
                 prefetch_slot(tree, cur.first, cur.count, leaf_memory);
                 for (hit &= hit - 1; hit != 0; hit &= hit - 1) {
-                    const SlotRef e{n.first[__builtin_ctz(unsigned(hit))],
-                                    n.count[__builtin_ctz(unsigned(hit))]};
+                    const int k = __builtin_ctz(unsigned(hit));
+                    const SlotRef e{n.first[k], mark_entered_ahead(n.count[k], ahead >> k)};
                     prefetch_slot(tree, e.first, e.count, leaf_memory);
                     stack[top++] = e;
                 }
