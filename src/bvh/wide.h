@@ -342,8 +342,9 @@ inline uint32_t mark_entered_ahead(uint32_t count, int ahead_bit) {
     return count | ((uint32_t(ahead_bit & 1) & uint32_t(count != 0)) << 31);
 }
 
-// Any hit's walk, the same contract as walk_closest's except that tmax is fixed and the leaf
-// test returns true to end the walk (pbrt's IntersectP). A fixed
+// Any hit's walk, the same contract as walk_closest's except that tmax is fixed, the leaf test
+// returns true to end the walk (pbrt's IntersectP), and the count it is handed carries
+// kEntersAhead for a leaf the ray enters beyond tmin (mask it off before use). A fixed
 // tmax never culls a slot the ray entered, so the walk keeps no entry distances; and since the
 // first hit ends it wherever it is, it keeps no order either: the lowest slot hit is visited
 // next and the others are pushed. Nearest first cost more than it saved: on W1 frame 19 (one
