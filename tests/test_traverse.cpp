@@ -1009,6 +1009,51 @@ TEST_CASE("a packet of rays gets, ray by ray, what single rays and brute force g
     set_trace_isa(chosen);
 }
 
+// The normal a hit reports is the mesh's own, bit for bit: the shadow ray a renderer sets up from
+// it is then the one it would set up from the mesh. A miss leaves the normal as it was.
+TEST_CASE(
+    "a hit reports its triangle's geometric normal as the mesh gives it, single and in packets",
+    "[traverse]") {
+    const SimdIsa chosen = trace_isa();
+    const glm::vec3 untouched(7.f, -3.f, 5.f);
+    for_each_trace_tree([&](const Case& cs, int pose, const MeshTraceTree& tree) {
+        std::vector<Ray> rays = camera_rays(cs.mesh, 32, {0.2f, 0.3f, 1.1f});
+        for (const Ray& r : sun_rays(cs.mesh, 8)) rays.push_back(r);
+        for (SimdIsa isa : kSimdIsas) {
+            if (!cpu_supports(isa)) continue;
+            set_trace_isa(isa);
+            INFO(cs.name << (pose ? ", deformed" : ", rest") << ", " << to_string(isa));
+            std::vector<Hit> packed(rays.size());
+            std::vector<glm::vec3> packed_normals(rays.size(), untouched);
+            TraceCounters c;
+            trace_closest_packet(tree, rays.data(), int(rays.size()), packed.data(), c,
+                                 packed_normals.data());
+            size_t hits = 0, misses = 0, wrong = 0;
+            for (size_t i = 0; i < rays.size(); ++i) {
+                glm::vec3 normal = untouched;
+                const Hit h = trace_closest(tree, rays[i], c, &normal);
+                REQUIRE(h.prim == packed[i].prim);
+                if (!h.found()) {
+                    ++misses;
+                    wrong += normal != untouched || packed_normals[i] != untouched;
+                    continue;
+                }
+                ++hits;
+                const glm::uvec3 t = cs.mesh.indices[h.prim];
+                const glm::vec3 p0 = cs.mesh.current[t.x];
+                const glm::vec3 expected =
+                    glm::cross(cs.mesh.current[t.y] - p0, cs.mesh.current[t.z] - p0);
+                wrong += std::memcmp(&normal, &expected, sizeof expected) != 0 ||
+                         std::memcmp(&packed_normals[i], &expected, sizeof expected) != 0;
+            }
+            CHECK(hits > 100);
+            CHECK(misses > 0);
+            CHECK(wrong == 0);
+        }
+    });
+    set_trace_isa(chosen);
+}
+
 TEST_CASE("a packet counts, per ray, the boxes and triangles that ray was tested against",
           "[traverse]") {
     const TriangleMesh mesh = make_torus(1.f, 0.3f, 24, 12);

@@ -147,8 +147,9 @@ inline auto leaf_memory_of(const MeshTraceTree& tree) {
 
 }  // namespace detail
 
-// closest_hit of traverse.h on a trace tree. take(prim, triangle_hit, best) is offered every
-// triangle hit within best.t and keeps it if it is closer; the walk then culls by best.t.
+// closest_hit of traverse.h on a trace tree. take(packet, lane, triangle_hit, best) is offered
+// every triangle hit within best.t (triangle packet.prim[lane]) and keeps it if it is closer; the
+// walk then culls by best.t.
 template <class HitT, class Take>
 void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& take,
                  TraceCounters& counters) {
@@ -166,7 +167,7 @@ void closest_hit(const MeshTraceTree& tree, const Ray& ray, HitT& best, Take&& t
                 return detail::for_candidates<PacketFilter::line>(
                     tree, pr, first, count, [&](const TrianglePacket& p, int lane) {
                         TriangleHit th;
-                        if (intersect_lane(sr, p, lane, best.t, th)) take(p.prim[lane], th, best);
+                        if (intersect_lane(sr, p, lane, best.t, th)) take(p, lane, th, best);
                         return false;
                     });
             };
@@ -225,16 +226,42 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
     return blocked;
 }
 
-inline Hit trace_closest(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters) {
+// The hit triangle's lane, for its normal once the walk is done; set with the hit, read only if
+// there is one (left uninitialised: packets of rays keep eight of these).
+struct HitLane {
+    const TrianglePacket* packet;
+    int lane;
+};
+
+// Keeps a triangle hit in `h` if it is closer, and where it lies in `at`.
+inline void take_closer(const TrianglePacket& p, int lane, const TriangleHit& th, Hit& h,
+                        HitLane& at) {
+    if (!closer(th.t, p.prim[lane], h)) return;
+    h = {th.t, p.prim[lane], th.u, th.v};
+    at = {&p, lane};
+}
+
+// With `normal`, a hit also gives its triangle's geometric_normal (triangle_packet.h), from the
+// packet the walk has just read, as Embree's RTCHit gives Ng. A shadow ray leaves along it; read
+// from the mesh, it cost misses on the index and vertex loads, which the walks never touch (perf:
+// 69% of the benchmark's shadow set-up). One thread, two alternating pairs: W1's shadow pass 2.20-
+// 2.25 -> 2.97-3.07 Mrays/s (Embree, from its Ng: 1.98-2.10 -> 2.64-2.80); primary rays 1-4%
+// slower for it (twist's ratio to Embree 1.54 -> 1.50).
+inline Hit trace_closest(const MeshTraceTree& tree, const Ray& ray, TraceCounters& counters,
+                         glm::vec3* normal = nullptr) {
     Hit best;
     best.t = ray.tmax;
+    HitLane at;
     closest_hit(
         tree, ray, best,
-        [](uint32_t p, const TriangleHit& th, Hit& h) {
-            if (closer(th.t, p, h)) h = {th.t, p, th.u, th.v};
+        [&](const TrianglePacket& p, int lane, const TriangleHit& th, Hit& h) {
+            take_closer(p, lane, th, h, at);
         },
         counters);
-    if (!best.found()) best.t = std::numeric_limits<float>::infinity();
+    if (!best.found())
+        best.t = std::numeric_limits<float>::infinity();
+    else if (normal)
+        *normal = at.packet->geometric_normal(at.lane);
     return best;
 }
 

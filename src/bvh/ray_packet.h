@@ -382,7 +382,7 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
                 tree, leaf_rays[i], first, count, [&](const TrianglePacket& q, int j) {
                     TriangleHit th;
                     if (intersect_lane(sheared[i], q, j, best[i].t, th)) {
-                        take(i, q.prim[j], th, best[i]);
+                        take(i, q, j, th, best[i]);
                         p.tmax[i] = best[i].t;
                     }
                     return false;
@@ -501,7 +501,8 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
 }  // namespace detail
 
 // closest_hit of mesh_bvh.h for rays[0, n), n <= kRaysPerPacket: best[i].t is ray i's tmax on
-// entry, and take(i, prim, triangle_hit, best[i]) is offered each hit of ray i within best[i].t.
+// entry, and take(i, packet, lane, triangle_hit, best[i]) is offered each hit of ray i within
+// best[i].t, as closest_hit's take is.
 // The rays walk together when the CPU has AVX2 and they share an origin, the signs of their
 // direction and the axis they are sheared along, as a camera's neighbouring pixels do (except
 // across the image's centre lines); otherwise one by one. Returns how many walked together (n or
@@ -515,7 +516,9 @@ int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* 
     for (int i = 0; i < n; ++i)
         closest_hit(
             tree, rays[i], best[i],
-            [&](uint32_t prim, const TriangleHit& th, HitT& b) { take(i, prim, th, b); },
+            [&](const TrianglePacket& p, int lane, const TriangleHit& th, HitT& b) {
+                take(i, p, lane, th, b);
+            },
             counters[i]);
     return 0;
 }
@@ -535,26 +538,32 @@ inline int any_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, boo
 }
 
 // trace_closest of mesh_bvh.h for rays[0, n), kRaysPerPacket at a time: hits[i] is what
-// trace_closest(tree, rays[i]) returns. Returns how many rays walked in packets.
+// trace_closest(tree, rays[i], normals + i) returns (normals may be null). Returns how many rays
+// walked in packets.
 inline int trace_closest_packet(const MeshTraceTree& tree, const Ray* rays, int n, Hit* hits,
-                                TraceCounters& counters) {
+                                TraceCounters& counters, glm::vec3* normals = nullptr) {
     int together = 0;
     for (int at = 0; at < n; at += kRaysPerPacket) {
         const int m = std::min(kRaysPerPacket, n - at);
         TraceCounters work[kRaysPerPacket];
+        HitLane where[kRaysPerPacket];
         for (int i = 0; i < m; ++i) {
             hits[at + i] = Hit{};
             hits[at + i].t = rays[at + i].tmax;
         }
         together += closest_hit_packet(
             tree, rays + at, m, hits + at,
-            [](int, uint32_t p, const TriangleHit& th, Hit& h) {
-                if (closer(th.t, p, h)) h = {th.t, p, th.u, th.v};
+            [&](int i, const TrianglePacket& p, int lane, const TriangleHit& th, Hit& h) {
+                take_closer(p, lane, th, h, where[i]);
             },
             work);
         for (int i = 0; i < m; ++i) {
             counters += work[i];
-            if (!hits[at + i].found()) hits[at + i].t = std::numeric_limits<float>::infinity();
+            Hit& h = hits[at + i];
+            if (!h.found())
+                h.t = std::numeric_limits<float>::infinity();
+            else if (normals)
+                normals[at + i] = where[i].packet->geometric_normal(where[i].lane);
         }
     }
     return together;

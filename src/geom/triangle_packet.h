@@ -26,6 +26,12 @@ struct alignas(32) TrianglePacket {
     glm::vec3 vertex(int v, int lane) const {
         return {p[v][0][lane], p[v][1][lane], p[v][2][lane]};
     }
+    // cross(p1 - p0, p2 - p0) of the lane's triangle, unnormalised: from the mesh's vertices
+    // gathered here, so bit for bit what the mesh itself gives.
+    glm::vec3 geometric_normal(int lane) const {
+        const glm::vec3 p0 = vertex(0, lane);
+        return glm::cross(vertex(1, lane) - p0, vertex(2, lane) - p0);
+    }
     void set(int lane, uint32_t id, const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2) {
         const glm::vec3* v[3] = {&p0, &p1, &p2};
         for (int k = 0; k < 3; ++k)

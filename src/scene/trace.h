@@ -43,7 +43,8 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
             const MeshObject& obj = scene.meshes[inst.mesh];
             closest_hit(
                 obj.trace, to_object(inst, ray), h,
-                [&](uint32_t p, const TriangleHit& th, SceneHit& hh) {
+                [&](const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& hh) {
+                    const uint32_t p = q.prim[lane];
                     if (closer(th.t, i, p, hh)) hh = {th.t, i, p, th.u, th.v};
                 },
                 counters);
@@ -79,7 +80,8 @@ inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, Scene
             for (int i = 0; i < m; ++i) local[i] = to_object(inst, rays[at + i]);
             closest_hit_packet(
                 scene.meshes[inst.mesh].trace, local, m, hits + at,
-                [k](int, uint32_t p, const TriangleHit& th, SceneHit& h) {
+                [k](int, const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& h) {
+                    const uint32_t p = q.prim[lane];
                     if (closer(th.t, k, p, h)) h = {th.t, k, p, th.u, th.v};
                 },
                 work + at);

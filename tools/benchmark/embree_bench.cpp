@@ -63,6 +63,9 @@ struct Shadow {
 struct PixelHit {
     float t = kInf;
     uint32_t prim = kNoHit;
+    // The hit triangle's geometric normal, unnormalised, as each engine's hit reports it (Embree's
+    // RTCHit::Ng, deformray's trace_closest normal): the shadow ray leaves along it.
+    glm::vec3 ng{0};
     bool found() const { return prim != kNoHit; }
 };
 
@@ -82,8 +85,7 @@ struct PassTimes {
 // row; occluded(origins, dir, n, blocked, counters) fills blocked[0, n) for the shadow rays of n
 // hit pixels of a row, in order.
 template <class Engine>
-PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Camera& cam,
-                      const Shadow& shadow, Frame& out) {
+PassTimes trace_frame(const Engine& engine, const Camera& cam, const Shadow& shadow, Frame& out) {
     const int res = cam.res;
     out.hits.assign(size_t(res) * res, PixelHit{});
     out.shadowed.assign(size_t(res) * res, 0);
@@ -127,9 +129,7 @@ PassTimes trace_frame(const Engine& engine, const TriangleMesh& mesh, const Came
                     const PixelHit h = out.hits[i];
                     if (!h.found()) continue;
                     const glm::vec3 d = cam.dir(x, y);
-                    const glm::uvec3 tri = mesh.indices[h.prim];
-                    const glm::vec3 p0 = mesh.current[tri.x];
-                    glm::vec3 ng = glm::cross(mesh.current[tri.y] - p0, mesh.current[tri.z] - p0);
+                    glm::vec3 ng = h.ng;
                     const float len = glm::length(ng);
                     ng = len > 0 ? ng / len : glm::vec3(0);
                     if (glm::dot(ng, d) > 0) ng = -ng;
@@ -177,16 +177,17 @@ class DeformrayEngine {
                  TraceCounters& tc) const {
         Ray rays[kRaysPerPacket];
         Hit hits[kRaysPerPacket];
+        glm::vec3 normals[kRaysPerPacket];
         for (int i = 0; i < n; ++i) {
             rays[i].origin = o;
             rays[i].dir = dirs[i];
         }
         if (packets_)
-            trace_closest_packet(trace_, rays, n, hits, tc);
+            trace_closest_packet(trace_, rays, n, hits, tc, normals);
         else
-            for (int i = 0; i < n; ++i) hits[i] = trace_closest(trace_, rays[i], tc);
+            for (int i = 0; i < n; ++i) hits[i] = trace_closest(trace_, rays[i], tc, normals + i);
         for (int i = 0; i < n; ++i)
-            out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim} : PixelHit{};
+            out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim, normals[i]} : PixelHit{};
     }
     // Packets of a row's shadow rays, as the renderer traces a span's; one cache per thread, as
     // the renderer keeps one per light and span of pixels (render.cpp): each thread's rays are
@@ -334,7 +335,7 @@ class EmbreeEngine {
         rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
         rtcIntersect1(scene_, &context, &rh);
         if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return {};
-        return {rh.ray.tfar, rh.hit.primID};
+        return {rh.ray.tfar, rh.hit.primID, {rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z}};
     }
     bool occluded(const glm::vec3& o, const glm::vec3& d, TraceCounters&) const {
         RTCIntersectContext context;
@@ -437,7 +438,7 @@ void run_sequence(Engine& engine, int every, const Setup& s, bool record, Policy
             engine.refit();
         const double update_ms = clock.ms();
         (rebuild ? out.build_ms : out.refit_ms).push_back(update_ms);
-        const PassTimes pt = trace_frame(engine, s.workload.mesh, s.camera, s.shadow, frame);
+        const PassTimes pt = trace_frame(engine, s.camera, s.shadow, frame);
         total_ms += update_ms + pt.primary_ms + pt.shadow_ms;
         if (f == s.frames - 1) {
             // Throughput: the last frame's passes, traced trace_repeats times in all (one pass
@@ -449,8 +450,7 @@ void run_sequence(Engine& engine, int every, const Setup& s, bool record, Policy
             out.last_shadow_work = pt.shadow_work;
             Frame again;
             for (int k = 1; k < s.trace_repeats; ++k) {
-                const PassTimes more =
-                    trace_frame(engine, s.workload.mesh, s.camera, s.shadow, again);
+                const PassTimes more = trace_frame(engine, s.camera, s.shadow, again);
                 out.last_primary_ms.push_back(more.primary_ms);
                 out.last_shadow_ms.push_back(more.shadow_ms);
             }
