@@ -173,6 +173,38 @@ TEST_CASE("wide tree: refit with the binary tree, boxes and vertices equal a pla
     }
 }
 
+// The refit's gather bounds each triangle in SSE lanes; the plain refit, through
+// mesh.triangle_bounds, in scalar code. Both must make the same choice for every pair of values,
+// also where min and max are not symmetric: zeros of either sign, infinities and NaN.
+TEST_CASE("wide tree: refit boxes keep the scalar choices for signed zeros, infinities and NaN",
+          "[wide]") {
+    TriangleMesh mesh = make_triangle_soup(600, 0.2f, 11);
+    Bvh bvh = build_bvh(mesh, {});
+    MeshTraceTree tree = make_trace_tree(bvh, mesh);
+    const float inf = std::numeric_limits<float>::infinity();
+    const float specials[] = {-0.f, 0.f, inf, -inf, std::numeric_limits<float>::quiet_NaN()};
+    std::mt19937 rng(5);
+    for (glm::vec3& p : mesh.current)
+        for (int a = 0; a < 3; ++a)
+            if (rng() % 3 == 0) p[a] = specials[rng() % std::size(specials)];
+    Bvh plain = bvh;
+    refit(plain, mesh);
+    refit_mesh_tree(bvh, tree, mesh);
+    CHECK(drtest::same_bits(bvh, plain));
+    // The scalar choice keeps NaN out of every box (it is never the value kept) and maps -0 to +0,
+    // and the leaves do meet such values: a choice made the other way round shows.
+    size_t infinite = 0, bad = 0;
+    for (const Node& n : plain.nodes)
+        for (int a = 0; a < 3; ++a) {
+            const float lo = n.box().min[a], hi = n.box().max[a];
+            infinite += std::isinf(lo) || std::isinf(hi);
+            bad += std::isnan(lo) || std::isnan(hi) || (lo == 0.f && std::signbit(lo)) ||
+                   (hi == 0.f && std::signbit(hi));
+        }
+    CHECK(infinite > 100);
+    CHECK(bad == 0);
+}
+
 TEST_CASE("wide tree: collapse and refit give the same bits on one thread and on all", "[wide]") {
     // Large enough for the parallel paths: marking tasks, fill chunks and refit subtrees.
     TriangleMesh mesh = make_triangle_soup(120000, 0.01f, 4);

@@ -1,10 +1,12 @@
 #include "bvh/mesh_bvh.h"
-#include <atomic>
 
+#include <immintrin.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <atomic>
 #include <cassert>
+#include <limits>
 #include <utility>
 
 #include "base/huge_pages.h"
@@ -35,18 +37,43 @@ void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options
 
 namespace {
 
+// A point as (x, y, z, 0), read without touching the bytes past it.
+inline __m128 load_point(const glm::vec3& p) {
+    const __m128 xy = _mm_loadl_pi(_mm_setzero_ps(), reinterpret_cast<const __m64*>(&p.x));
+    return _mm_movelh_ps(xy, _mm_load_ss(&p.z));
+}
+
+// The box of triangle_box (aabb.h) and of growing `lo`, `hi` by it, in SSE lanes: glm::min(m, p)
+// is `p < m ? p : m`, which is _mm_min_ps(p, m) (and max likewise), so every lane makes the same
+// choice, NaN included, and the box is bit for bit the scalar one. The refit is mostly this
+// gather (perf: 60% of it), and the scalar box was most of the gather's arithmetic. Two
+// alternating pairs of runs: W1's refit 12.9 / 13.4 -> 10.8 / 10.9 ms on one thread; on two,
+// twist's 0.60 / 0.60 -> 0.48 / 0.49 of Embree's time, W1's 0.48 / 0.51 -> 0.43 / 0.44.
+inline void grow_by_triangle(__m128 a, __m128 b, __m128 c, __m128& lo, __m128& hi) {
+    const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+    const __m128 zero = _mm_setzero_ps();
+    const __m128 tlo = _mm_min_ps(c, _mm_min_ps(b, _mm_min_ps(a, inf)));
+    const __m128 thi = _mm_max_ps(c, _mm_max_ps(b, _mm_max_ps(a, _mm_sub_ps(zero, inf))));
+    lo = _mm_min_ps(_mm_add_ps(tlo, zero), lo);  // + 0: Aabb::canonical
+    hi = _mm_max_ps(_mm_add_ps(thi, zero), hi);
+}
+
 // The packets of a leaf holding `prims` (their index triples in `tris`), from the mesh's current
 // positions; returns their box, the same as mesh_prims_bounds.
 Aabb gather_leaf(const TriangleMesh& mesh, std::span<const uint32_t> prims, const glm::uvec3* tris,
                  TrianglePacket* out) {
-    Aabb box;
+    __m128 lo = _mm_set1_ps(std::numeric_limits<float>::infinity());
+    __m128 hi = _mm_set1_ps(-std::numeric_limits<float>::infinity());
     for (size_t i = 0; i < prims.size(); ++i) {
         const glm::uvec3 t = tris[i];
-        const glm::vec3 p0 = mesh.current[t.x], p1 = mesh.current[t.y], p2 = mesh.current[t.z];
+        const glm::vec3 &p0 = mesh.current[t.x], &p1 = mesh.current[t.y], &p2 = mesh.current[t.z];
         out[i / kPacketLanes].set(int(i % kPacketLanes), prims[i], p0, p1, p2);
-        box.grow(triangle_box(p0, p1, p2));  // as mesh.triangle_bounds
+        grow_by_triangle(load_point(p0), load_point(p1), load_point(p2), lo, hi);
     }
-    return box;
+    alignas(16) float l[4], h[4];
+    _mm_store_ps(l, lo);
+    _mm_store_ps(h, hi);
+    return {{l[0], l[1], l[2]}, {h[0], h[1], h[2]}};
 }
 
 // How far ahead of the triangle being gathered its successors' memory is asked for: the cost of
