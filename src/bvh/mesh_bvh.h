@@ -241,6 +241,15 @@ inline void take_closer(const TrianglePacket& p, int lane, const TriangleHit& th
     at = {&p, lane};
 }
 
+// A closest hit once its walk is done: a miss's t becomes +inf, and a hit gives its triangle's
+// geometric_normal when `normal` is not null.
+inline void finish_closest(Hit& h, const HitLane& at, glm::vec3* normal) {
+    if (!h.found())
+        h.t = std::numeric_limits<float>::infinity();
+    else if (normal)
+        *normal = at.packet->geometric_normal(at.lane);
+}
+
 // With `normal`, a hit also gives its triangle's geometric_normal (triangle_packet.h), from the
 // packet the walk has just read, as Embree's RTCHit gives Ng. A shadow ray leaves along it; read
 // from the mesh, it cost misses on the index and vertex loads, which the walks never touch (perf:
@@ -258,10 +267,7 @@ inline Hit trace_closest(const MeshTraceTree& tree, const Ray& ray, TraceCounter
             take_closer(p, lane, th, h, at);
         },
         counters);
-    if (!best.found())
-        best.t = std::numeric_limits<float>::infinity();
-    else if (normal)
-        *normal = at.packet->geometric_normal(at.lane);
+    finish_closest(best, at, normal);
     return best;
 }
 

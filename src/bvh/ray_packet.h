@@ -559,11 +559,7 @@ inline int trace_closest_packet(const MeshTraceTree& tree, const Ray* rays, int 
             work);
         for (int i = 0; i < m; ++i) {
             counters += work[i];
-            Hit& h = hits[at + i];
-            if (!h.found())
-                h.t = std::numeric_limits<float>::infinity();
-            else if (normals)
-                normals[at + i] = where[i].packet->geometric_normal(where[i].lane);
+            finish_closest(hits[at + i], where[i], normals ? normals + at + i : nullptr);
         }
     }
     return together;
