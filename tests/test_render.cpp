@@ -480,19 +480,33 @@ Scene instanced_scene(int copies) {
     return s;
 }
 
-}  // namespace
-
-TEST_CASE("camera and shadow rays traced as packets through a scene hit what single rays hit",
-          "[render]") {
+// body(scene, camera) on instanced_scene(n) for each n of `copies`, changed by prepare(scene) and
+// refit at frame 0, under every instruction set this CPU has (the chosen one restored after).
+template <class Prepare, class Body>
+void for_each_instanced_scene(std::initializer_list<int> copies, Prepare&& prepare, Body&& body) {
     const SimdIsa chosen = trace_isa();
-    for (int copies : {1, 5, int(kPacketInstances) + 4}) {
-        Scene s = instanced_scene(copies);
+    for (int n : copies) {
+        Scene s = instanced_scene(n);
+        prepare(s);
         update_scene(s, 0, 0.f, RebuildPolicy::parse("refit"), BuildOptions{});
         const Camera cam(s.camera, 96, 64);
         for (SimdIsa isa : kSimdIsas) {
             if (!cpu_supports(isa)) continue;
             set_trace_isa(isa);
-            INFO(copies << " instances, " << to_string(isa));
+            INFO(n << " instances, " << to_string(isa));
+            body(s, cam);
+        }
+    }
+    set_trace_isa(chosen);
+}
+
+}  // namespace
+
+TEST_CASE("camera and shadow rays traced as packets through a scene hit what single rays hit",
+          "[render]") {
+    const auto as_made = [](Scene&) {};
+    for_each_instanced_scene(
+        {1, 5, int(kPacketInstances) + 4}, as_made, [](const Scene& s, const Camera& cam) {
             size_t differ = 0, hits = 0, spans = 0, shadow_differ = 0, shadowed = 0;
             for (int y = 0; y < 64; ++y)
                 for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
@@ -535,7 +549,69 @@ TEST_CASE("camera and shadow rays traced as packets through a scene hit what sin
             CHECK(shadow_differ == 0);
             CHECK(shadowed > 0);
             CHECK(shadowed < hits);
-        }
-    }
-    set_trace_isa(chosen);
+        });
+}
+
+TEST_CASE("a scene hit reports its triangle's world-space geometric normal, single and in packets",
+          "[render]") {
+    const glm::vec3 untouched(7.f, -3.f, 5.f);
+    // Every third copy mirrored and stretched, so that the normal matrix is neither a rotation nor
+    // orientation-preserving there.
+    const auto mirror_some = [](Scene& s) {
+        for (size_t k = 0; k < s.instances.size(); k += 3)
+            set_transform(s.instances[k],
+                          glm::scale(s.instances[k].to_world, glm::vec3(1.3f, -0.6f, 0.9f)));
+    };
+    // Packets walk each instance in turn, or go one by one (more than kPacketInstances).
+    for_each_instanced_scene(
+        {5, int(kPacketInstances) + 4}, mirror_some, [&](const Scene& s, const Camera& cam) {
+            size_t hits = 0, misses = 0, mirrored = 0, differ = 0, wrong = 0;
+            // Rows of the image, and a last one of rays up into the empty sky above it.
+            for (int y = 0; y <= 64; ++y)
+                for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
+                    Ray rays[12];
+                    for (int i = 0; i < 12; ++i) {
+                        rays[i] = cam.ray(float(x0 + i) + 0.3f, float(y) + 0.6f);
+                        if (y == 64)
+                            rays[i].dir = glm::normalize(glm::vec3(0.01f * float(i), 1, 0));
+                    }
+                    SceneHit packed[12];
+                    TraceCounters work[12];
+                    glm::vec3 packed_normals[12];
+                    std::fill(packed_normals, packed_normals + 12, untouched);
+                    trace_scene_packet(s, rays, 12, packed, work, packed_normals);
+                    for (int i = 0; i < 12; ++i) {
+                        TraceCounters c;
+                        glm::vec3 normal = untouched;
+                        const SceneHit h = trace_scene(s, rays[i], c, &normal);
+                        differ += std::memcmp(&h, &packed[i], sizeof h) != 0 ||
+                                  std::memcmp(&normal, &packed_normals[i], sizeof normal) != 0;
+                        if (!h.found()) {
+                            ++misses;
+                            wrong += normal != untouched;
+                            continue;
+                        }
+                        ++hits;
+                        // The oracle: the cross product of the triangle's world-space edges, whose
+                        // direction the normal must have (reversed where to_world mirrors).
+                        const Instance& inst = s.instances[h.inst];
+                        const TriangleMesh& mesh = s.meshes[inst.mesh].mesh;
+                        const glm::uvec3 t = mesh.indices[h.prim];
+                        glm::dvec3 p[3];
+                        for (int v = 0; v < 3; ++v)
+                            p[v] = glm::dvec3(inst.to_world * glm::vec4(mesh.current[t[v]], 1.f));
+                        const glm::dvec3 edges = glm::cross(p[1] - p[0], p[2] - p[0]);
+                        const bool mirror = glm::determinant(glm::mat3(inst.to_world)) < 0.f;
+                        mirrored += mirror;
+                        const double along =
+                            glm::dot(glm::normalize(glm::dvec3(normal)), glm::normalize(edges));
+                        wrong += (mirror ? -along : along) < 1.0 - 1e-5;
+                    }
+                }
+            CHECK(differ == 0);
+            CHECK(wrong == 0);
+            CHECK(hits > 200);
+            CHECK(mirrored > 20);
+            CHECK(misses > 0);
+        });
 }

@@ -33,9 +33,34 @@ inline Ray to_object(const Instance& inst, const Ray& r) {
     return local;
 }
 
-inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters) {
+// Keeps a triangle hit of instance `inst` in `h` if it is closer, and where it lies in `at`.
+inline void take_closer(uint32_t inst, const TrianglePacket& q, int lane, const TriangleHit& th,
+                        SceneHit& h, HitLane& at) {
+    const uint32_t p = q.prim[lane];
+    if (!closer(th.t, inst, p, h)) return;
+    h = {th.t, inst, p, th.u, th.v};
+    at = {&q, lane};
+}
+
+// A scene hit once its walks are done: a miss's t becomes +inf, and a hit gives its triangle's
+// geometric normal in world space when `normal` is not null: the object-space one
+// (TrianglePacket::geometric_normal) through the instance's normal_to_world. World space rather
+// than the object space Embree's RTCHit::Ng is left in for instances, since a shadow ray's offset
+// needs it there. Not normalised; under a mirroring to_world it points against the world-space
+// cross product of the triangle's edges.
+inline void finish_scene_hit(const Scene& scene, SceneHit& h, const HitLane& at,
+                             glm::vec3* normal) {
+    if (!h.found())
+        h.t = std::numeric_limits<float>::infinity();
+    else if (normal)
+        *normal = scene.instances[h.inst].normal_to_world * at.packet->geometric_normal(at.lane);
+}
+
+inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters,
+                            glm::vec3* normal = nullptr) {
     SceneHit best;
     best.t = ray.tmax;
+    HitLane at;
     closest_hit(
         scene.top, ray, best,
         [&](uint32_t i, SceneHit& h) {
@@ -44,13 +69,12 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
             closest_hit(
                 obj.trace, to_object(inst, ray), h,
                 [&](const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& hh) {
-                    const uint32_t p = q.prim[lane];
-                    if (closer(th.t, i, p, hh)) hh = {th.t, i, p, th.u, th.v};
+                    take_closer(i, q, lane, th, hh, at);
                 },
                 counters);
         },
         counters);
-    if (!best.found()) best.t = std::numeric_limits<float>::infinity();
+    finish_scene_hit(scene, best, at, normal);
     return best;
 }
 
@@ -59,17 +83,20 @@ inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& c
 // by ray through the top-level tree.
 inline constexpr size_t kPacketInstances = 8;
 
-// trace_scene for the rays of a camera's neighbouring pixels (ray_packet.h): hits[i] as
-// trace_scene(scene, rays[i]) gives it, work[i] the tests of ray i. Ties go to the same
-// (instance, primitive) as there, whatever the order in which instances are walked.
+// trace_scene for the rays of a camera's neighbouring pixels (ray_packet.h): hits[i] (and
+// normals[i], when normals is not null) as trace_scene(scene, rays[i]) gives it, work[i] the
+// tests of ray i. Ties go to the same (instance, primitive) as there, whatever the order in which
+// instances are walked.
 inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits,
-                               TraceCounters* work) {
+                               TraceCounters* work, glm::vec3* normals = nullptr) {
     if (scene.instances.size() > kPacketInstances) {
-        for (int i = 0; i < n; ++i) hits[i] = trace_scene(scene, rays[i], work[i]);
+        for (int i = 0; i < n; ++i)
+            hits[i] = trace_scene(scene, rays[i], work[i], normals ? normals + i : nullptr);
         return;
     }
     for (int at = 0; at < n; at += kRaysPerPacket) {
         const int m = std::min(kRaysPerPacket, n - at);
+        HitLane lanes[kRaysPerPacket];
         for (int i = 0; i < m; ++i) {
             hits[at + i] = SceneHit{};
             hits[at + i].t = rays[at + i].tmax;
@@ -80,14 +107,13 @@ inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, Scene
             for (int i = 0; i < m; ++i) local[i] = to_object(inst, rays[at + i]);
             closest_hit_packet(
                 scene.meshes[inst.mesh].trace, local, m, hits + at,
-                [k](int, const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& h) {
-                    const uint32_t p = q.prim[lane];
-                    if (closer(th.t, k, p, h)) h = {th.t, k, p, th.u, th.v};
+                [&](int i, const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& h) {
+                    take_closer(k, q, lane, th, h, lanes[i]);
                 },
                 work + at);
         }
         for (int i = 0; i < m; ++i)
-            if (!hits[at + i].found()) hits[at + i].t = std::numeric_limits<float>::infinity();
+            finish_scene_hit(scene, hits[at + i], lanes[i], normals ? normals + at + i : nullptr);
     }
 }
 
