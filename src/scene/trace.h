@@ -96,7 +96,7 @@ inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, Scene
     }
     for (int at = 0; at < n; at += kRaysPerPacket) {
         const int m = std::min(kRaysPerPacket, n - at);
-        HitLane lanes[kRaysPerPacket];
+        HitLane where[kRaysPerPacket];
         for (int i = 0; i < m; ++i) {
             hits[at + i] = SceneHit{};
             hits[at + i].t = rays[at + i].tmax;
@@ -108,12 +108,12 @@ inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, Scene
             closest_hit_packet(
                 scene.meshes[inst.mesh].trace, local, m, hits + at,
                 [&](int i, const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& h) {
-                    take_closer(k, q, lane, th, h, lanes[i]);
+                    take_closer(k, q, lane, th, h, where[i]);
                 },
                 work + at);
         }
         for (int i = 0; i < m; ++i)
-            finish_scene_hit(scene, hits[at + i], lanes[i], normals ? normals + at + i : nullptr);
+            finish_scene_hit(scene, hits[at + i], where[i], normals ? normals + at + i : nullptr);
     }
 }
 
