@@ -1,6 +1,6 @@
 // `deformray render` from outside: images that do not depend on policy, thread count, SIMD
-// instruction set or frame range; exit status 2 with one line for bad sequences and flags, writing nothing; atomic frame
-// writes, --overwrite, --resume; the stats files; where relative paths lead.
+// instruction set or frame range; exit status 2 with one line for bad sequences and flags, writing
+// nothing; atomic frame writes, --overwrite, --resume; the stats files; where relative paths lead.
 #include <catch2/catch.hpp>
 #include <map>
 #include <regex>
@@ -213,7 +213,7 @@ TEST_CASE("render: bad input exits 2 with one line and writes no frames", "[rend
         const std::vector<std::pair<std::string, std::string>> cases = {
             {"--frames 4:9", "4:9"},
             {"--policy volume:abc", "volume:abc"},
-            {"--simd avx512", "--simd"},
+            {"--simd neon", "--simd"},
             {"-o " + sq(d.file("out/f.####.xyz")), ".xyz"},
         };
         for (const auto& [flags, mention] : cases) {

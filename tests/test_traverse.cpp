@@ -263,7 +263,8 @@ size_t compare_with_brute_force(const MeshTraceTree& tree, const std::vector<Ray
 }  // namespace
 
 TEST_CASE("closest and any hit equal brute force on thousands of awkward rays", "[traverse]") {
-    std::vector<BuildOptions> options = drtest::option_sets({1, 2, 4, 8});
+    // Leaves of 20 take three packets: AVX-512's 16-lane steps test two packets and then one.
+    std::vector<BuildOptions> options = drtest::option_sets({1, 2, 4, 8, 20});
     BuildOptions few_bins;
     few_bins.sah_bins = 2;
     options.push_back(few_bins);
@@ -778,17 +779,24 @@ TEST_CASE("simd: names parse, and only an instruction set this CPU runs can be c
           "[traverse]") {
     CHECK(parse_simd_isa("sse2") == SimdIsa::sse2);
     CHECK(parse_simd_isa("avx2") == SimdIsa::avx2);
+    CHECK(parse_simd_isa("avx512") == SimdIsa::avx512);
     CHECK(parse_simd_isa("auto") == best_simd_isa());
-    CHECK_FALSE(parse_simd_isa("avx512").has_value());
+    CHECK_FALSE(parse_simd_isa("avx").has_value());
+    CHECK_FALSE(parse_simd_isa("AVX2").has_value());
     CHECK_FALSE(parse_simd_isa("").has_value());
     const SimdIsa chosen = trace_isa();
     CHECK(chosen == best_simd_isa());  // nothing in the tests changes it for good
     CHECK_NOTHROW(set_trace_isa(SimdIsa::sse2));
     CHECK(trace_isa() == SimdIsa::sse2);
-    if (cpu_supports(SimdIsa::avx2))
-        CHECK_NOTHROW(set_trace_isa(SimdIsa::avx2));
-    else
-        CHECK_THROWS_AS(set_trace_isa(SimdIsa::avx2), std::invalid_argument);
+    for (SimdIsa isa : {SimdIsa::avx2, SimdIsa::avx512}) {
+        INFO(to_string(isa));
+        if (cpu_supports(isa))
+            CHECK_NOTHROW(set_trace_isa(isa));
+        else
+            CHECK_THROWS_AS(set_trace_isa(isa), std::invalid_argument);
+    }
+    // Each instruction set includes the one before: the best is the last this CPU runs.
+    CHECK_FALSE((cpu_supports(SimdIsa::avx512) && !cpu_supports(SimdIsa::avx2)));
     set_trace_isa(chosen);
 }
 
@@ -990,8 +998,8 @@ TEST_CASE("a packet of rays gets, ray by ray, what single rays and brute force g
             }
             CHECK(differ == 0);
             CHECK(wrong == 0);
-            // AVX2 walks most camera packets together, SSE2 none.
-            if (isa == SimdIsa::avx2)
+            // AVX2 and AVX-512 walk most camera packets together, SSE2 none.
+            if (isa != SimdIsa::sse2)
                 CHECK(together > int(rays.size()) / 2);
             else
                 CHECK(together == 0);
@@ -1150,10 +1158,10 @@ TEST_CASE("a packet of shadow rays is blocked, ray by ray, where single rays and
                 }
                 CHECK(wrong == 0);
                 CHECK(stale == 0);
-                // AVX2 walks most shadow packets together (not those spread too far or
+                // AVX2 and AVX-512 walk most shadow packets together (not those spread too far or
                 // mixing signs), SSE2 none.
                 INFO(together << " of " << shadow << " shadow rays together");
-                if (isa == SimdIsa::avx2)
+                if (isa != SimdIsa::sse2)
                     CHECK(together > int(shadow) * 3 / 4);
                 else
                     CHECK(together == 0);

@@ -25,8 +25,8 @@ int main(int argc, char** argv) {
     app.fallthrough();
     std::string simd = "auto";
     app.add_option("--simd", simd,
-                   "instruction set of ray traversal: auto (the best this CPU runs), sse2 or "
-                   "avx2; every choice gives the same images")
+                   "instruction set of ray traversal: auto (the best this CPU runs), sse2, "
+                   "avx2 or avx512; every choice gives the same images")
         ->check(CLI::IsMember(dr::simd_isa_names()))
         ->capture_default_str();
     std::map<CLI::App*, dr::app::Action> actions;

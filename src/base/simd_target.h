@@ -11,3 +11,6 @@
 // AVX2 function stays an out-of-line call (with every vector register spilled around it) when
 // called from baseline code that is not itself inlined into AVX2 code.
 #define DR_TARGET_AVX2 __attribute__((target("avx2,popcnt")))
+// The same for AVX-512 (F, VL, DQ and BW: 16-lane vectors, and comparisons into mask
+// registers), again without FMA: -ffp-contract=off keeps products and sums apart.
+#define DR_TARGET_AVX512 __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,popcnt")))

@@ -130,8 +130,11 @@ template <PacketFilter Filter, class Lanes, class OnLane>
         const TrianglePacket* p = &tree.packets[first + k / kPacketLanes];
         const int from = int(k % kPacketLanes);
         const int valid = valid_lanes(k, count, step);
-        for (int m = candidate_lanes<Filter>(p, from, pr, valid); m != 0; m &= m - 1)
-            if (on_lane(*p, from + __builtin_ctz(unsigned(m)))) return true;
+        const auto rows = Lanes::rows(p, from, count - k);
+        for (int m = candidate_lanes<Filter, Lanes>(rows, pr, valid); m != 0; m &= m - 1) {
+            const int lane = from + __builtin_ctz(unsigned(m));  // past 7 in the next packet
+            if (on_lane(p[lane / kPacketLanes], lane % kPacketLanes)) return true;
+        }
     }
     return false;
 }

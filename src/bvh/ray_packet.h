@@ -510,7 +510,7 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
 template <class HitT, class Take>
 int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* best, Take&& take,
                        TraceCounters* counters) {
-    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() == SimdIsa::avx2 &&
+    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() != SimdIsa::sse2 &&
         detail::closest_hit_packet_avx2(tree, rays, n, best, take, counters))
         return n;
     for (int i = 0; i < n; ++i)
@@ -530,7 +530,7 @@ int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* 
 // would leave it. Returns how many walked together (n or 0); adds to counters[i] ray i's tests.
 inline int any_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
                           TraceCounters* counters, OccluderCache* cache = nullptr) {
-    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() == SimdIsa::avx2 &&
+    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() != SimdIsa::sse2 &&
         detail::any_hit_packet_avx2(tree, rays, n, blocked, counters, cache))
         return n;
     for (int i = 0; i < n; ++i) blocked[i] = any_hit(tree, rays[i], counters[i], cache);

@@ -11,11 +11,16 @@ bool cpu_supports(SimdIsa isa) {
             return true;
         case SimdIsa::avx2:
             return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
+        case SimdIsa::avx512:
+            return cpu_supports(SimdIsa::avx2) && __builtin_cpu_supports("avx512f") &&
+                   __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
+                   __builtin_cpu_supports("avx512bw");
     }
     return false;
 }
 
 SimdIsa best_simd_isa() {
+    if (cpu_supports(SimdIsa::avx512)) return SimdIsa::avx512;
     return cpu_supports(SimdIsa::avx2) ? SimdIsa::avx2 : SimdIsa::sse2;
 }
 
@@ -25,6 +30,8 @@ const char* to_string(SimdIsa isa) {
             return "sse2";
         case SimdIsa::avx2:
             return "avx2";
+        case SimdIsa::avx512:
+            return "avx512";
     }
     return "?";
 }

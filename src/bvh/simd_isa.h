@@ -1,8 +1,9 @@
 #pragma once
 // The SIMD instruction set that traversal runs with, chosen at run time. The baseline build is
-// SSE2 (every x86-64 CPU); the wide walk also exists compiled for AVX2, and this picks it when
-// the CPU has it, so one binary runs everywhere. Both paths make the same IEEE operations in the
-// same order, so they return the same hits bit for bit (tests run both).
+// SSE2 (every x86-64 CPU); the wide walk also exists compiled for AVX2 and for AVX-512 (F, VL,
+// DQ, BW), and this picks the best the CPU has, so one binary runs everywhere. All paths make the
+// same IEEE operations in the same order, so they return the same hits bit for bit (tests run
+// every one the CPU has).
 #include <atomic>
 #include <optional>
 #include <string>
@@ -13,14 +14,14 @@
 
 namespace dr {
 
-enum class SimdIsa : unsigned char { sse2, avx2 };
-inline constexpr SimdIsa kSimdIsas[] = {SimdIsa::sse2, SimdIsa::avx2};
+enum class SimdIsa : unsigned char { sse2, avx2, avx512 };
+inline constexpr SimdIsa kSimdIsas[] = {SimdIsa::sse2, SimdIsa::avx2, SimdIsa::avx512};
 
 // The best this CPU runs.
 SimdIsa best_simd_isa();
 bool cpu_supports(SimdIsa isa);
 const char* to_string(SimdIsa isa);
-// "sse2", "avx2" or "auto" (the best this CPU runs); nullopt for anything else.
+// "sse2", "avx2", "avx512" or "auto" (the best this CPU runs); nullopt for anything else.
 std::optional<SimdIsa> parse_simd_isa(std::string_view name);
 // Every name parse_simd_isa takes, "auto" first: the choices of a --simd flag.
 std::vector<std::string> simd_isa_names();

@@ -4,8 +4,8 @@
 // once per build; every binary node that became a wide slot knows that slot, so a refit writes
 // each box it recomputes straight into the wide tree too (refit_mesh_tree in mesh_bvh.h), bit for
 // bit the binary box. The traversal is that of traverse.h eight boxes at a time, with the same
-// slab test in AVX2 or SSE2 lanes, chosen at run time (simd_isa.h): the same IEEE operations in
-// the same order, so the same decisions per box.
+// slab test in AVX2 or SSE2 lanes (AVX-512 walks use AVX2's), chosen at run time (simd_isa.h):
+// the same IEEE operations in the same order, so the same decisions per box.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -205,6 +205,15 @@ struct Avx2Slots {
             _mm256_cmp_ps(_mm256_load_ps(n.lo[0]), _mm256_load_ps(n.hi[0]), _CMP_LE_OQ);
         return _mm_popcnt_u32(unsigned(_mm256_movemask_ps(in_use)));
     }
+};
+
+// Avx2Slots' node test in a walk compiled for AVX-512, whose leaves test two packets at once
+// (Avx512Lanes): a leaf of 9-16 triangles, the most common in explode's refit tree, is then one
+// test and no loop. One thread, three alternating pairs of runs: explode's shadow rays on the
+// refit tree 0.72-0.73 -> 0.76-0.77 Mrays/s (0.89-0.90 -> 0.94-0.97 of Embree), W1 and twist
+// within noise.
+struct Avx512Slots : Avx2Slots {
+    using Lanes = Avx512Lanes;
 };
 
 struct WideEntry {
@@ -415,12 +424,22 @@ DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const BoxRay& ray, float root
     walk_query<Q, Avx2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
 }
 
-// Walks with the instruction set chosen for tracing (simd_isa.h). Both give the same answer for
-// every ray, box tests included.
+template <Query Q, class Leaf, class LeafMemory>
+DR_TARGET_AVX512 void walk_avx512(const WideBvh& tree, const BoxRay& ray, float root_entry,
+                                  const float& tmax, Leaf& leaf, LeafMemory& leaf_memory,
+                                  TraceCounters& counters) {
+    walk_query<Q, Avx512Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+}
+
+// Walks with the instruction set chosen for tracing (simd_isa.h). All give the same answer for
+// every ray, box and triangle tests included.
 template <Query Q, class Leaf, class LeafMemory>
 void walk(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax, Leaf&& leaf,
           LeafMemory&& leaf_memory, TraceCounters& counters) {
-    if (trace_isa() == SimdIsa::avx2)
+    const SimdIsa isa = trace_isa();
+    if (isa == SimdIsa::avx512)
+        walk_avx512<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+    else if (isa == SimdIsa::avx2)
         walk_avx2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
     else
         walk_sse2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
