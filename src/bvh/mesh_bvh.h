@@ -218,13 +218,11 @@ inline bool any_hit(const MeshTraceTree& tree, const Ray& ray, TraceCounters& co
             return blocked;
         };
     };
-    if (cache && cache->tree == tree.id && tree.id != 0)
-        leaf_test(SseLanes{})(cache->first, cache->count);
-    if (!blocked) {
-        detail::walk<detail::Query::any>(tree.wide, br, root_entry, ray.tmax, leaf_test,
-                                         detail::leaf_memory_of(tree), counters);
-        if (!blocked && cache) cache->tree = 0;  // a free ray: its neighbours are likely free too
-    }
+    detail::SlotRef first_leaf{0, 0};
+    if (cache && cache->tree == tree.id && tree.id != 0) first_leaf = {cache->first, cache->count};
+    detail::walk<detail::Query::any>(tree.wide, br, root_entry, ray.tmax, leaf_test,
+                                     detail::leaf_memory_of(tree), counters, first_leaf);
+    if (!blocked && cache) cache->tree = 0;  // a free ray: its neighbours are likely free too
     counters.tri_tests += tris;
     return blocked;
 }

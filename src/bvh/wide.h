@@ -291,6 +291,11 @@ inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float
     return slab_test(root, ray, tmax, entry);
 }
 
+// A slot on any hit's stack: a wide node (count 0) or a leaf's primitives.
+struct SlotRef {
+    uint32_t first, count;
+};
+
 // Closest hit's walk from the root (which the ray enters at `root_entry`, enter_root): the
 // slots a ray enters, nearest first, a subtree skipped when it starts beyond `tmax` (equal
 // distances are kept: a triangle there may tie with the best hit). `tmax` may shrink as leaves
@@ -336,11 +341,6 @@ template <class Slots, class Leaf, class LeafMemory>
     counters.box_tests += boxes;
 }
 
-// A slot on any hit's stack: a wide node (count 0) or a leaf's primitives.
-struct SlotRef {
-    uint32_t first, count;
-};
-
 // Set in the count of a leaf slot (never a node's: its count stays 0) that the ray enters beyond
 // tmin, as any hit's walk hands it to the leaf test; a leaf holds at most 255 triangles, so the bit
 // is free. Every triangle of such a leaf lies in its box, which the ray's line meets only beyond
@@ -359,17 +359,26 @@ inline uint32_t mark_entered_ahead(uint32_t count, int ahead_bit) {
 // next and the others are pushed. Nearest first cost more than it saved: on W1 frame 19 (one
 // thread) shadow rays traced 2.64 Mrays/s near first and 2.92 in slot order (twist: 3.50 and
 // 3.98); and this walk against walk_closest's loop in slot order: 11.45 -> 10.85 ms.
+// A leaf slot `first_leaf` (count > 0: the occluder cache's, mesh_bvh.h) is tested before the
+// root, in the walk's own lanes rather than SSE2's apart from the walk (one thread, two
+// alternating pairs: explode's shadow rays on the rebuilt tree 1.04 / 1.01 -> 1.07 / 1.04 of
+// Embree, the refit tree, W1 and twist within noise).
 template <class Slots, class Leaf, class LeafMemory>
 [[gnu::always_inline]] inline void walk_any(const WideBvh& tree, const BoxRay& br, float,
                                             const float& tmax_ref, Leaf& leaf,
-                                            LeafMemory& leaf_memory, TraceCounters& counters) {
+                                            LeafMemory& leaf_memory, TraceCounters& counters,
+                                            SlotRef first_leaf) {
     uint64_t boxes = 0;
     const float tmax = tmax_ref;
     const auto wr = Slots::ray(br);
     auto test_leaf = leaf(typename Slots::Lanes{});
-    SlotRef stack[kWideStack];
+    SlotRef stack[kWideStack + 1];
     int top = 0;
     SlotRef cur{0, 0};
+    if (first_leaf.count > 0) {
+        stack[top++] = cur;
+        cur = first_leaf;
+    }
     for (;;) {
         if (cur.count > 0) {
             if (test_leaf(cur.first, cur.count)) break;
@@ -400,49 +409,52 @@ template <class Slots, class Leaf, class LeafMemory>
 // Which walk: closest hit's or any hit's.
 enum class Query { closest, any };
 
+// `first_leaf`: any hit's (walk_any); closest hit takes none.
 template <Query Q, class Slots, class Leaf, class LeafMemory>
 [[gnu::always_inline]] inline void walk_query(const WideBvh& tree, const BoxRay& ray,
                                               float root_entry, const float& tmax, Leaf& leaf,
-                                              LeafMemory& leaf_memory, TraceCounters& counters) {
+                                              LeafMemory& leaf_memory, TraceCounters& counters,
+                                              SlotRef first_leaf) {
     if constexpr (Q == Query::closest)
         walk_closest<Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
     else
-        walk_any<Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+        walk_any<Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters, first_leaf);
 }
 
 template <Query Q, class Leaf, class LeafMemory>
 void walk_sse2(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax,
-               Leaf& leaf, LeafMemory& leaf_memory, TraceCounters& counters) {
-    walk_query<Q, Sse2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+               Leaf& leaf, LeafMemory& leaf_memory, TraceCounters& counters, SlotRef first_leaf) {
+    walk_query<Q, Sse2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters, first_leaf);
 }
 
 // The same walk compiled for AVX2, leaf tests included (they inline into it).
 template <Query Q, class Leaf, class LeafMemory>
 DR_TARGET_AVX2 void walk_avx2(const WideBvh& tree, const BoxRay& ray, float root_entry,
                               const float& tmax, Leaf& leaf, LeafMemory& leaf_memory,
-                              TraceCounters& counters) {
-    walk_query<Q, Avx2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+                              TraceCounters& counters, SlotRef first_leaf) {
+    walk_query<Q, Avx2Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters, first_leaf);
 }
 
 template <Query Q, class Leaf, class LeafMemory>
 DR_TARGET_AVX512 void walk_avx512(const WideBvh& tree, const BoxRay& ray, float root_entry,
                                   const float& tmax, Leaf& leaf, LeafMemory& leaf_memory,
-                                  TraceCounters& counters) {
-    walk_query<Q, Avx512Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+                                  TraceCounters& counters, SlotRef first_leaf) {
+    walk_query<Q, Avx512Slots>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters,
+                               first_leaf);
 }
 
 // Walks with the instruction set chosen for tracing (simd_isa.h). All give the same answer for
 // every ray, box and triangle tests included.
 template <Query Q, class Leaf, class LeafMemory>
 void walk(const WideBvh& tree, const BoxRay& ray, float root_entry, const float& tmax, Leaf&& leaf,
-          LeafMemory&& leaf_memory, TraceCounters& counters) {
+          LeafMemory&& leaf_memory, TraceCounters& counters, SlotRef first_leaf = {0, 0}) {
     const SimdIsa isa = trace_isa();
     if (isa == SimdIsa::avx512)
-        walk_avx512<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+        walk_avx512<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters, first_leaf);
     else if (isa == SimdIsa::avx2)
-        walk_avx2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+        walk_avx2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters, first_leaf);
     else
-        walk_sse2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters);
+        walk_sse2<Q>(tree, ray, root_entry, tmax, leaf, leaf_memory, counters, first_leaf);
 }
 
 }  // namespace detail
