@@ -11,6 +11,11 @@
 // Frame 19, one thread, 21 alternating passes (medians), packets against single rays: primary
 // rays W1 13.7 against 14.7 ms, twist 9.2 against 11.4 (Embree's rtcIntersect1 19.5 and 15.2);
 // shadow rays W1 10.1 against 10.9, twist 6.8 against 7.6 (rtcOccluded1 11.0 and 8.0).
+//
+// The walks are AVX2; a ray's leaf tests are AVX2's eight lanes, or on a CPU with AVX-512 its 16
+// (two packets at once). One thread, two alternating pairs of runs, 8 against 16 lanes: W1's
+// shadow rays 2.25 / 2.81 -> 2.43 / 3.01 Mrays/s on the refit tree and 2.63 / 2.93 -> 2.76 /
+// 3.01 on the rebuilt one; twist's within noise (5.10 / 5.17 against 4.60 / 5.36 rebuilt).
 #include <immintrin.h>
 
 #include <algorithm>
@@ -210,9 +215,18 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
 // whose own slab tests enter it, nearest first, and popped for those whose best hit so far does
 // not lie before its entry, as walk_closest does for one ray. test_leaf(first, count, lanes)
 // tests a leaf slot's triangles for those rays and keeps tmax[i] = ray i's best t.
+// The lanes whose entry does not lie beyond their widened tmax.
+DR_TARGET_AVX2 inline int lanes_entering(const float* entry, const float* tmax) {
+    return _mm256_movemask_ps(
+        _mm256_cmp_ps(load_lanes(entry), widen_lanes(load_lanes(tmax)), _CMP_LE_OQ));
+}
+
+// Always inlined, as the packet walks below are, into an entry point compiled for AVX2 or AVX-512
+// (closest_hit_packet_avx2 and its like), whose leaf tests it takes inline.
 template <class TestLeaf>
-DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, int lanes,
-                                const float* tmax, TestLeaf& test_leaf, TraceCounters* counters) {
+[[gnu::always_inline]] inline void walk_packet(const MeshTraceTree& tree, const PacketRays& r,
+                                               int lanes, const float* tmax, TestLeaf& test_leaf,
+                                               TraceCounters* counters) {
     const auto leaf_memory = leaf_memory_of(tree);
     PacketSlot stack[kWideStack];
     int top = 0;
@@ -243,9 +257,7 @@ DR_TARGET_AVX2 void walk_packet(const MeshTraceTree& tree, const PacketRays& r, 
         cur.lanes = 0;
         while (top > 0 && cur.lanes == 0) {
             cur = stack[--top];
-            const __m256 ahead =
-                _mm256_cmp_ps(load_lanes(cur.entry), widen_lanes(load_lanes(tmax)), _CMP_LE_OQ);
-            cur.lanes &= _mm256_movemask_ps(ahead);
+            cur.lanes &= lanes_entering(cur.entry, tmax);
         }
         if (cur.lanes == 0) break;
     }
@@ -337,31 +349,35 @@ DR_TARGET_AVX2 inline int enter_root_lanes(const MeshTraceTree& tree, const Pack
 
 // The triangle tests' constants of the rays of `lanes`, each ray its own (ShearedRay, and its
 // PacketRay for the leaves' packets), made only for the rays that enter the tree.
+template <class Lanes>
 class LeafRays {
   public:
-    DR_TARGET_AVX2 LeafRays(const Ray* rays, int lanes) {
+    [[gnu::always_inline]] LeafRays(const Ray* rays, int lanes) {
         for (int m = lanes; m != 0; m &= m - 1) {
             const int i = __builtin_ctz(unsigned(m));
             new (&sheared()[i]) ShearedRay(rays[i]);
-            new (&packet_rays()[i]) PacketRay<AvxLanes>(sheared()[i]);
+            new (&packet_rays()[i]) PacketRay<Lanes>(sheared()[i]);
         }
     }
     ShearedRay* sheared() { return reinterpret_cast<ShearedRay*>(sheared_); }
     const ShearedRay* sheared() const { return reinterpret_cast<const ShearedRay*>(sheared_); }
-    PacketRay<AvxLanes>* packet_rays() { return reinterpret_cast<PacketRay<AvxLanes>*>(packet_); }
-    const PacketRay<AvxLanes>* packet_rays() const {
-        return reinterpret_cast<const PacketRay<AvxLanes>*>(packet_);
+    PacketRay<Lanes>* packet_rays() { return reinterpret_cast<PacketRay<Lanes>*>(packet_); }
+    const PacketRay<Lanes>* packet_rays() const {
+        return reinterpret_cast<const PacketRay<Lanes>*>(packet_);
     }
 
   private:
     alignas(ShearedRay) unsigned char sheared_[kRaysPerPacket][sizeof(ShearedRay)];
-    alignas(32) unsigned char packet_[kRaysPerPacket][sizeof(PacketRay<AvxLanes>)];
+    alignas(
+        alignof(PacketRay<Lanes>)) unsigned char packet_[kRaysPerPacket][sizeof(PacketRay<Lanes>)];
 };
 
-// closest_hit_packet's walk; false (and nothing traced) when the rays cannot share one.
-template <class HitT, class Take>
-DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
-                                            HitT* best, Take& take, TraceCounters* counters) {
+// closest_hit_packet's walk, with leaves tested in `Lanes`; false (and nothing traced) when the
+// rays cannot share one.
+template <class Lanes, class HitT, class Take>
+[[gnu::always_inline]] inline bool closest_hit_packet_in(const MeshTraceTree& tree, const Ray* rays,
+                                                         int n, HitT* best, Take& take,
+                                                         TraceCounters* counters) {
     PacketSetup p;
     PacketRays r;
     if (!set_up_boxes(
@@ -369,9 +385,9 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
         return false;
     const int lanes = enter_root_lanes(tree, r, p, counters);
     if (lanes == 0) return true;
-    const LeafRays leaf(rays, lanes);
+    const LeafRays<Lanes> leaf(rays, lanes);
     const ShearedRay* sheared = leaf.sheared();
-    const PacketRay<AvxLanes>* leaf_rays = leaf.packet_rays();
+    const PacketRay<Lanes>* leaf_rays = leaf.packet_rays();
     // Each ray by itself against a leaf's triangles, as closest_hit tests it.
     auto test_leaf = [&](uint32_t first, uint32_t count, int leaf_lanes)
         __attribute__((always_inline)) {
@@ -393,14 +409,26 @@ DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray
     return true;
 }
 
+template <class HitT, class Take>
+DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
+                                            HitT* best, Take& take, TraceCounters* counters) {
+    return closest_hit_packet_in<AvxLanes>(tree, rays, n, best, take, counters);
+}
+
+template <class HitT, class Take>
+DR_TARGET_AVX512 bool closest_hit_packet_avx512(const MeshTraceTree& tree, const Ray* rays, int n,
+                                                HitT* best, Take& take, TraceCounters* counters) {
+    return closest_hit_packet_in<Avx512Lanes>(tree, rays, n, best, take, counters);
+}
+
 // Any hit's walk for a packet, as walk_any's for one ray: tmax is fixed, so slots keep no
 // entries; the lowest slot that some ray enters is visited next and the others are pushed.
 // test_leaf(first, count, lanes) returns the lanes whose rays a leaf blocks; a blocked ray takes
 // part in nothing after. Returns the lanes blocked.
 template <class TestLeaf>
-DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& r, int lanes,
-                                   const float* tmax, TestLeaf& test_leaf,
-                                   TraceCounters* counters) {
+[[gnu::always_inline]] inline int walk_packet_any(const MeshTraceTree& tree, const PacketRays& r,
+                                                  int lanes, const float* tmax, TestLeaf& test_leaf,
+                                                  TraceCounters* counters) {
     struct Ref {
         uint32_t first, count;  // as SlotRef
         int lanes;
@@ -441,10 +469,12 @@ DR_TARGET_AVX2 int walk_packet_any(const MeshTraceTree& tree, const PacketRays& 
     return blocked;
 }
 
-// any_hit_packet's walk; false (and nothing traced) when the rays cannot share one.
-DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
-                                               bool* blocked, TraceCounters* counters,
-                                               OccluderCache* cache) {
+// any_hit_packet's walk, with leaves tested in `Lanes`; false (and nothing traced) when the rays
+// cannot share one.
+template <class Lanes>
+[[gnu::always_inline]] inline bool any_hit_packet_in(const MeshTraceTree& tree, const Ray* rays,
+                                                     int n, bool* blocked, TraceCounters* counters,
+                                                     OccluderCache* cache) {
     PacketSetup p;
     PacketRays r;
     if (!set_up_boxes(
@@ -453,9 +483,9 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
     for (int i = 0; i < n; ++i) blocked[i] = false;
     const int lanes = enter_root_lanes(tree, r, p, counters);
     if (lanes == 0) return true;
-    const LeafRays leaf(rays, lanes);
+    const LeafRays<Lanes> leaf(rays, lanes);
     const ShearedRay* sheared = leaf.sheared();
-    const PacketRay<AvxLanes>* leaf_rays = leaf.packet_rays();
+    const PacketRay<Lanes>* leaf_rays = leaf.packet_rays();
     // The leaf that blocked each ray (for the cache).
     uint32_t blocker_first[kRaysPerPacket] = {}, blocker_count[kRaysPerPacket] = {};
     // Each ray by itself against a leaf's triangles, as any_hit tests it (and counts: up to the
@@ -498,6 +528,18 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
     }
     return true;
 }
+
+DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
+                                               bool* blocked, TraceCounters* counters,
+                                               OccluderCache* cache) {
+    return any_hit_packet_in<AvxLanes>(tree, rays, n, blocked, counters, cache);
+}
+
+DR_TARGET_AVX512 inline bool any_hit_packet_avx512(const MeshTraceTree& tree, const Ray* rays,
+                                                   int n, bool* blocked, TraceCounters* counters,
+                                                   OccluderCache* cache) {
+    return any_hit_packet_in<Avx512Lanes>(tree, rays, n, blocked, counters, cache);
+}
 }  // namespace detail
 
 // closest_hit of mesh_bvh.h for rays[0, n), n <= kRaysPerPacket: best[i].t is ray i's tmax on
@@ -510,9 +552,15 @@ DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const 
 template <class HitT, class Take>
 int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* best, Take&& take,
                        TraceCounters* counters) {
-    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() != SimdIsa::sse2 &&
-        detail::closest_hit_packet_avx2(tree, rays, n, best, take, counters))
-        return n;
+    if (n > 1 && n <= kRaysPerPacket && !tree.empty()) {
+        const SimdIsa isa = trace_isa();
+        if (isa == SimdIsa::avx512 &&
+            detail::closest_hit_packet_avx512(tree, rays, n, best, take, counters))
+            return n;
+        if (isa == SimdIsa::avx2 &&
+            detail::closest_hit_packet_avx2(tree, rays, n, best, take, counters))
+            return n;
+    }
     for (int i = 0; i < n; ++i)
         closest_hit(
             tree, rays[i], best[i],
@@ -530,9 +578,15 @@ int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* 
 // would leave it. Returns how many walked together (n or 0); adds to counters[i] ray i's tests.
 inline int any_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
                           TraceCounters* counters, OccluderCache* cache = nullptr) {
-    if (n > 1 && n <= kRaysPerPacket && !tree.empty() && trace_isa() != SimdIsa::sse2 &&
-        detail::any_hit_packet_avx2(tree, rays, n, blocked, counters, cache))
-        return n;
+    if (n > 1 && n <= kRaysPerPacket && !tree.empty()) {
+        const SimdIsa isa = trace_isa();
+        if (isa == SimdIsa::avx512 &&
+            detail::any_hit_packet_avx512(tree, rays, n, blocked, counters, cache))
+            return n;
+        if (isa == SimdIsa::avx2 &&
+            detail::any_hit_packet_avx2(tree, rays, n, blocked, counters, cache))
+            return n;
+    }
     for (int i = 0; i < n; ++i) blocked[i] = any_hit(tree, rays[i], counters[i], cache);
     return 0;
 }
