@@ -211,17 +211,17 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
     return k;
 }
 
-// The packet's walk from the root, which the rays of `lanes` enter: a slot is visited for the rays
-// whose own slab tests enter it, nearest first, and popped for those whose best hit so far does
-// not lie before its entry, as walk_closest does for one ray. test_leaf(first, count, lanes)
-// tests a leaf slot's triangles for those rays and keeps tmax[i] = ray i's best t.
 // The lanes whose entry does not lie beyond their widened tmax.
 DR_TARGET_AVX2 inline int lanes_entering(const float* entry, const float* tmax) {
     return _mm256_movemask_ps(
         _mm256_cmp_ps(load_lanes(entry), widen_lanes(load_lanes(tmax)), _CMP_LE_OQ));
 }
 
-// Always inlined, as the packet walks below are, into an entry point compiled for AVX2 or AVX-512
+// The packet's walk from the root, which the rays of `lanes` enter: a slot is visited for the rays
+// whose own slab tests enter it, nearest first, and popped for those whose best hit so far does
+// not lie before its entry, as walk_closest does for one ray. test_leaf(first, count, lanes)
+// tests a leaf slot's triangles for those rays and keeps tmax[i] = ray i's best t. Always
+// inlined, as walk_packet_any is, into an entry point compiled for AVX2 or AVX-512
 // (closest_hit_packet_avx2 and its like), whose leaf tests it takes inline.
 template <class TestLeaf>
 [[gnu::always_inline]] inline void walk_packet(const MeshTraceTree& tree, const PacketRays& r,

@@ -249,7 +249,13 @@ template <class T>
 // again (objdump); two alternating pairs of runs, one thread: W1's shadow rays 1.05 / 1.03 ->
 // 1.09 / 1.08 of Embree on the rebuilt tree, explode's within noise (0.87 / 0.88 -> 0.89 / 0.88
 // on the refit tree). Asking for 320 or 640 bytes of a leaf (its whole first packet, or both) was
-// no better: explode's refit tree 0.84 / 0.88 and 0.83 / 0.86 against 0.86 / 0.87.
+// no better: explode's refit tree 0.84 / 0.88 and 0.83 / 0.86 against 0.86 / 0.87. Since leaves
+// are tested two packets at a time (AVX-512, triangle_packet.h), a leaf of more than one packet
+// also gets its second packet's five lines asked for, from an address chosen by a mask (for a
+// node or a one-packet leaf, the same first lines again, which are on their way). One thread,
+// three alternating pairs (AVX-512): explode's shadow rays on the refit tree 0.98 / 0.98 / 0.98
+// -> 1.01 / 1.01 / 0.97 of Embree, on the rebuilt tree 1.07 / 1.04 / 1.05 -> 1.08 / 1.07 / 1.07;
+// W1 3-6% faster on both kinds of ray (two pairs), twist within noise.
 template <class LeafMemory>
 [[gnu::always_inline]] inline void prefetch_slot(const WideBvh& tree, uint32_t first,
                                                  uint32_t count, LeafMemory& leaf_memory) {
@@ -258,6 +264,11 @@ template <class LeafMemory>
     const uintptr_t at = node ^ ((node ^ leaf_memory(first)) & leaf_mask);
     for (uintptr_t line = 0; line < sizeof(WideNode); line += 64)
         _mm_prefetch(reinterpret_cast<const char*>(at + line), _MM_HINT_T0);
+    // Any hit's counts carry a flag in the top bit (kEntersAhead, below).
+    const uintptr_t two_mask = uintptr_t(0) - uintptr_t((count & 0x7fffffffu) > kPacketLanes);
+    const uintptr_t second = at + (sizeof(TrianglePacket) & two_mask);
+    for (uintptr_t line = 0; line < sizeof(TrianglePacket); line += 64)
+        _mm_prefetch(reinterpret_cast<const char*>(second + line), _MM_HINT_T0);
 }
 
 // Pushes the slots of `hit`, nearest on top, and asks for the memory of each. Equal entries may
