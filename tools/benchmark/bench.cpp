@@ -317,7 +317,8 @@ int main(int argc, char** argv) {
     dr::bench::add_embree_flags(*embree, embree_args);
     app.fallthrough();
     std::string simd = "auto";
-    app.add_option("--simd", simd, "deformray's traversal instruction set: auto, sse2 or avx2")
+    app.add_option("--simd", simd,
+                   "deformray's traversal instruction set: auto, sse2, avx2 or avx512")
         ->check(CLI::IsMember(dr::simd_isa_names()))
         ->capture_default_str();
     try {
