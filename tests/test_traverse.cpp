@@ -2,6 +2,7 @@
 // builder, leaf size, fresh and refit trees and awkward rays; and the triangle test itself is
 // checked analytically: barycentrics, degenerate triangles, watertightness, ties.
 #include <algorithm>
+#include <array>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
@@ -1305,4 +1306,114 @@ TEST_CASE("any hit marks the leaves a ray enters beyond its start, in both instr
     CHECK(ahead > 2000);
     CHECK(around > 2000);
     CHECK(wrong == 0);
+}
+
+namespace {
+
+// The scalar watertight test's three float edge functions (Woop, Benthin and Wald: the triangle
+// sheared into the ray's frame), re-derived here as the oracle of the packet filter.
+std::array<float, 3> edge_functions(const ShearedRay& r, const glm::vec3& p0, const glm::vec3& p1,
+                                    const glm::vec3& p2) {
+    auto sheared = [&](const glm::vec3& p) {
+        const glm::vec3 d = p - r.origin;
+        return glm::vec2(d[r.kx] - r.sx * d[r.kz], d[r.ky] - r.sy * d[r.kz]);
+    };
+    const glm::vec2 a = sheared(p0), b = sheared(p1), c = sheared(p2);
+    return {c.x * b.y - c.y * b.x, a.x * c.y - a.y * c.x, b.x * a.y - b.y * a.x};
+}
+
+// Whether all three are non-zero and of mixed sign: the only lanes the packet filter may drop for
+// PacketFilter::line, and the ones it must drop.
+bool line_misses(const std::array<float, 3>& e) {
+    const bool none_zero = e[0] != 0.f && e[1] != 0.f && e[2] != 0.f;
+    const bool any_neg = e[0] < 0.f || e[1] < 0.f || e[2] < 0.f;
+    return none_zero && any_neg && (e[0] > 0.f || e[1] > 0.f || e[2] > 0.f);
+}
+
+// Whether one is exactly zero and the other two of opposite signs: the line meets an edge's
+// extension outside the triangle, which the filter must keep (the scalar test decides it in
+// double).
+bool zero_and_mixed(const std::array<float, 3>& e) {
+    for (int k = 0; k < 3; ++k)
+        if (e[k] == 0.f && e[(k + 1) % 3] * e[(k + 2) % 3] < 0.f) return true;
+    return false;
+}
+
+template <class Lanes>
+[[gnu::always_inline]] inline int kept_in(const TrianglePacket* p, int lane, uint32_t left,
+                                          const ShearedRay& sr, int valid) {
+    const PacketRay<Lanes> pr(sr);
+    return candidate_lanes<PacketFilter::line, Lanes>(Lanes::rows(p, lane, left), pr, valid);
+}
+int kept_sse2(const TrianglePacket* p, int lane, uint32_t left, const ShearedRay& sr, int valid) {
+    return kept_in<SseLanes>(p, lane, left, sr, valid);
+}
+DR_TARGET_AVX2 int kept_avx2(const TrianglePacket* p, int lane, uint32_t left, const ShearedRay& sr,
+                             int valid) {
+    return kept_in<AvxLanes>(p, lane, left, sr, valid);
+}
+DR_TARGET_AVX512 int kept_avx512(const TrianglePacket* p, int lane, uint32_t left,
+                                 const ShearedRay& sr, int valid) {
+    return kept_in<Avx512Lanes>(p, lane, left, sr, valid);
+}
+
+}  // namespace
+
+// The packet test at every width drops exactly the lanes the oracle names, no fewer: a filter
+// that kept more would still give every right answer (the scalar test decides what it keeps), so
+// only this test sees it. Triangles on an integer grid met by rays along the axes through grid
+// and half-grid points make edge functions of exactly zero, beside random ones.
+TEST_CASE("the packet filter drops exactly the lanes whose line misses, at every width",
+          "[traverse]") {
+    std::mt19937 rng(23);
+    std::uniform_int_distribution<int> grid(0, 3);
+    std::uniform_real_distribution<float> u11(-1.f, 1.f);
+    size_t wrong = 0, dropped = 0, kept = 0, zero_mixed = 0;
+    for (int round = 0; round < 400; ++round) {
+        const bool on_grid = round % 2 == 0;
+        glm::vec3 v[16][3];
+        TrianglePacket packets[2] = {};
+        for (int t = 0; t < 16; ++t) {
+            for (glm::vec3& p : v[t])
+                p = on_grid ? glm::vec3(float(grid(rng)), float(grid(rng)), float(grid(rng) % 2))
+                            : glm::vec3(u11(rng), u11(rng), u11(rng));
+            packets[t / kPacketLanes].set(t % kPacketLanes, uint32_t(t), v[t][0], v[t][1], v[t][2]);
+        }
+        for (int k = 0; k < 24; ++k) {
+            Ray ray;
+            if (on_grid) {
+                const float x = 0.5f * float(k % 8) - 0.5f, y = 0.5f * float(k / 3) - 0.5f;
+                ray.origin = k % 2 ? glm::vec3(x, y, 3.f) : glm::vec3(x, y, -3.f);
+                ray.dir = {0.f, 0.f, k % 2 ? -1.f : 1.f};
+            } else {
+                ray.origin = 3.f * glm::vec3(u11(rng), u11(rng), u11(rng));
+                ray.dir = glm::vec3(u11(rng), u11(rng), u11(rng)) - 0.3f * ray.origin;
+            }
+            const ShearedRay sr(ray);
+            int expect = 0;
+            for (int t = 0; t < 16; ++t) {
+                const std::array<float, 3> e = edge_functions(sr, v[t][0], v[t][1], v[t][2]);
+                expect |= int(!line_misses(e)) << t;
+                (line_misses(e) ? dropped : kept) += 1;
+                zero_mixed += zero_and_mixed(e);
+            }
+            for (int lane = 0; lane < 16; lane += 4)
+                wrong += kept_sse2(&packets[lane / 8], lane % 8, 16 - lane, sr, 0xf) !=
+                         ((expect >> lane) & 0xf);
+            if (cpu_supports(SimdIsa::avx2))
+                for (int k8 = 0; k8 < 2; ++k8)
+                    wrong += kept_avx2(&packets[k8], 0, 16 - 8 * k8, sr, 0xff) !=
+                             ((expect >> (8 * k8)) & 0xff);
+            if (cpu_supports(SimdIsa::avx512)) {
+                wrong += kept_avx512(packets, 0, 16, sr, 0xffff) != expect;
+                // Five lanes left: the packet is read twice, and only its lanes count.
+                wrong += kept_avx512(packets, 0, 5, sr, 0x1f) != (expect & 0x1f);
+            }
+        }
+    }
+    INFO(dropped << " lanes dropped, " << kept << " kept, " << zero_mixed << " zero and mixed");
+    CHECK(wrong == 0);
+    CHECK(dropped > 10000);
+    CHECK(kept > 10000);
+    CHECK(zero_mixed > 500);
 }
