@@ -101,6 +101,22 @@ inline const float* row_at(const WideNode& n, uint32_t offset, int g) {
     return reinterpret_cast<const float*>(reinterpret_cast<const char*>(&n) + offset) + g;
 }
 
+// Set in the count of a leaf slot (never a node's: its count stays 0) that the ray enters beyond
+// tmin, as any hit's walk hands it to the leaf test; a leaf holds at most 255 triangles, so the bit
+// is free. Every triangle of such a leaf lies in its box, which the ray's line meets only beyond
+// tmin >= 0, so the leaf test may skip the packet test's part for triangles behind the origin
+// (any_hit in mesh_bvh.h).
+inline constexpr uint32_t kEntersAhead = 0x80000000u;
+inline uint32_t mark_entered_ahead(uint32_t count, int ahead_bit) {
+    return count | ((uint32_t(ahead_bit & 1) & uint32_t(count != 0)) << 31);
+}
+
+// A slot on any hit's stack: a wide node (count 0) or a leaf's primitives.
+struct SlotRef {
+    uint32_t first, count;
+};
+static_assert(sizeof(SlotRef) == 8, "Avx512Slots::push stores entries as 64-bit lanes");
+
 // Per-ray constants of the slab test in lanes: traverse.h's BoxRay, broadcast to four slots
 // (SSE2) or all eight (AVX2).
 struct SseRay {
@@ -214,6 +230,25 @@ struct Avx2Slots {
 // within noise.
 struct Avx512Slots : Avx2Slots {
     using Lanes = Avx512Lanes;
+    // Any hit's walk pushes a node's slots with push() (see walk_any).
+    static constexpr bool kCompressPush = true;
+    // Stores the slots of `rest` as any hit's stack entries (SlotRef: first, then the count
+    // marked kEntersAhead where `ahead`), lowest slot first, as the scalar loop pushes them;
+    // returns how many. It writes eight entries at `out`, those past the count being zero.
+    DR_TARGET_AVX512 static int push(const WideNode& n, int rest, int ahead, SlotRef* out) {
+        const __m256i first = _mm256_load_si256(reinterpret_cast<const __m256i*>(n.first));
+        const __m256i count = _mm256_load_si256(reinterpret_cast<const __m256i*>(n.count));
+        const __mmask8 leaf = _mm256_test_epi32_mask(count, count);
+        const __m256i flagged = _mm256_mask_or_epi32(count, leaf & __mmask8(ahead), count,
+                                                     _mm256_set1_epi32(int(kEntersAhead)));
+        // Interleaved: first[0], flagged[0], first[1], ... (index 16 + k is flagged[k]).
+        const __m512i pairs =
+            _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
+        const __m512i refs = _mm512_permutex2var_epi32(_mm512_castsi256_si512(first), pairs,
+                                                       _mm512_castsi256_si512(flagged));
+        _mm512_storeu_si512(out, _mm512_maskz_compress_epi64(__mmask8(rest), refs));
+        return _mm_popcnt_u32(unsigned(rest));
+    }
 };
 
 struct WideEntry {
@@ -264,8 +299,8 @@ template <class LeafMemory>
     const uintptr_t at = node ^ ((node ^ leaf_memory(first)) & leaf_mask);
     for (uintptr_t line = 0; line < sizeof(WideNode); line += 64)
         _mm_prefetch(reinterpret_cast<const char*>(at + line), _MM_HINT_T0);
-    // Any hit's counts carry a flag in the top bit (kEntersAhead, below).
-    const uintptr_t two_mask = uintptr_t(0) - uintptr_t((count & 0x7fffffffu) > kPacketLanes);
+    // Any hit's counts carry a flag in the top bit.
+    const uintptr_t two_mask = uintptr_t(0) - uintptr_t((count & ~kEntersAhead) > kPacketLanes);
     const uintptr_t second = at + (sizeof(TrianglePacket) & two_mask);
     for (uintptr_t line = 0; line < sizeof(TrianglePacket); line += 64)
         _mm_prefetch(reinterpret_cast<const char*>(second + line), _MM_HINT_T0);
@@ -301,11 +336,6 @@ inline bool enter_root(const WideBvh& tree, const BoxRay& ray, float tmax, float
     const Node root{tree.root_box.min, 0, tree.root_box.max, 0};
     return slab_test(root, ray, tmax, entry);
 }
-
-// A slot on any hit's stack: a wide node (count 0) or a leaf's primitives.
-struct SlotRef {
-    uint32_t first, count;
-};
 
 // Closest hit's walk from the root (which the ray enters at `root_entry`, enter_root): the
 // slots a ray enters, nearest first, a subtree skipped when it starts beyond `tmax` (equal
@@ -352,16 +382,6 @@ template <class Slots, class Leaf, class LeafMemory>
     counters.box_tests += boxes;
 }
 
-// Set in the count of a leaf slot (never a node's: its count stays 0) that the ray enters beyond
-// tmin, as any hit's walk hands it to the leaf test; a leaf holds at most 255 triangles, so the bit
-// is free. Every triangle of such a leaf lies in its box, which the ray's line meets only beyond
-// tmin >= 0, so the leaf test may skip the packet test's part for triangles behind the origin
-// (any_hit in mesh_bvh.h).
-inline constexpr uint32_t kEntersAhead = 0x80000000u;
-inline uint32_t mark_entered_ahead(uint32_t count, int ahead_bit) {
-    return count | ((uint32_t(ahead_bit & 1) & uint32_t(count != 0)) << 31);
-}
-
 // Any hit's walk, the same contract as walk_closest's except that tmax is fixed, the leaf test
 // returns true to end the walk (pbrt's IntersectP), and the count it is handed carries
 // kEntersAhead for a leaf the ray enters beyond tmin (mask it off before use). A fixed
@@ -374,6 +394,15 @@ inline uint32_t mark_entered_ahead(uint32_t count, int ahead_bit) {
 // root, in the walk's own lanes rather than SSE2's apart from the walk (one thread, two
 // alternating pairs: explode's shadow rays on the rebuilt tree 1.04 / 1.01 -> 1.07 / 1.04 of
 // Embree, the refit tree, W1 and twist within noise).
+// With AVX-512 (Slots::kCompressPush), a node's other slots go to the stack in one compressed
+// store, with no loop, and only the slot that is now on top is asked for; each pop then asks for
+// the next. The loop's branch and its per-slot work had cost more than asking for every slot
+// early saved: one thread, alternating pairs of runs, explode's shadow rays on the refit tree
+// 0.97-0.99 -> 1.04-1.07 of Embree (seven pairs over three forms of the change; one more pair, in
+// a slow phase of the host, read 0.96 for both), the rebuilt tree 1.06-1.11 -> 1.09-1.15; W1
+// and twist within noise. The same prefetching with AVX2's scalar pushes was no faster (0.94 / 0.94
+// -> 0.92 / 0.92), so AVX2 and SSE2 keep their loop. Either way the same slots are pushed in the
+// same order, so every ISA makes the same decisions.
 template <class Slots, class Leaf, class LeafMemory>
 [[gnu::always_inline]] inline void walk_any(const WideBvh& tree, const BoxRay& br, float,
                                             const float& tmax_ref, Leaf& leaf,
@@ -383,7 +412,12 @@ template <class Slots, class Leaf, class LeafMemory>
     const float tmax = tmax_ref;
     const auto wr = Slots::ray(br);
     auto test_leaf = leaf(typename Slots::Lanes{});
-    SlotRef stack[kWideStack + 1];
+    constexpr bool kCompress = requires {
+        Slots::kCompressPush;
+    };
+    // One more for the root under a cached leaf; a compressed push writes kWidth entries from the
+    // top, one of them at least pushed.
+    SlotRef stack[kWideStack + kWidth];
     int top = 0;
     SlotRef cur{0, 0};
     if (first_leaf.count > 0) {
@@ -402,17 +436,27 @@ template <class Slots, class Leaf, class LeafMemory>
                 const int s = __builtin_ctz(unsigned(hit));
                 cur = {n.first[s], mark_entered_ahead(n.count[s], ahead >> s)};
                 prefetch_slot(tree, cur.first, cur.count, leaf_memory);
-                for (hit &= hit - 1; hit != 0; hit &= hit - 1) {
-                    const int k = __builtin_ctz(unsigned(hit));
-                    const SlotRef e{n.first[k], mark_entered_ahead(n.count[k], ahead >> k)};
-                    prefetch_slot(tree, e.first, e.count, leaf_memory);
-                    stack[top++] = e;
+                const int rest = hit & (hit - 1);
+                if constexpr (kCompress) {
+                    if (rest == 0) continue;
+                    top += Slots::push(n, rest, ahead, stack + top);
+                    prefetch_slot(tree, stack[top - 1].first, stack[top - 1].count, leaf_memory);
+                } else {
+                    for (hit = rest; hit != 0; hit &= hit - 1) {
+                        const int k = __builtin_ctz(unsigned(hit));
+                        const SlotRef e{n.first[k], mark_entered_ahead(n.count[k], ahead >> k)};
+                        prefetch_slot(tree, e.first, e.count, leaf_memory);
+                        stack[top++] = e;
+                    }
                 }
                 continue;
             }
         }
         if (top == 0) break;
         cur = stack[--top];
+        if constexpr (kCompress)
+            if (top > 0)
+                prefetch_slot(tree, stack[top - 1].first, stack[top - 1].count, leaf_memory);
     }
     counters.box_tests += boxes;
 }
