@@ -1339,22 +1339,42 @@ bool zero_and_mixed(const std::array<float, 3>& e) {
     return false;
 }
 
-template <class Lanes>
+template <PacketFilter Filter, class Lanes>
 [[gnu::always_inline]] inline int kept_in(const TrianglePacket* p, int lane, uint32_t left,
                                           const ShearedRay& sr, int valid) {
     const PacketRay<Lanes> pr(sr);
-    return candidate_lanes<PacketFilter::line, Lanes>(Lanes::rows(p, lane, left), pr, valid);
+    return candidate_lanes<Filter, Lanes>(Lanes::rows(p, lane, left), pr, valid);
 }
+template <PacketFilter Filter = PacketFilter::line>
 int kept_sse2(const TrianglePacket* p, int lane, uint32_t left, const ShearedRay& sr, int valid) {
-    return kept_in<SseLanes>(p, lane, left, sr, valid);
+    return kept_in<Filter, SseLanes>(p, lane, left, sr, valid);
 }
+template <PacketFilter Filter = PacketFilter::line>
 DR_TARGET_AVX2 int kept_avx2(const TrianglePacket* p, int lane, uint32_t left, const ShearedRay& sr,
                              int valid) {
-    return kept_in<AvxLanes>(p, lane, left, sr, valid);
+    return kept_in<Filter, AvxLanes>(p, lane, left, sr, valid);
 }
+template <PacketFilter Filter = PacketFilter::line>
 DR_TARGET_AVX512 int kept_avx512(const TrianglePacket* p, int lane, uint32_t left,
                                  const ShearedRay& sr, int valid) {
-    return kept_in<Avx512Lanes>(p, lane, left, sr, valid);
+    return kept_in<Filter, Avx512Lanes>(p, lane, left, sr, valid);
+}
+
+// The lanes of 16 triangles that `Filter` keeps, at each width the CPU runs, or -1 when the
+// widths disagree.
+template <PacketFilter Filter>
+int kept_at_every_width(const TrianglePacket (&packets)[2], const ShearedRay& sr) {
+    int sse = 0;
+    for (int lane = 0; lane < 16; lane += 4)
+        sse |= kept_sse2<Filter>(&packets[lane / 8], lane % 8, 16 - lane, sr, 0xf) << lane;
+    if (cpu_supports(SimdIsa::avx2)) {
+        const int avx = kept_avx2<Filter>(&packets[0], 0, 16, sr, 0xff) |
+                        kept_avx2<Filter>(&packets[1], 0, 8, sr, 0xff) << 8;
+        if (avx != sse) return -1;
+    }
+    if (cpu_supports(SimdIsa::avx512) && kept_avx512<Filter>(packets, 0, 16, sr, 0xffff) != sse)
+        return -1;
+    return sse;
 }
 
 }  // namespace
@@ -1416,4 +1436,64 @@ TEST_CASE("the packet filter drops exactly the lanes whose line misses, at every
     CHECK(dropped > 10000);
     CHECK(kept > 10000);
     CHECK(zero_mixed > 500);
+}
+
+// PacketFilter::line_and_behind also drops the lanes whose triangle the line crosses behind the
+// origin, when the ray starts at tmin >= 0, and keeps every one it crosses ahead. A filter that
+// never dropped those would still give every right answer (the scalar test rejects them), so only
+// this test sees it. Each triangle is made around the point where the line crosses it, at a known
+// distance along the ray, which is the oracle.
+TEST_CASE("the packet filter drops the triangles behind the origin, and only those", "[traverse]") {
+    std::mt19937 rng(29);
+    std::uniform_real_distribution<float> u01(0.f, 1.f), u11(-1.f, 1.f);
+    size_t wrong = 0, behind_dropped = 0, ahead_kept = 0, kept_for_negative_tmin = 0;
+    for (int round = 0; round < 300; ++round) {
+        Ray ray;
+        ray.origin = 4.f * glm::vec3(u11(rng), u11(rng), u11(rng));
+        ray.dir = glm::vec3(u11(rng), u11(rng), u11(rng)) + glm::vec3(0.f, 0.f, 0.05f);
+        float crossing[16];
+        TrianglePacket packets[2] = {};
+        for (int t = 0; t < 16; ++t) {
+            // Distances of 0.05 to 3 ray lengths, behind for even triangles, ahead for odd ones.
+            crossing[t] = (t % 2 ? 1.f : -1.f) * (0.05f + 2.95f * u01(rng));
+            const glm::vec3 c = ray.origin + crossing[t] * ray.dir;
+            glm::vec3 q[3];
+            for (glm::vec3& p : q) p = 1.5f * glm::vec3(u11(rng), u11(rng), u11(rng));
+            // Shifted so that c is their mean, well inside the triangle.
+            const glm::vec3 mean = (q[0] + q[1] + q[2]) / 3.f;
+            for (glm::vec3& p : q) p += c - mean;
+            packets[t / kPacketLanes].set(t % kPacketLanes, uint32_t(t), q[0], q[1], q[2]);
+        }
+        // Lanes the line misses by the edge functions (PacketFilter::line's own drop) aside.
+        const int line = kept_at_every_width<PacketFilter::line>(packets, ShearedRay(ray));
+        const int behind =
+            kept_at_every_width<PacketFilter::line_and_behind>(packets, ShearedRay(ray));
+        Ray earlier = ray;
+        earlier.tmin = -4.f;  // tmin < 0: a triangle behind the origin may be hit
+        const int negative =
+            kept_at_every_width<PacketFilter::line_and_behind>(packets, ShearedRay(earlier));
+        if (line < 0 || behind < 0 || negative < 0) {
+            ++wrong;
+            continue;
+        }
+        for (int t = 0; t < 16; ++t) {
+            if (!(line >> t & 1)) continue;  // a thin sliver the line misses
+            const bool kept = behind >> t & 1;
+            if (crossing[t] < 0.f) {
+                wrong += kept;
+                behind_dropped += !kept;
+            } else {
+                wrong += !kept;
+                ahead_kept += kept;
+            }
+            wrong += !(negative >> t & 1);
+            kept_for_negative_tmin += negative >> t & 1;
+        }
+    }
+    INFO(behind_dropped << " behind dropped, " << ahead_kept << " ahead kept, "
+                        << kept_for_negative_tmin << " kept with tmin < 0");
+    CHECK(wrong == 0);
+    CHECK(behind_dropped > 1500);
+    CHECK(ahead_kept > 1500);
+    CHECK(kept_for_negative_tmin > 3000);
 }
