@@ -398,8 +398,8 @@ template <class Slots, class Leaf, class LeafMemory>
 // store, with no loop, and only the slot that is now on top is asked for; each pop then asks for
 // the next. The loop's branch and its per-slot work had cost more than asking for every slot
 // early saved: one thread, alternating pairs of runs, explode's shadow rays on the refit tree
-// 0.97-0.99 -> 1.04-1.07 of Embree (seven pairs over three forms of the change; one more pair, in
-// a slow phase of the host, read 0.96 for both), the rebuilt tree 1.06-1.11 -> 1.09-1.15; W1
+// 0.89-0.99 -> 1.05-1.07 of Embree (six pairs over two forms of the change; one more pair, in a
+// slow phase of the host, read 0.96 for both), the rebuilt tree 1.04-1.11 -> 1.09-1.15; W1
 // and twist within noise. The same prefetching with AVX2's scalar pushes was no faster (0.94 / 0.94
 // -> 0.92 / 0.92), so AVX2 and SSE2 keep their loop. Either way the same slots are pushed in the
 // same order, so every ISA makes the same decisions.
