@@ -1308,6 +1308,80 @@ TEST_CASE("any hit marks the leaves a ray enters beyond its start, in both instr
     CHECK(wrong == 0);
 }
 
+// Any hit's walk hands the leaf test the same leaves in the same order, each with the same mark,
+// in every instruction set: the AVX-512 walk pushes a node's slots by a compressed store, the
+// others one by one, and a wrong order or mark there changes no answer (the mark only lets the
+// packet test skip work), so only this test sees it. The marks must also be those of the scalar
+// slab test on the leaf's box: entered beyond tmin.
+TEST_CASE(
+    "any hit's walk visits the same leaves, in the same order and marks, in every "
+    "instruction set",
+    "[traverse]") {
+    const TriangleMesh mesh = make_triangle_soup(4000, 0.06f, 7);
+    const MeshTraceTree tree = make_trace_tree(build_bvh(mesh), mesh);
+    std::vector<Node> leaf_box(mesh.triangle_count() + 1);
+    for (const WideNode& n : tree.wide.nodes)
+        for (int s = 0; s < kWidth; ++s)
+            if (n.count[s] > 0)
+                leaf_box.at(n.first[s]) = Node{{n.lo[0][s], n.lo[1][s], n.lo[2][s]},
+                                               0,
+                                               {n.hi[0][s], n.hi[1][s], n.hi[2][s]},
+                                               n.count[s]};
+    std::vector<Ray> rays = sun_rays(mesh, 40);
+    for (size_t i = 0; i < rays.size(); i += 3) rays[i].tmin = 0.05f;
+    using Visits = std::vector<std::pair<uint32_t, uint32_t>>;  // (first, marked count)
+    auto visits = [&](const Ray& ray) {
+        Visits seen;
+        const BoxRay br(ray);
+        float root_entry;
+        TraceCounters counters;
+        if (!detail::enter_root(tree.wide, br, ray.tmax, root_entry, counters)) return seen;
+        // Never blocked, so that the walk visits every leaf the ray enters.
+        auto record = [&](auto) {
+            return [&](uint32_t first, uint32_t marked) {
+                seen.emplace_back(first, marked);
+                return false;
+            };
+        };
+        detail::walk<detail::Query::any>(tree.wide, br, root_entry, ray.tmax, record,
+                                         detail::leaf_memory_of(tree), counters);
+        return seen;
+    };
+    const SimdIsa chosen = trace_isa();
+    std::vector<Visits> first_isa;
+    size_t isas = 0, leaves = 0, marked = 0, wrong_mark = 0, differ = 0;
+    for (SimdIsa isa : kSimdIsas) {
+        if (!cpu_supports(isa)) continue;
+        set_trace_isa(isa);
+        ++isas;
+        for (size_t i = 0; i < rays.size(); ++i) {
+            const Visits seen = visits(rays[i]);
+            const BoxRay br(rays[i]);
+            for (const auto& [first, count] : seen) {
+                float entry;
+                const Node& box = leaf_box.at(first);
+                const bool enters = slab_test(box, br, rays[i].tmax, entry);
+                const bool ahead = enters && entry > rays[i].tmin;
+                wrong_mark += !enters || (count & ~detail::kEntersAhead) != box.count ||
+                              bool(count & detail::kEntersAhead) != ahead;
+                marked += ahead;
+            }
+            leaves += seen.size();
+            if (isas == 1)
+                first_isa.push_back(seen);
+            else
+                differ += seen != first_isa[i];
+        }
+    }
+    set_trace_isa(chosen);
+    INFO(isas << " instruction sets, " << leaves << " leaf visits, " << marked << " marked");
+    CHECK(wrong_mark == 0);
+    CHECK(differ == 0);
+    // Leaves entered ahead and leaves around the origin, thousands of each.
+    CHECK(marked > 5000);
+    CHECK(leaves - marked > 2000);
+}
+
 namespace {
 
 // The scalar watertight test's three float edge functions (Woop, Benthin and Wald: the triangle
