@@ -1491,18 +1491,10 @@ TEST_CASE("the packet filter drops exactly the lanes whose line misses, at every
                 (line_misses(e) ? dropped : kept) += 1;
                 zero_mixed += zero_and_mixed(e);
             }
-            for (int lane = 0; lane < 16; lane += 4)
-                wrong += kept_sse2(&packets[lane / 8], lane % 8, 16 - lane, sr, 0xf) !=
-                         ((expect >> lane) & 0xf);
-            if (cpu_supports(SimdIsa::avx2))
-                for (int k8 = 0; k8 < 2; ++k8)
-                    wrong += kept_avx2(&packets[k8], 0, 16 - 8 * k8, sr, 0xff) !=
-                             ((expect >> (8 * k8)) & 0xff);
-            if (cpu_supports(SimdIsa::avx512)) {
-                wrong += kept_avx512(packets, 0, 16, sr, 0xffff) != expect;
-                // Five lanes left: the packet is read twice, and only its lanes count.
+            wrong += kept_at_every_width<PacketFilter::line>(packets, sr) != expect;
+            // Five lanes left: the packet is read twice, and only its lanes count.
+            if (cpu_supports(SimdIsa::avx512))
                 wrong += kept_avx512(packets, 0, 5, sr, 0x1f) != (expect & 0x1f);
-            }
         }
     }
     INFO(dropped << " lanes dropped, " << kept << " kept, " << zero_mixed << " zero and mixed");

@@ -230,8 +230,6 @@ struct Avx2Slots {
 // within noise.
 struct Avx512Slots : Avx2Slots {
     using Lanes = Avx512Lanes;
-    // Any hit's walk pushes a node's slots with push() (see walk_any).
-    static constexpr bool kCompressPush = true;
     // Stores the slots of `rest` as any hit's stack entries (SlotRef: first, then the count
     // marked kEntersAhead where `ahead`), lowest slot first, as the scalar loop pushes them;
     // returns how many. It writes eight entries at `out`, those past the count being zero.
@@ -394,7 +392,7 @@ template <class Slots, class Leaf, class LeafMemory>
 // root, in the walk's own lanes rather than SSE2's apart from the walk (one thread, two
 // alternating pairs: explode's shadow rays on the rebuilt tree 1.04 / 1.01 -> 1.07 / 1.04 of
 // Embree, the refit tree, W1 and twist within noise).
-// With AVX-512 (Slots::kCompressPush), a node's other slots go to the stack in one compressed
+// With AVX-512 (Slots::push), a node's other slots go to the stack in one compressed
 // store, with no loop, and only the slot that is now on top is asked for; each pop then asks for
 // the next. The loop's branch and its per-slot work had cost more than asking for every slot
 // early saved: one thread, alternating pairs of runs, explode's shadow rays on the refit tree
@@ -413,8 +411,8 @@ template <class Slots, class Leaf, class LeafMemory>
     const auto wr = Slots::ray(br);
     auto test_leaf = leaf(typename Slots::Lanes{});
     constexpr bool kCompress = requires {
-        Slots::kCompressPush;
-    };
+        &Slots::push;
+    };  // Avx512Slots' compressed push
     // One more for the root under a cached leaf; a compressed push writes kWidth entries from the
     // top, one of them at least pushed.
     SlotRef stack[kWideStack + kWidth];
