@@ -72,12 +72,31 @@ target_include_directories(deformray_geom PUBLIC src)
 target_compile_options(deformray_geom PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_geom PUBLIC glm::glm)
 
+# What rays walk (src/trace): the kernels are compiled once per instruction set, each translation
+# unit with its own flags, and reached through one table (trace/kernels.h). No FMA anywhere: a
+# fused multiply-add would round once where the scalar tests round twice.
+add_library(deformray_trace
+  src/trace/kernels_sse2.cpp
+  src/trace/kernels_avx2.cpp
+  src/trace/kernels_avx512.cpp
+  src/trace/mesh_trace_tree.cpp
+  src/trace/simd_isa.cpp
+  src/trace/wide_bvh.cpp
+)
+set(DR_AVX2_FLAGS -mavx2 -mpopcnt -mno-fma)
+set(DR_AVX512_FLAGS -mavx512f -mavx512vl -mavx512dq -mavx512bw -mavx2 -mpopcnt -mno-fma)
+set_source_files_properties(src/trace/kernels_avx2.cpp PROPERTIES COMPILE_OPTIONS
+  "${DR_AVX2_FLAGS}")
+set_source_files_properties(src/trace/kernels_avx512.cpp PROPERTIES COMPILE_OPTIONS
+  "${DR_AVX512_FLAGS}")
+target_include_directories(deformray_trace PUBLIC src)
+target_compile_options(deformray_trace PRIVATE ${DR_WARNINGS})
+target_link_libraries(deformray_trace PUBLIC deformray_geom TBB::tbb)
+
 add_library(deformray_core
   src/bvh/build.cpp
   src/bvh/metrics.cpp
   src/bvh/mesh_bvh.cpp
-  src/bvh/wide.cpp
-  src/bvh/simd_isa.cpp
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
   src/io/sequence.cpp
@@ -92,11 +111,12 @@ add_library(deformray_core
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp
+  src/scene/trace.cpp
   src/render/render.cpp
 )
 target_include_directories(deformray_core PUBLIC src)
 target_compile_options(deformray_core PRIVATE ${DR_WARNINGS})
-target_link_libraries(deformray_core PUBLIC deformray_anim deformray_geom TBB::tbb OpenMeshCore
+target_link_libraries(deformray_core PUBLIC deformray_anim deformray_geom deformray_trace TBB::tbb OpenMeshCore
   PkgConfig::OIIO PkgConfig::TOMLPP PkgConfig::ASSIMP ZLIB::ZLIB)
 
 # Deformers know geometry only (glm), not trees or scenes.

@@ -4,7 +4,14 @@ include(Catch)
 add_executable(deformray_tests
   main.cpp
   test_refit.cpp
+  test_triangle.cpp
   test_traverse.cpp
+  test_occluder_cache.cpp
+  test_ray_packets.cpp
+  test_kernels.cpp
+  kernel_probes_sse2.cpp
+  kernel_probes_avx2.cpp
+  kernel_probes_avx512.cpp
   test_wide.cpp
   test_build.cpp
   test_mesh_io.cpp
@@ -24,12 +31,24 @@ add_executable(deformray_tests
   test_image_io.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
+# The kernels' probes are compiled as the kernels are, with each instruction set's flags.
+set_source_files_properties(kernel_probes_avx2.cpp PROPERTIES COMPILE_OPTIONS "${DR_AVX2_FLAGS}")
+set_source_files_properties(kernel_probes_avx512.cpp PROPERTIES COMPILE_OPTIONS
+  "${DR_AVX512_FLAGS}")
 target_link_libraries(deformray_tests PRIVATE deformray_loop Catch2::Catch2)
 target_compile_definitions(deformray_tests PRIVATE
   DEFORMRAY_BIN="$<TARGET_FILE:deformray>"
   DEFORMRAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(deformray_tests deformray)
 catch_discover_tests(deformray_tests)
+
+# Each kernel translation unit defines one symbol with external linkage, its table: any other
+# (an inline function the compiler kept out of line) would be one symbol for every instruction
+# set, of whichever one the linker keeps, and could run AVX-512 code on a CPU without it.
+add_test(NAME kernels_export_only_their_tables
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_kernel_symbols.sh
+          $<TARGET_OBJECTS:deformray_trace> $<TARGET_OBJECTS:deformray_tests>
+  COMMAND_EXPAND_LISTS)
 
 # A real single-node Slurm cluster renders a sequence as a job array (needs root, slurm-wlm and
 # munge; tools/setup.sh installs them). Fails, never skips, where Slurm cannot run.

@@ -10,13 +10,13 @@
 #include <optional>
 #include <set>
 
-#include "bvh/simd_isa.h"
 #include "policy/policy.h"
 #include "render/render.h"
 #include "scene/camera.h"
 #include "scene/frame_update.h"
 #include "scene/trace.h"
 #include "test_support.h"
+#include "trace/simd_isa.h"
 
 using namespace dr;
 
@@ -505,51 +505,50 @@ void for_each_instanced_scene(std::initializer_list<int> copies, Prepare&& prepa
 TEST_CASE("camera and shadow rays traced as packets through a scene hit what single rays hit",
           "[render]") {
     const auto as_made = [](Scene&) {};
-    for_each_instanced_scene(
-        {1, 5, int(kPacketInstances) + 4}, as_made, [](const Scene& s, const Camera& cam) {
-            size_t differ = 0, hits = 0, spans = 0, shadow_differ = 0, shadowed = 0;
-            for (int y = 0; y < 64; ++y)
-                for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
-                    Ray rays[12];
-                    for (int i = 0; i < 12; ++i)
-                        rays[i] = cam.ray(float(x0 + i) + 0.3f, float(y) + 0.6f);
-                    SceneHit packed[12];
-                    TraceCounters work[12];
-                    trace_scene_packet(s, rays, 12, packed, work);
-                    ++spans;
-                    // The hits' shadow rays towards a sun, as packets and one by one.
-                    Ray shadows[12];
-                    int lit = 0;
-                    for (int i = 0; i < 12; ++i)
-                        if (packed[i].found()) {
-                            shadows[lit].origin =
-                                rays[i].origin + packed[i].t * rays[i].dir - rays[i].dir * 1e-3f;
-                            shadows[lit++].dir = glm::normalize(glm::vec3(0.4f, 1.f, 0.3f));
-                        }
-                    bool blocked[12];
-                    TraceCounters shadow_work[12];
-                    OccluderCache cache;
-                    occluded_packet(s, shadows, lit, blocked, shadow_work, &cache);
-                    for (int i = 0; i < lit; ++i) {
-                        TraceCounters c;
-                        shadow_differ += occluded(s, shadows[i], c) != blocked[i];
-                        shadowed += blocked[i];
+    for_each_instanced_scene({1, 5, 12}, as_made, [](const Scene& s, const Camera& cam) {
+        size_t differ = 0, hits = 0, spans = 0, shadow_differ = 0, shadowed = 0;
+        for (int y = 0; y < 64; ++y)
+            for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
+                Ray rays[12];
+                for (int i = 0; i < 12; ++i)
+                    rays[i] = cam.ray(float(x0 + i) + 0.3f, float(y) + 0.6f);
+                SceneHit packed[12];
+                TraceCounters work[12];
+                trace_scene_packet(s, rays, 12, packed, work);
+                ++spans;
+                // The hits' shadow rays towards a sun, as packets and one by one.
+                Ray shadows[12];
+                int lit = 0;
+                for (int i = 0; i < 12; ++i)
+                    if (packed[i].found()) {
+                        shadows[lit].origin =
+                            rays[i].origin + packed[i].t * rays[i].dir - rays[i].dir * 1e-3f;
+                        shadows[lit++].dir = glm::normalize(glm::vec3(0.4f, 1.f, 0.3f));
                     }
-                    for (int i = 0; i < 12; ++i) {
-                        TraceCounters c;
-                        const SceneHit single = trace_scene(s, rays[i], c);
-                        differ += std::memcmp(&single, &packed[i], sizeof(SceneHit)) != 0;
-                        hits += single.found();
-                        // A ray that hit was tested against at least one box and triangle.
-                        if (single.found()) CHECK((work[i].box_tests > 0 && work[i].tri_tests > 0));
-                    }
+                bool blocked[12];
+                TraceCounters shadow_work[12];
+                OccluderCache cache;
+                occluded_packet(s, shadows, lit, blocked, shadow_work, &cache);
+                for (int i = 0; i < lit; ++i) {
+                    TraceCounters c;
+                    shadow_differ += occluded(s, shadows[i], c) != blocked[i];
+                    shadowed += blocked[i];
                 }
-            CHECK(differ == 0);
-            CHECK(hits > spans);  // the instances fill a good part of the image
-            CHECK(shadow_differ == 0);
-            CHECK(shadowed > 0);
-            CHECK(shadowed < hits);
-        });
+                for (int i = 0; i < 12; ++i) {
+                    TraceCounters c;
+                    const SceneHit single = trace_scene(s, rays[i], c);
+                    differ += std::memcmp(&single, &packed[i], sizeof(SceneHit)) != 0;
+                    hits += single.found();
+                    // A ray that hit was tested against at least one box and triangle.
+                    if (single.found()) CHECK((work[i].box_tests > 0 && work[i].tri_tests > 0));
+                }
+            }
+        CHECK(differ == 0);
+        CHECK(hits > spans);  // the instances fill a good part of the image
+        CHECK(shadow_differ == 0);
+        CHECK(shadowed > 0);
+        CHECK(shadowed < hits);
+    });
 }
 
 TEST_CASE("a scene hit reports its triangle's world-space geometric normal, single and in packets",
@@ -562,56 +561,96 @@ TEST_CASE("a scene hit reports its triangle's world-space geometric normal, sing
             set_transform(s.instances[k],
                           glm::scale(s.instances[k].to_world, glm::vec3(1.3f, -0.6f, 0.9f)));
     };
-    // Packets walk each instance in turn, or go one by one (more than kPacketInstances).
-    for_each_instanced_scene(
-        {5, int(kPacketInstances) + 4}, mirror_some, [&](const Scene& s, const Camera& cam) {
-            size_t hits = 0, misses = 0, mirrored = 0, differ = 0, wrong = 0;
-            // Rows of the image, and a last one of rays up into the empty sky above it.
-            for (int y = 0; y <= 64; ++y)
-                for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
-                    Ray rays[12];
-                    for (int i = 0; i < 12; ++i) {
-                        rays[i] = cam.ray(float(x0 + i) + 0.3f, float(y) + 0.6f);
-                        if (y == 64)
-                            rays[i].dir = glm::normalize(glm::vec3(0.01f * float(i), 1, 0));
-                    }
-                    SceneHit packed[12];
-                    TraceCounters work[12];
-                    glm::vec3 packed_normals[12];
-                    std::fill(packed_normals, packed_normals + 12, untouched);
-                    trace_scene_packet(s, rays, 12, packed, work, packed_normals);
-                    for (int i = 0; i < 12; ++i) {
-                        TraceCounters c;
-                        glm::vec3 normal = untouched;
-                        const SceneHit h = trace_scene(s, rays[i], c, &normal);
-                        differ += std::memcmp(&h, &packed[i], sizeof h) != 0 ||
-                                  std::memcmp(&normal, &packed_normals[i], sizeof normal) != 0;
-                        if (!h.found()) {
-                            ++misses;
-                            wrong += normal != untouched;
-                            continue;
-                        }
-                        ++hits;
-                        // The oracle: the cross product of the triangle's world-space edges, whose
-                        // direction the normal must have (reversed where to_world mirrors).
-                        const Instance& inst = s.instances[h.inst];
-                        const TriangleMesh& mesh = s.meshes[inst.mesh].mesh;
-                        const glm::uvec3 t = mesh.indices[h.prim];
-                        glm::dvec3 p[3];
-                        for (int v = 0; v < 3; ++v)
-                            p[v] = glm::dvec3(inst.to_world * glm::vec4(mesh.current[t[v]], 1.f));
-                        const glm::dvec3 edges = glm::cross(p[1] - p[0], p[2] - p[0]);
-                        const bool mirror = glm::determinant(glm::mat3(inst.to_world)) < 0.f;
-                        mirrored += mirror;
-                        const double along =
-                            glm::dot(glm::normalize(glm::dvec3(normal)), glm::normalize(edges));
-                        wrong += (mirror ? -along : along) < 1.0 - 1e-5;
-                    }
+    for_each_instanced_scene({5, 12}, mirror_some, [&](const Scene& s, const Camera& cam) {
+        size_t hits = 0, misses = 0, mirrored = 0, differ = 0, wrong = 0;
+        // Rows of the image, and a last one of rays up into the empty sky above it.
+        for (int y = 0; y <= 64; ++y)
+            for (int x0 = 0; x0 < 96; x0 += 12) {  // spans of 12: a packet of 8, then of 4
+                Ray rays[12];
+                for (int i = 0; i < 12; ++i) {
+                    rays[i] = cam.ray(float(x0 + i) + 0.3f, float(y) + 0.6f);
+                    if (y == 64) rays[i].dir = glm::normalize(glm::vec3(0.01f * float(i), 1, 0));
                 }
-            CHECK(differ == 0);
-            CHECK(wrong == 0);
-            CHECK(hits > 200);
-            CHECK(mirrored > 20);
-            CHECK(misses > 0);
-        });
+                SceneHit packed[12];
+                TraceCounters work[12];
+                glm::vec3 packed_normals[12];
+                std::fill(packed_normals, packed_normals + 12, untouched);
+                trace_scene_packet(s, rays, 12, packed, work, packed_normals);
+                for (int i = 0; i < 12; ++i) {
+                    TraceCounters c;
+                    glm::vec3 normal = untouched;
+                    const SceneHit h = trace_scene(s, rays[i], c, &normal);
+                    differ += std::memcmp(&h, &packed[i], sizeof h) != 0 ||
+                              std::memcmp(&normal, &packed_normals[i], sizeof normal) != 0;
+                    if (!h.found()) {
+                        ++misses;
+                        wrong += normal != untouched;
+                        continue;
+                    }
+                    ++hits;
+                    // The oracle: the cross product of the triangle's world-space edges, whose
+                    // direction the normal must have (reversed where to_world mirrors).
+                    const Instance& inst = s.instances[h.inst];
+                    const TriangleMesh& mesh = s.meshes[inst.mesh].mesh;
+                    const glm::uvec3 t = mesh.indices[h.prim];
+                    glm::dvec3 p[3];
+                    for (int v = 0; v < 3; ++v)
+                        p[v] = glm::dvec3(inst.to_world * glm::vec4(mesh.current[t[v]], 1.f));
+                    const glm::dvec3 edges = glm::cross(p[1] - p[0], p[2] - p[0]);
+                    const bool mirror = glm::determinant(glm::mat3(inst.to_world)) < 0.f;
+                    mirrored += mirror;
+                    const double along =
+                        glm::dot(glm::normalize(glm::dvec3(normal)), glm::normalize(edges));
+                    wrong += (mirror ? -along : along) < 1.0 - 1e-5;
+                }
+            }
+        CHECK(differ == 0);
+        CHECK(wrong == 0);
+        CHECK(hits > 200);
+        CHECK(mirrored > 20);
+        CHECK(misses > 0);
+    });
+}
+
+// Packets walk the top-level tree as single rays do, so the tree that every frame maintains is
+// the one rays use: a ray that misses every instance's world box tests no mesh tree, and counts
+// the same top-level tests in a packet as alone, for any number of instances.
+TEST_CASE("packets of rays walk the top-level tree: rays missing every instance test no mesh",
+          "[render]") {
+    const auto as_made = [](Scene&) {};
+    for_each_instanced_scene({1, 5, 12}, as_made, [](const Scene& s, const Camera& cam) {
+        size_t missed = 0, differ = 0, mesh_tested = 0;
+        for (int x0 = 0; x0 < 96; x0 += 8) {
+            // Rays from the eye, past the scene: up into the sky, and away from it.
+            for (float up : {1.f, -1.f}) {
+                Ray rays[8];
+                for (int i = 0; i < 8; ++i) {
+                    rays[i] = cam.ray(float(x0 + i) + 0.5f, 0.5f);
+                    rays[i].dir = up > 0 ? glm::normalize(glm::vec3(0.01f * float(x0 + i), 1, 0.2f))
+                                         : -rays[i].dir;
+                }
+                SceneHit packed[8];
+                TraceCounters work[8];
+                trace_scene_packet(s, rays, 8, packed, work);
+                bool blocked[8];
+                TraceCounters shadow_work[8];
+                occluded_packet(s, rays, 8, blocked, shadow_work);
+                for (int i = 0; i < 8; ++i) {
+                    TraceCounters single, single_shadow;
+                    const SceneHit h = trace_scene(s, rays[i], single);
+                    const bool b = occluded(s, rays[i], single_shadow);
+                    if (h.found() || b) continue;
+                    ++missed;
+                    mesh_tested += single.tri_tests != 0;  // instances are the top tree's prims
+                    differ += work[i].box_tests != single.box_tests ||
+                              work[i].tri_tests != single.tri_tests ||
+                              shadow_work[i].box_tests != single_shadow.box_tests ||
+                              shadow_work[i].tri_tests != single_shadow.tri_tests || blocked[i];
+                }
+            }
+        }
+        CHECK(missed > 100);
+        CHECK(mesh_tested == 0);
+        CHECK(differ == 0);
+    });
 }

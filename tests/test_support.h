@@ -15,9 +15,10 @@
 
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
-#include "bvh/simd_isa.h"
 #include "geom/mesh.h"
 #include "geom/triangle.h"
+#include "trace/mesh_trace_tree.h"
+#include "trace/simd_isa.h"
 
 namespace drtest {
 

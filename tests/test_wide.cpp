@@ -1,5 +1,5 @@
-// The wide trace tree derived from the binary tree (bvh/wide.h): it holds every leaf of the binary
-// tree exactly once, each slot's box is its source node's box bit for bit (after a build and
+// The wide trace tree derived from the binary tree (trace/wide_bvh.h): it holds every leaf of the
+// binary tree exactly once, each slot's box is its source node's box bit for bit (after a build and
 // after refits, checked against boxes recomputed from the triangles), and the vertices gathered
 // in leaf order are the mesh's; its wide nodes' summed area is the least of any wide tree of the
 // binary one (against every frontier, enumerated). Rays through it are checked against brute

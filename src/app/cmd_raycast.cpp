@@ -7,9 +7,9 @@
 #include "app/commands.h"
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
-#include "bvh/ray_packet.h"
 #include "io/mesh_io.h"
 #include "io/rays_file.h"
+#include "trace/trace.h"
 
 namespace dr::app {
 
@@ -22,7 +22,7 @@ struct RaycastArgs {
     TreeFlags tree;
 };
 
-// The rays' answers on the binary tree itself, the tree the contract is stated on (DESIGN.md).
+// The rays' answers on the binary tree itself, the tree the contract is stated on (docs/design.md).
 void trace_binary(const Bvh& bvh, const TriangleMesh& mesh, const std::vector<Ray>& rays, bool any,
                   std::vector<Hit>& hits, bool* blocked, TraceCounters& total) {
     for (size_t i = 0; i < rays.size(); ++i) {

@@ -8,9 +8,9 @@
 #include <string>
 
 #include "app/commands.h"
-#include "bvh/simd_isa.h"
 #include "geom/mesh.h"
 #include "io/file_checks.h"
+#include "trace/simd_isa.h"
 
 int main(int argc, char** argv) {
     CLI::App app{"deformray: ray tracing of deforming triangle meshes with refit AABB trees"};

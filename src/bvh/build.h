@@ -17,14 +17,11 @@ enum class SplitStrategy {
 struct BuildOptions {
     SplitStrategy strategy = SplitStrategy::sah;
     // Bins per axis for SAH; bins - 1 candidate planes per axis (10 bins = the seed's 9 planes).
-    // Measured on a 1M-triangle torus: 8, 10, 16 and 32 bins trace within noise of each other
-    // (SAH cost 51.0, 50.8, 50.7, 50.5) while the build takes 0.96, 0.98, 1.32 and 1.79 s.
+    // More bins trace within noise and build slower (docs/performance.md).
     int sah_bins = 10;
-    // A node with at most this many primitives becomes a leaf. Since the trace tree tests a
-    // leaf's triangles several at a time (four then, eight now), big leaves trace faster. W1
-    // frame 19 (832k triangles), one thread, primary / shadow Mrays/s for leaf sizes 4, 8, 16:
-    // 12.4 / 1.70, 14.2 / 2.05, 15.1 / 2.19; the twist and explode workloads rank them the same.
-    // Fewer nodes also make builds and refits cheaper.
+    // A node with at most this many primitives becomes a leaf. The trace tree tests a leaf's
+    // triangles eight or sixteen at a time, so big leaves trace faster (docs/performance.md);
+    // fewer nodes also make builds and refits cheaper.
     int leaf_size = 16;
 };
 

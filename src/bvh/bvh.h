@@ -1,8 +1,8 @@
 #pragma once
-// The tree (the contract in DESIGN.md): a flat array of 32-byte nodes. A leaf (count > 0) covers
-// prims[first, first + count); an interior node (count == 0) has the sibling pair first, first + 1
-// as children, and children always come after their parent. The tree owns a permutation of
-// primitive ids, never the mesh.
+// The tree (the contract in docs/design.md): a flat array of 32-byte nodes. A leaf (count > 0)
+// covers prims[first, first + count); an interior node (count == 0) has the sibling pair first,
+// first + 1 as children, and children always come after their parent. The tree owns a permutation
+// of primitive ids, never the mesh.
 #include <cstdint>
 #include <glm/glm.hpp>
 #include <vector>

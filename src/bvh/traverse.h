@@ -20,6 +20,7 @@ struct BoxRay {
     glm::vec3 origin, inv_dir;
     bool neg[3];
     float tmin;
+    BoxRay() = default;
     explicit BoxRay(const Ray& r) : origin(r.origin), inv_dir(1.f / r.dir), tmin(r.tmin) {
         for (int a = 0; a < 3; ++a) neg[a] = std::signbit(inv_dir[a]);
     }

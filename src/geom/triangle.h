@@ -9,6 +9,10 @@
 
 namespace dr {
 
+// The functions below have internal linkage: the trace kernels compile them once per instruction
+// set (trace/kernels.h), and an inline function with external linkage is one symbol for all
+// translation units, of whichever instruction set the linker happens to keep.
+
 // Per-ray constants of the watertight test, computed once per ray.
 struct ShearedRay {
     int kx, ky, kz;
@@ -35,7 +39,7 @@ struct TriangleHit {
 // Zero area in exact arithmetic. Differences of floats of similar magnitude and their products
 // are exact in double, so this cross product is zero exactly when the triangle is degenerate,
 // where a float determinant can be left non-zero by rounding.
-inline bool degenerate(const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2) {
+static inline bool degenerate(const glm::vec3& p0, const glm::vec3& p1, const glm::vec3& p2) {
     const glm::dvec3 e1 = glm::dvec3(p1) - glm::dvec3(p0), e2 = glm::dvec3(p2) - glm::dvec3(p0);
     const glm::dvec3 n = glm::cross(e1, e2);
     return n.x == 0.0 && n.y == 0.0 && n.z == 0.0;
@@ -46,8 +50,8 @@ namespace detail {
 // The sign test and distance from the three edge functions. The determinant and distance are
 // formed in double: their float products overflow for coordinates beyond about 1e12, while
 // double costs no more on the scalar path.
-inline bool finish_hit(double u, double v, double w, double az, double bz, double cz,
-                       const ShearedRay& r, float tmax, TriangleHit& out) {
+static inline bool finish_hit(double u, double v, double w, double az, double bz, double cz,
+                              const ShearedRay& r, float tmax, TriangleHit& out) {
     if ((u < 0 || v < 0 || w < 0) && (u > 0 || v > 0 || w > 0)) return false;
     const double det = u + v + w;
     if (det == 0) return false;
@@ -65,8 +69,8 @@ inline bool finish_hit(double u, double v, double w, double az, double bz, doubl
 
 // Returns true and fills `out` when the ray hits the triangle at tmin < t <= tmax (t finite).
 // Degenerate (zero-area) triangles are never hit.
-inline bool intersect_triangle(const ShearedRay& r, const glm::vec3& p0, const glm::vec3& p1,
-                               const glm::vec3& p2, float tmax, TriangleHit& out) {
+static inline bool intersect_triangle(const ShearedRay& r, const glm::vec3& p0, const glm::vec3& p1,
+                                      const glm::vec3& p2, float tmax, TriangleHit& out) {
     const glm::vec3 a = p0 - r.origin, b = p1 - r.origin, c = p2 - r.origin;
     const float ax = a[r.kx] - r.sx * a[r.kz], ay = a[r.ky] - r.sy * a[r.kz];
     const float bx = b[r.kx] - r.sx * b[r.kz], by = b[r.ky] - r.sy * b[r.kz];

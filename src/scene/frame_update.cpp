@@ -2,6 +2,7 @@
 
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
+#include "trace/mesh_trace_tree.h"
 
 namespace dr {
 

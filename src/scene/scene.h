@@ -15,6 +15,7 @@
 #include "geom/mesh.h"
 #include "policy/policy.h"
 #include "scene/camera.h"
+#include "trace/mesh_trace_tree.h"
 
 namespace dr {
 

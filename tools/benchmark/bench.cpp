@@ -26,6 +26,8 @@
 #include "embree_bench.h"
 #include "geom/mesh.h"
 #include "io/file_checks.h"
+#include "trace/simd_isa.h"
+#include "trace/trace.h"
 
 namespace {
 

@@ -31,7 +31,7 @@
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
-#include "bvh/ray_packet.h"
+#include "trace/trace.h"
 #include "workload.h"
 
 namespace dr::bench {
@@ -198,16 +198,14 @@ class DeformrayEngine {
         thread_local OccluderCache cache;
         OccluderCache* c = occluder_cache_ ? &cache : nullptr;
         Ray rays[kRaysPerPacket];
-        TraceCounters work[kRaysPerPacket];
         for (int i = 0; i < n; ++i) {
             rays[i].origin = origins[i];
             rays[i].dir = d;
         }
         if (packets_)
-            any_hit_packet(trace_, rays, n, blocked, work, c);
+            trace_any_packet(trace_, rays, n, blocked, tc, c);
         else
-            for (int i = 0; i < n; ++i) blocked[i] = trace_any(trace_, rays[i], work[i], c);
-        for (int i = 0; i < n; ++i) tc += work[i];
+            for (int i = 0; i < n; ++i) blocked[i] = trace_any(trace_, rays[i], tc, c);
     }
 
   private:

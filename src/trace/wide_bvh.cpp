@@ -1,4 +1,4 @@
-#include "bvh/wide.h"
+#include "trace/wide_bvh.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -21,8 +21,7 @@ namespace {
 // slots k, cost(n, k) is the least such sum for n's subtree standing in a wide node as at most k
 // slots: one slot (a leaf costs nothing more, an interior node costs its own wide node), or n
 // opened into its children's slots. A bottom-up sweep fills the table; opening a wide node then
-// follows the table's choices. (The former rule, opening the largest slot until eight, left 43%
-// of W1's wide nodes with two slots.)
+// follows the table's choices.
 class SlotCosts {
   public:
     // Fills the table for `bvh` into `table` (kWidth floats per binary node, reused across builds).
@@ -106,7 +105,7 @@ void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, std::vector<uint32_
         int depth;
     };
     auto mark_subtree = [&](uint32_t root) {
-        uint32_t stack[detail::kWideStack];
+        uint32_t stack[kWideStack];
         int top = 0;
         stack[top++] = root;
         while (top > 0) {

@@ -1,4 +1,6 @@
-#include "bvh/simd_isa.h"
+#include "trace/simd_isa.h"
+
+#include "trace/kernels.h"
 
 #include <stdexcept>
 #include <string>
@@ -49,14 +51,34 @@ std::vector<std::string> simd_isa_names() {
     return names;
 }
 
+namespace {
+
+const TraceKernels* kernels_of(SimdIsa isa) {
+    switch (isa) {
+        case SimdIsa::sse2:
+            return &kSse2Kernels;
+        case SimdIsa::avx2:
+            return &kAvx2Kernels;
+        case SimdIsa::avx512:
+            return &kAvx512Kernels;
+    }
+    return &kSse2Kernels;
+}
+
+}  // namespace
+
 namespace detail {
-std::atomic<SimdIsa> g_trace_isa{best_simd_isa()};
+std::atomic<const TraceKernels*> g_kernels{kernels_of(best_simd_isa())};
+}
+
+SimdIsa trace_isa() {
+    return kernels().isa;
 }
 
 void set_trace_isa(SimdIsa isa) {
     if (!cpu_supports(isa))
         throw std::invalid_argument(std::string("this CPU cannot run ") + to_string(isa));
-    detail::g_trace_isa.store(isa, std::memory_order_relaxed);
+    detail::g_kernels.store(kernels_of(isa), std::memory_order_relaxed);
 }
 
 }  // namespace dr

@@ -1,42 +1,32 @@
 #pragma once
-// Packets of coherent rays: up to eight rays (a camera's neighbouring pixels, or a sun's shadow
-// rays from them) walk the trace tree together, a ray per AVX lane, so that they share each
-// node's memory and every traversal decision; closest hit (closest_hit_packet) and any hit
-// (any_hit_packet). Each ray's answer is the one it gets alone, bit for bit: a ray takes part in
-// a slot only where its own slab test (traverse.h's, the same IEEE operations) enters it, within
-// its own best hit, its leaves are tested by it alone as the single-ray walks test them, and
-// ties go to the caller's closer(). One test of all eight slots against the packet's bounds
-// (frustum_slots) first skips the slots that no ray can enter.
-//
-// Frame 19, one thread, 21 alternating passes (medians), packets against single rays: primary
-// rays W1 13.7 against 14.7 ms, twist 9.2 against 11.4 (Embree's rtcIntersect1 19.5 and 15.2);
-// shadow rays W1 10.1 against 10.9, twist 6.8 against 7.6 (rtcOccluded1 11.0 and 8.0).
-//
-// The walks are AVX2; a ray's leaf tests are AVX2's eight lanes, or on a CPU with AVX-512 its 16
-// (two packets at once). One thread, two alternating pairs of runs, 8 against 16 lanes: W1's
-// shadow rays 2.25 / 2.81 -> 2.43 / 3.01 Mrays/s on the refit tree and 2.63 / 2.93 -> 2.76 /
-// 3.01 on the rebuilt one; twist's within noise (5.10 / 5.17 against 4.60 / 5.36 rebuilt).
+// Kernel-private: packets of coherent rays, up to eight rays (a camera's neighbouring pixels, or
+// their shadow rays towards a sun) walking the trace tree together, a ray per AVX lane, so that
+// they share each node's memory and every traversal decision. Each ray's answer is the one it
+// gets alone, bit for bit: a ray takes part in a slot only where its own slab test (slab.h, the
+// same IEEE operations) enters it, within its own best hit, its leaves are tested by it alone as
+// the single-ray walks test them, and ties go to closer(). One test of all eight slots against
+// the packet's bounds (frustum_slots) first skips the slots that no ray can enter. Compiled for
+// AVX2 and AVX-512; a ray's leaf tests are in the instruction set's triangle lanes.
 #include <immintrin.h>
 
 #include <algorithm>
 #include <cmath>
+#include <glm/glm.hpp>
 #include <limits>
 #include <new>
 
-#include "base/simd_target.h"
-#include "bvh/mesh_bvh.h"
-#include "bvh/simd_isa.h"
+#include "trace/kernel/lanes_avx.h"
+#include "trace/kernel/slab.h"
+#include "trace/kernel/triangle_filter.h"
+#include "trace/kernel/walk.h"
+#include "trace/kernels.h"
 
-namespace dr {
-
-inline constexpr int kRaysPerPacket = 8;
-
-namespace detail {
+namespace dr::kernel {
+namespace {
 
 // The rays' BoxRay constants, a lane each. Lanes past the packet's rays repeat ray 0 and never
 // take part.
-struct PacketRays {
-    __m256 origin[3], inv_dir[3], tmin;
+struct PacketRays : SlabRay<AvxLanes> {
     // The packet's bounds, broadcast: per axis the least and greatest origin and inverse
     // direction (of one sign), for a test of all eight slots at once (frustum_slots).
     __m256 origin_lo[3], origin_hi[3], inv_lo[3], inv_hi[3], tmin_lo;
@@ -52,30 +42,30 @@ struct PacketSlot {
     int lanes;
 };
 
-DR_TARGET_AVX2 inline __m256 load_lanes(const float* x) {
+inline __m256 load_lanes(const float* x) {
     return _mm256_loadu_ps(x);
 }
 
-DR_TARGET_AVX2 inline __m256 widen_lanes(__m256 t) {
+inline __m256 widen_lanes(__m256 t) {
     return _mm256_mul_ps(t, _mm256_set1_ps(1.f + 2.f * kGamma3));
 }
 
-DR_TARGET_AVX2 inline bool all_lanes(__m256 mask) {
+inline bool all_lanes(__m256 mask) {
     return _mm256_movemask_ps(mask) == 0xff;
 }
 
 // A count per lane, added to for a mask of lanes at once (the box tests of each ray).
 struct LaneCounts {
     __m256i counts;
-    DR_TARGET_AVX2 LaneCounts() : counts(_mm256_setzero_si256()) {}
-    DR_TARGET_AVX2 void add(int lanes, int n) {
+    LaneCounts() : counts(_mm256_setzero_si256()) {}
+    void add(int lanes, int n) {
         const __m256i bits = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
         const __m256i in =
             _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(lanes), bits), bits);
         counts = _mm256_add_epi32(counts, _mm256_and_si256(in, _mm256_set1_epi32(n)));
     }
     // Adds each lane's count to the box tests of its ray's counters, for the rays of `lanes`.
-    DR_TARGET_AVX2 void add_box_tests(int lanes, TraceCounters* counters) const {
+    void add_box_tests(int lanes, TraceCounters* counters) const {
         alignas(32) uint32_t c[kRaysPerPacket];
         _mm256_store_si256(reinterpret_cast<__m256i*>(c), counts);
         for (int m = lanes; m != 0; m &= m - 1) {
@@ -86,26 +76,22 @@ struct LaneCounts {
 };
 
 // The least of the lanes (none NaN).
-DR_TARGET_AVX2 inline float lanes_min(__m256 v) {
+inline float lanes_min(__m256 v) {
     __m128 m = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
     m = _mm_min_ps(m, _mm_movehl_ps(m, m));
     return _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps(m, m, 1)));
 }
 
 // slab_test of traverse.h on every lane, against the box with the given near and far planes.
-DR_TARGET_AVX2 inline int slab_lanes(const PacketRays& r, const float near[3], const float far[3],
-                                     __m256 tmax, __m256& entry) {
-    __m256 t0 = r.tmin, t1 = tmax;
+inline int box_lanes(const PacketRays& r, const float near[3], const float far[3], __m256 tmax,
+                     __m256& entry) {
+    __m256 n[3], f[3], exit;
     for (int a = 0; a < 3; ++a) {
-        const __m256 tn =
-            _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(near[a]), r.origin[a]), r.inv_dir[a]);
-        const __m256 tf =
-            _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(far[a]), r.origin[a]), r.inv_dir[a]);
-        t0 = _mm256_max_ps(tn, t0);
-        t1 = _mm256_min_ps(tf, t1);
+        n[a] = _mm256_set1_ps(near[a]);
+        f[a] = _mm256_set1_ps(far[a]);
     }
-    entry = t0;
-    return _mm256_movemask_ps(_mm256_cmp_ps(t0, widen_lanes(t1), _CMP_LE_OQ));
+    slab_lanes<AvxLanes>(r, n, f, tmax, entry, exit);
+    return entered<AvxLanes>(entry, exit);
 }
 
 // The least and the greatest of (plane - o) * inv over the packet's bounds of o and inv, for the
@@ -113,8 +99,8 @@ DR_TARGET_AVX2 inline int slab_lanes(const PacketRays& r, const float near[3], c
 // every ray's own rounded value lies between the two, and the extremes are at the corners (two
 // of them when the rays share their origin).
 template <bool OneOrigin>
-DR_TARGET_AVX2 inline void plane_distance_bounds(const PacketRays& r, int a, __m256 plane,
-                                                 __m256& lo, __m256& hi) {
+inline void plane_distance_bounds(const PacketRays& r, int a, __m256 plane, __m256& lo,
+                                  __m256& hi) {
     if constexpr (OneOrigin) {
         const __m256 d = _mm256_sub_ps(plane, r.origin_lo[a]);
         const __m256 p = _mm256_mul_ps(d, r.inv_lo[a]), q = _mm256_mul_ps(d, r.inv_hi[a]);
@@ -131,7 +117,7 @@ DR_TARGET_AVX2 inline void plane_distance_bounds(const PacketRays& r, int a, __m
 }
 
 template <bool OneOrigin>
-DR_TARGET_AVX2 inline int frustum_slots_of(const WideNode& n, const PacketRays& r, float tmax_hi) {
+inline int frustum_slots_of(const WideNode& n, const PacketRays& r, float tmax_hi) {
     __m256 t0 = r.tmin_lo, t1 = _mm256_set1_ps(tmax_hi);
     for (int a = 0; a < 3; ++a) {
         __m256 tn, unused, tf;
@@ -150,7 +136,7 @@ DR_TARGET_AVX2 inline int frustum_slots_of(const WideNode& n, const PacketRays& 
 // axis lie within plane_distance_bounds; the test is the slab test's on the lower bounds of
 // entries and the upper bounds of exits, and max, min and widen are monotone, so whenever a
 // ray's own test passes, this one does. `tmax_hi` is the greatest tmax of the rays in play.
-DR_TARGET_AVX2 inline int frustum_slots(const WideNode& n, const PacketRays& r, float tmax_hi) {
+inline int frustum_slots(const WideNode& n, const PacketRays& r, float tmax_hi) {
     return r.one_origin ? frustum_slots_of<true>(n, r, tmax_hi)
                         : frustum_slots_of<false>(n, r, tmax_hi);
 }
@@ -167,12 +153,10 @@ inline float greatest_tmax(const float* tmax, int lanes) {
 // the slots that none can enter, unused ones among them: their box is empty (+inf .. -inf), so
 // the bound of their entry is +inf (the rays' inverse directions are finite and not zero). The
 // loop runs over that mask's bits, not over the slots in use, so that it branches once per slot
-// worth testing (one thread, two alternating pairs of runs against the loop over the slots: W1's
-// shadow rays 1.00 / 1.05 -> 1.09 / 1.06 of Embree on the rebuilt tree, twist's 1.09 -> 1.20 /
-// 1.23; primary rays' ratios 0-7% higher on W1 and twist, 7-12% on explode).
+// worth testing.
 template <class OnSlot>
-DR_TARGET_AVX2 void for_entered_slots(const WideNode& n, const PacketRays& r, int lanes,
-                                      const float* tmax, OnSlot&& on_slot) {
+void for_entered_slots(const WideNode& n, const PacketRays& r, int lanes, const float* tmax,
+                       OnSlot&& on_slot) {
     const __m256 t = load_lanes(tmax);
     for (int maybe = frustum_slots(n, r, greatest_tmax(tmax, lanes)); maybe != 0;
          maybe &= maybe - 1) {
@@ -183,7 +167,7 @@ DR_TARGET_AVX2 void for_entered_slots(const WideNode& n, const PacketRays& r, in
             far[a] = row_at(n, r.rows.far[a], s)[0];
         }
         __m256 entry;
-        const int hit = slab_lanes(r, near, far, t, entry) & lanes;
+        const int hit = box_lanes(r, near, far, t, entry) & lanes;
         if (hit == 0) continue;
         float entries[kRaysPerPacket];
         _mm256_storeu_ps(entries, entry);
@@ -193,8 +177,8 @@ DR_TARGET_AVX2 void for_entered_slots(const WideNode& n, const PacketRays& r, in
 
 // Tests the slots of node n against the rays of `lanes`; returns how many any ray entered, in
 // `out`, nearest (by the entry of the lowest ray that entered) first.
-DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int lanes,
-                                    const float* tmax, PacketSlot* out) {
+inline int test_node(const WideNode& n, const PacketRays& r, int lanes, const float* tmax,
+                     PacketSlot* out) {
     int k = 0;
     for_entered_slots(n, r, lanes, tmax, [&](int s, int hit, const float* entry) {
         PacketSlot e;
@@ -212,7 +196,7 @@ DR_TARGET_AVX2 inline int test_node(const WideNode& n, const PacketRays& r, int 
 }
 
 // The lanes whose entry does not lie beyond their widened tmax.
-DR_TARGET_AVX2 inline int lanes_entering(const float* entry, const float* tmax) {
+inline int lanes_entering(const float* entry, const float* tmax) {
     return _mm256_movemask_ps(
         _mm256_cmp_ps(load_lanes(entry), widen_lanes(load_lanes(tmax)), _CMP_LE_OQ));
 }
@@ -220,14 +204,11 @@ DR_TARGET_AVX2 inline int lanes_entering(const float* entry, const float* tmax) 
 // The packet's walk from the root, which the rays of `lanes` enter: a slot is visited for the rays
 // whose own slab tests enter it, nearest first, and popped for those whose best hit so far does
 // not lie before its entry, as walk_closest does for one ray. test_leaf(first, count, lanes)
-// tests a leaf slot's triangles for those rays and keeps tmax[i] = ray i's best t. Always
-// inlined, as walk_packet_any is, into an entry point compiled for AVX2 or AVX-512
-// (closest_hit_packet_avx2 and its like), whose leaf tests it takes inline.
+// tests a leaf slot's triangles for those rays and keeps tmax[i] = ray i's best t.
 template <class TestLeaf>
 [[gnu::always_inline]] inline void walk_packet(const MeshTraceTree& tree, const PacketRays& r,
                                                int lanes, const float* tmax, TestLeaf& test_leaf,
                                                TraceCounters* counters) {
-    const auto leaf_memory = leaf_memory_of(tree);
     PacketSlot stack[kWideStack];
     int top = 0;
     PacketSlot cur;
@@ -241,11 +222,10 @@ template <class TestLeaf>
         } else {
             const WideNode& n = tree.wide.nodes[cur.first];
             PacketSlot entered[kWidth];
-            const int used = Avx2Slots::used(n);
-            boxes.add(cur.lanes, used);
+            boxes.add(cur.lanes, used<AvxLanes>(n));
             const int k = test_node(n, r, cur.lanes, tmax, entered);
             for (int j = k - 1; j >= 0; --j) {
-                prefetch_slot(tree.wide, entered[j].first, entered[j].count, leaf_memory);
+                prefetch_slot(tree, entered[j].first, entered[j].count);
                 if (j > 0) stack[top++] = entered[j];
             }
             if (k > 0) {
@@ -273,10 +253,8 @@ struct PacketSetup {
 };
 
 // How far apart, as a fraction of the tree's diagonal, the origins of rays that walk together may
-// lie: beyond it the packet's bounds admit most slots, and the rays go one by one. Shadow rays of
-// a sun from neighbouring pixels, frame 19, one thread, packets against single rays: W1 0.98,
-// 0.93, 0.97 of the time with 1/200, 1/32 and 1/10; twist 1.02, 0.90, 0.90; explode (whose
-// pixels' surfaces fly apart) 1.45 with no limit, 1.01 with 1/32.
+// lie: beyond it the packet's bounds admit most slots, and the rays go one by one (the choice is
+// measured in docs/performance.md).
 inline constexpr float kPacketSpread = 1.f / 32.f;
 
 // Loads the rays into lanes (lanes past n repeat ray 0), with tmax_of(i) as ray i's tmax, and
@@ -284,8 +262,8 @@ inline constexpr float kPacketSpread = 1.f / 32.f;
 // finite origins within kPacketSpread of each other, one sign per axis of the direction, and
 // inverse directions finite and not zero.
 template <class TmaxOf>
-DR_TARGET_AVX2 bool set_up_boxes(const MeshTraceTree& tree, const Ray* rays, int n,
-                                 const TmaxOf& tmax_of, PacketSetup& p, PacketRays& r) {
+bool set_up_boxes(const MeshTraceTree& tree, const Ray* rays, int n, const TmaxOf& tmax_of,
+                  PacketSetup& p, PacketRays& r) {
     for (int i = 0; i < kRaysPerPacket; ++i) {
         const int from = i < n ? i : 0;
         const Ray& ray = rays[from];
@@ -334,8 +312,8 @@ DR_TARGET_AVX2 bool set_up_boxes(const MeshTraceTree& tree, const Ray* rays, int
 }
 
 // The lanes that enter the tree's root box; counts that box test for each of the packet's rays.
-DR_TARGET_AVX2 inline int enter_root_lanes(const MeshTraceTree& tree, const PacketRays& r,
-                                           const PacketSetup& p, TraceCounters* counters) {
+inline int enter_root_lanes(const MeshTraceTree& tree, const PacketRays& r, const PacketSetup& p,
+                            TraceCounters* counters) {
     for (int m = p.valid; m != 0; m &= m - 1) counters[__builtin_ctz(unsigned(m))].box_tests += 1;
     const Aabb& root = tree.wide.root_box;
     float near[3], far[3];
@@ -344,7 +322,7 @@ DR_TARGET_AVX2 inline int enter_root_lanes(const MeshTraceTree& tree, const Pack
         far[a] = p.negative[a] ? root.min[a] : root.max[a];
     }
     __m256 entry;
-    return slab_lanes(r, near, far, load_lanes(p.tmax), entry) & p.valid;
+    return box_lanes(r, near, far, load_lanes(p.tmax), entry) & p.valid;
 }
 
 // The triangle tests' constants of the rays of `lanes`, each ray its own (ShearedRay, and its
@@ -409,18 +387,6 @@ template <class Lanes, class HitT, class Take>
     return true;
 }
 
-template <class HitT, class Take>
-DR_TARGET_AVX2 bool closest_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
-                                            HitT* best, Take& take, TraceCounters* counters) {
-    return closest_hit_packet_in<AvxLanes>(tree, rays, n, best, take, counters);
-}
-
-template <class HitT, class Take>
-DR_TARGET_AVX512 bool closest_hit_packet_avx512(const MeshTraceTree& tree, const Ray* rays, int n,
-                                                HitT* best, Take& take, TraceCounters* counters) {
-    return closest_hit_packet_in<Avx512Lanes>(tree, rays, n, best, take, counters);
-}
-
 // Any hit's walk for a packet, as walk_any's for one ray: tmax is fixed, so slots keep no
 // entries; the lowest slot that some ray enters is visited next and the others are pushed.
 // test_leaf(first, count, lanes) returns the lanes whose rays a leaf blocks; a blocked ray takes
@@ -433,7 +399,6 @@ template <class TestLeaf>
         uint32_t first, count;  // as SlotRef
         int lanes;
     };
-    const auto leaf_memory = leaf_memory_of(tree);
     Ref stack[kWideStack];
     int top = 0;
     Ref cur{0, 0, lanes};
@@ -446,12 +411,11 @@ template <class TestLeaf>
             if ((lanes & ~blocked) == 0) break;
         } else if (live != 0) {
             const WideNode& n = tree.wide.nodes[cur.first];
-            const int used = Avx2Slots::used(n);
-            boxes.add(live, used);
+            boxes.add(live, used<AvxLanes>(n));
             Ref next{0, 0, 0};
             for_entered_slots(n, r, live, tmax, [&](int s, int hit, const float*) {
                 const Ref e{n.first[s], n.count[s], hit};
-                prefetch_slot(tree.wide, e.first, e.count, leaf_memory);
+                prefetch_slot(tree, e.first, e.count);
                 if (next.lanes == 0)
                     next = e;
                 else
@@ -529,108 +493,21 @@ template <class Lanes>
     return true;
 }
 
-DR_TARGET_AVX2 inline bool any_hit_packet_avx2(const MeshTraceTree& tree, const Ray* rays, int n,
-                                               bool* blocked, TraceCounters* counters,
-                                               OccluderCache* cache) {
-    return any_hit_packet_in<AvxLanes>(tree, rays, n, blocked, counters, cache);
-}
-
-DR_TARGET_AVX512 inline bool any_hit_packet_avx512(const MeshTraceTree& tree, const Ray* rays,
-                                                   int n, bool* blocked, TraceCounters* counters,
-                                                   OccluderCache* cache) {
-    return any_hit_packet_in<Avx512Lanes>(tree, rays, n, blocked, counters, cache);
-}
-}  // namespace detail
-
-// closest_hit of mesh_bvh.h for rays[0, n), n <= kRaysPerPacket: best[i].t is ray i's tmax on
-// entry, and take(i, packet, lane, triangle_hit, best[i]) is offered each hit of ray i within
-// best[i].t, as closest_hit's take is.
-// The rays walk together when the CPU has AVX2 and they share an origin, the signs of their
-// direction and the axis they are sheared along, as a camera's neighbouring pixels do (except
-// across the image's centre lines); otherwise one by one. Returns how many walked together (n or
-// 0). Adds to counters[i] the boxes and triangles that ray i was tested against.
-template <class HitT, class Take>
-int closest_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, HitT* best, Take&& take,
-                       TraceCounters* counters) {
-    if (n > 1 && n <= kRaysPerPacket && !tree.empty()) {
-        const SimdIsa isa = trace_isa();
-        if (isa == SimdIsa::avx512 &&
-            detail::closest_hit_packet_avx512(tree, rays, n, best, take, counters))
-            return n;
-        if (isa == SimdIsa::avx2 &&
-            detail::closest_hit_packet_avx2(tree, rays, n, best, take, counters))
-            return n;
+// The packet entries of an instruction set's traits (entry_points.h), with leaves tested in
+// Tri's lanes.
+template <class Tri>
+struct PacketWalks {
+    static bool closest_together(const MeshTraceTree& tree, const Ray* rays, int n, uint32_t inst,
+                                 SceneHit* best, HitLane* at, TraceCounters* counters) {
+        auto take = [&](int i, const TrianglePacket& q, int lane, const TriangleHit& th,
+                        SceneHit& h) { take_closer(inst, q, lane, th, h, at[i]); };
+        return closest_hit_packet_in<Tri>(tree, rays, n, best, take, counters);
     }
-    for (int i = 0; i < n; ++i)
-        closest_hit(
-            tree, rays[i], best[i],
-            [&](const TrianglePacket& p, int lane, const TriangleHit& th, HitT& b) {
-                take(i, p, lane, th, b);
-            },
-            counters[i]);
-    return 0;
-}
-
-// any_hit of mesh_bvh.h for rays[0, n), n <= kRaysPerPacket: blocked[i] is whether ray i is
-// blocked within its tmax. The rays walk together when the CPU has AVX2 and they share the signs
-// of their direction (a sun's shadow rays from neighbouring pixels do), otherwise one by one.
-// With a cache, each ray first tests its leaf, and it is left as the rays one after another
-// would leave it. Returns how many walked together (n or 0); adds to counters[i] ray i's tests.
-inline int any_hit_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
-                          TraceCounters* counters, OccluderCache* cache = nullptr) {
-    if (n > 1 && n <= kRaysPerPacket && !tree.empty()) {
-        const SimdIsa isa = trace_isa();
-        if (isa == SimdIsa::avx512 &&
-            detail::any_hit_packet_avx512(tree, rays, n, blocked, counters, cache))
-            return n;
-        if (isa == SimdIsa::avx2 &&
-            detail::any_hit_packet_avx2(tree, rays, n, blocked, counters, cache))
-            return n;
+    static bool any_together(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
+                             TraceCounters* counters, OccluderCache* cache) {
+        return any_hit_packet_in<Tri>(tree, rays, n, blocked, counters, cache);
     }
-    for (int i = 0; i < n; ++i) blocked[i] = any_hit(tree, rays[i], counters[i], cache);
-    return 0;
-}
+};
 
-// trace_closest of mesh_bvh.h for rays[0, n), kRaysPerPacket at a time: hits[i] is what
-// trace_closest(tree, rays[i], normals + i) returns (normals may be null). Returns how many rays
-// walked in packets.
-inline int trace_closest_packet(const MeshTraceTree& tree, const Ray* rays, int n, Hit* hits,
-                                TraceCounters& counters, glm::vec3* normals = nullptr) {
-    int together = 0;
-    for (int at = 0; at < n; at += kRaysPerPacket) {
-        const int m = std::min(kRaysPerPacket, n - at);
-        TraceCounters work[kRaysPerPacket];
-        HitLane where[kRaysPerPacket];
-        for (int i = 0; i < m; ++i) {
-            hits[at + i] = Hit{};
-            hits[at + i].t = rays[at + i].tmax;
-        }
-        together += closest_hit_packet(
-            tree, rays + at, m, hits + at,
-            [&](int i, const TrianglePacket& p, int lane, const TriangleHit& th, Hit& h) {
-                take_closer(p, lane, th, h, where[i]);
-            },
-            work);
-        for (int i = 0; i < m; ++i) {
-            counters += work[i];
-            finish_closest(hits[at + i], where[i], normals ? normals + at + i : nullptr);
-        }
-    }
-    return together;
-}
-
-// trace_any of mesh_bvh.h for rays[0, n), kRaysPerPacket at a time, without a cache: blocked[i]
-// is what trace_any(tree, rays[i]) returns. Returns how many rays walked in packets.
-inline int trace_any_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
-                            TraceCounters& counters) {
-    int together = 0;
-    for (int at = 0; at < n; at += kRaysPerPacket) {
-        const int m = std::min(kRaysPerPacket, n - at);
-        TraceCounters work[kRaysPerPacket];
-        together += any_hit_packet(tree, rays + at, m, blocked + at, work);
-        for (int i = 0; i < m; ++i) counters += work[i];
-    }
-    return together;
-}
-
-}  // namespace dr
+}  // namespace
+}  // namespace dr::kernel
