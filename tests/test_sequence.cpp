@@ -1,18 +1,31 @@
 // Sequence files in process: every kind of bad input is an InputError naming file:line:column
 // and the key; a minimal file gets the documented defaults; what a full file says ends up in the
-// scene (lights, camera, transforms, relative paths).
+// scene (lights, camera, transforms, relative paths). A TOML syntax error is also run through the
+// binary: the parser's message reaches stderr as one line.
+#include <toml++/toml.h>
 #include <catch2/catch.hpp>
 #include <cctype>
 #include <cmath>
 
 #include "io/sequence.h"
-#include "test_support.h"
+#include "render_support.h"
 
 using namespace dr;
 
 namespace {
 
 const char* kMesh = "[[meshes]]\nname = \"a\"\nbox = [1, 1, 1]\n";
+
+// What toml++ itself says of `text` read from `path`, placed as load_sequence must place it.
+std::string toml_message(const std::string& path, const std::string& text) {
+    try {
+        (void)toml::parse(text);
+    } catch (const toml::parse_error& e) {
+        return path + ":" + std::to_string(e.source().begin.line) + ":" +
+               std::to_string(e.source().begin.column) + ": " + std::string(e.description());
+    }
+    return "<the text parses>";
+}
 
 std::string load_error(const std::string& path) {
     try {
@@ -114,6 +127,22 @@ TEST_CASE("sequence errors name where and what", "[sequence]") {
             dir.write("syntax2.toml", "[camera\nfov = 3\n" + std::string(kMesh));
         CHECK_THAT(load_error(path2), Catch::StartsWith(path2 + ":1:"));
     }
+    SECTION("a TOML syntax error is one line: file:line:column and the parser's own message") {
+        drtest::TempDir dir;
+        const std::string mesh = kMesh;
+        for (const std::string& text :
+             {mesh + "name = \"b\"\n", mesh + "color = [1, 0\n",
+              "[output]\npattern = \"a\\q\"\n" + mesh, "[frames]\ncount = 2\n[frames]\n" + mesh,
+              mesh + "box = \"\xff\"\n"}) {
+            INFO(text);
+            const std::string path = dir.write("syntax.toml", text);
+            const std::string expected = toml_message(path, text);
+            // The text is bad TOML and the parser says something of it.
+            CHECK_THAT(expected, Catch::StartsWith(path + ":") && !Catch::EndsWith(": "));
+            CHECK(load_error(path) == expected);
+            CHECK(expected.find('\n') == std::string::npos);
+        }
+    }
     SECTION("sequence errors without a place: no such file, no meshes") {
         drtest::TempDir dir;
         CHECK_THAT(load_error(dir.file("nope.toml")), Catch::Contains("nope.toml"));
@@ -122,6 +151,20 @@ TEST_CASE("sequence errors name where and what", "[sequence]") {
         CHECK_THAT(load_error(too_long), Catch::StartsWith(too_long + ": "));
         const std::string empty = dir.write("empty.toml", "frames = { count = 2 }\n");
         CHECK_THAT(load_error(empty), Catch::Contains(empty) && Catch::Contains("meshes"));
+    }
+}
+
+TEST_CASE("a TOML syntax error reaches the command line as one line and exit 2", "[sequence]") {
+    drtest::TempDir dir;
+    const std::string text = std::string(kMesh) + "\n[camera]\nfov = = 3\n";
+    const std::string path = dir.write("syntax.toml", text);
+    for (const char* command : {"render -q ", "verify --chunks 1 ", "plan --chunks 1 "}) {
+        const drtest::CliResult r =
+            drtest::run_deformray(dir, std::string(command) + drtest::sq(path));
+        INFO("deformray " << command << path << "\nstderr: " << r.err);
+        CHECK(r.code == 2);
+        CHECK(r.out.empty());
+        CHECK(r.err == "deformray: " + toml_message(path, text) + "\n");
     }
 }
 
