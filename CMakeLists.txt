@@ -121,7 +121,7 @@ target_link_libraries(deformray_loop PUBLIC deformray_core)
 
 add_executable(deformray
   src/app/main.cpp
-  src/app/tree_flags.cpp
+  src/app/cli_flags.cpp
   src/app/cmd_raycast.cpp
   src/app/cmd_rays.cpp
   src/app/cmd_info.cpp

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <optional>
 
+#include "app/cli_flags.h"
 #include "app/commands.h"
 #include "app/frame_loop.h"
 #include "base/stopwatch.h"

@@ -7,6 +7,7 @@
 #include <optional>
 #include <set>
 
+#include "app/cli_flags.h"
 #include "app/commands.h"
 #include "app/frame_loop.h"
 #include "app/interrupt.h"

@@ -8,6 +8,7 @@
 #include <optional>
 #include <string_view>
 
+#include "app/cli_flags.h"
 #include "app/commands.h"
 #include "app/frame_loop.h"
 #include "app/interrupt.h"

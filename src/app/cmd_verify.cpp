@@ -3,8 +3,8 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "app/cli_flags.h"
 #include "app/commands.h"
-#include "app/frame_loop.h"
 #include "io/file_checks.h"
 #include "io/frame_pattern.h"
 #include "io/image_io.h"

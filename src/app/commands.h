@@ -1,22 +1,15 @@
 #pragma once
 // Each subcommand registers its options on the CLI and returns the action to run once parsing
-// has succeeded. Actions throw InputError for anything the user got wrong.
+// has succeeded. Actions throw InputError for anything the user got wrong. The flags several
+// commands share, and their parsing, are app/cli_flags.h.
 #include <CLI/CLI.hpp>
 #include <functional>
 
-#include "bvh/build.h"
+#include "app/cli_flags.h"
 
 namespace dr::app {
 
 using Action = std::function<int()>;
-
-// --builder, --leaf-size and --bins, shared by every command that builds a tree.
-struct TreeFlags {
-    std::string builder = to_string(BuildOptions{}.strategy);
-    BuildOptions options;
-    void add_to(CLI::App& cmd);
-    BuildOptions resolve() const;  // throws InputError naming the flag
-};
 
 Action add_raycast(CLI::App& app);
 Action add_rays(CLI::App& app);

@@ -12,33 +12,6 @@
 
 namespace dr::app {
 
-struct FrameRange {
-    int first, last;
-    int count() const { return last - first + 1; }
-};
-
-// "A:B" (inclusive) or "A", checked against the sequence's frames; empty means all of them.
-FrameRange parse_frames(const std::string& text, const SequenceSettings& s);
-
-// The flags that override a sequence file's settings, shared by the commands that render it.
-struct SettingsFlags {
-    std::string pattern, policy, resolution;  // -o, --policy, --resolution WxH
-    int samples = 0;                          // --samples; 0 keeps the file's
-    void apply(SequenceSettings& s) const;    // throws InputError for a bad --resolution
-};
-
-// Throws InputError naming `flag` unless `range` splits into n non-empty chunks.
-void check_chunk_count(const std::string& flag, int n, FrameRange range);
-// "K/N": the K-th of N contiguous chunks of `range` (K counts from 0, like Slurm array task ids),
-// chunk sizes differing by at most one frame. Throws InputError unless 0 <= K < N <= frames.
-FrameRange parse_chunk(const std::string& text, FrameRange range);
-// Chunk k of n of `range` (0 <= k < n <= range.count()).
-FrameRange chunk_range(FrameRange range, int k, int n);
-// Sorted numbers as runs, e.g. {1,2,3,7} gives "1<sep>3,7" (Slurm's --array wants sep '-').
-std::string list_ranges(const std::vector<int>& sorted, char sep);
-// "WxH" into the settings; empty leaves them.
-void apply_resolution(const std::string& text, SequenceSettings& s);
-
 struct LoopTotals {
     int frames = 0;
     uint32_t rebuilds = 0, refits = 0;
