@@ -89,6 +89,10 @@ add_library(deformray_core
   src/io/frame_pattern.cpp
   src/io/stats.cpp
   src/io/anim_import.cpp
+  src/io/assimp_import.cpp
+  src/io/keyframe_header.cpp
+  src/io/md3_reader.cpp
+  src/io/vertex_weld.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp

@@ -22,6 +22,7 @@ add_executable(deformray_tests
   test_soak.cpp
   test_reliability_cli.cpp
   test_image_io.cpp
+  test_vertex_weld.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_tests PRIVATE deformray_loop Catch2::Catch2)

@@ -1,6 +1,7 @@
 #pragma once
-// Recorded animation through Assimp: skinned characters with skeletal clips (.x, .fbx, .gltf,
-// .glb, .dae) and per-vertex keyframed characters (.md2, .md3).
+// Recorded animation: skinned characters with skeletal clips (.x, .fbx, .gltf, .glb, .dae) and
+// per-vertex keyframed characters (.md2, .md3). Assimp reads all but MD3 (io/assimp_import.h),
+// which has a reader of its own (io/md3_reader.h); both kinds are welded (io/vertex_weld.h).
 #include <memory>
 #include <string>
 #include <vector>
