@@ -108,6 +108,10 @@ add_library(deformray_core
   src/io/frame_pattern.cpp
   src/io/stats.cpp
   src/io/anim_import.cpp
+  src/io/assimp_import.cpp
+  src/io/keyframe_header.cpp
+  src/io/md3_reader.cpp
+  src/io/vertex_weld.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp
@@ -141,7 +145,7 @@ target_link_libraries(deformray_loop PUBLIC deformray_core)
 
 add_executable(deformray
   src/app/main.cpp
-  src/app/tree_flags.cpp
+  src/app/cli_flags.cpp
   src/app/cmd_raycast.cpp
   src/app/cmd_rays.cpp
   src/app/cmd_info.cpp
