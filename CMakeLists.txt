@@ -89,6 +89,7 @@ add_library(deformray_core
   src/io/frame_pattern.cpp
   src/io/stats.cpp
   src/io/anim_import.cpp
+  src/policy/maintained_tree.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp

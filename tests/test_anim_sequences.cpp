@@ -60,11 +60,11 @@ std::string load_error(const std::string& path) {
 // Every node's box equals the box recomputed over its subtree, and the validator agrees.
 void check_tree_exact(const MeshObject& obj) {
     size_t inexact = 0;
-    for (uint32_t i = 0; i < obj.bvh.nodes.size(); ++i)
-        inexact +=
-            !drtest::same_bits(obj.bvh.nodes[i].box(), drtest::subtree_box(obj.bvh, obj.mesh, i));
+    for (uint32_t i = 0; i < obj.tree.bvh().nodes.size(); ++i)
+        inexact += !drtest::same_bits(obj.tree.bvh().nodes[i].box(),
+                                      drtest::subtree_box(obj.tree.bvh(), obj.mesh, i));
     CHECK(inexact == 0);
-    const std::vector<std::string> problems = validate(obj.bvh, triangle_boxes(obj.mesh));
+    const std::vector<std::string> problems = validate(obj.tree.bvh(), triangle_boxes(obj.mesh));
     INFO((problems.empty() ? std::string() : problems.front()));
     CHECK(problems.empty());
 }
@@ -344,12 +344,12 @@ TEST_CASE("a topology change in a mesh sequence forces a rebuild exactly there",
                     CHECK(st.rebuilds == 2);
                 } else if (f == 2) {
                     CHECK(st.rebuilds == 1);  // the mesh tree; the top tree just refits
-                    CHECK(obj.built_frame == 2);
+                    CHECK(obj.tree.built_frame() == 2);
                 } else {
                     CHECK(st.rebuilds == 0);
                     CHECK(st.refits == 2);
                 }
-                CHECK(obj.built_frame == (f < 2 ? 0 : 2));
+                CHECK(obj.tree.built_frame() == (f < 2 ? 0 : 2));
                 CHECK(obj.mesh.indices == faces_of[size_t(f)]);
                 // The frame's own positions (through whatever deformers follow).
                 Points expected = load_mesh(dir.file(f == 0   ? "m.0000.obj"
@@ -361,7 +361,7 @@ TEST_CASE("a topology change in a mesh sequence forces a rebuild exactly there",
                 CHECK(max_error(obj.mesh.current, expected) == 0.f);
                 check_tree_exact(obj);
                 std::vector<Aabb> boxes{instance_world_box(seq.scene, 0)};
-                CHECK(validate(seq.scene.top, boxes).empty());
+                CHECK(validate(seq.scene.top.bvh(), boxes).empty());
             }
         }
 }

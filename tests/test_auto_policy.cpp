@@ -1,15 +1,19 @@
-// The auto rebuild policy: TreeCost's bookkeeping (baseline, lost time, reset on build), the
-// rule's threshold and its union with other rules, and the policy driving real trees through the
-// animation loop (update_scene, render_frame, record_render_cost, as run_frames does): an
-// exploding mesh is rebuilt, a mesh that never changes is not.
+// The auto rebuild policy: TreeCost's bookkeeping (baseline, lost time as the growth of the
+// tree's share of the frame's work, reset on build), the rule's threshold and its union with
+// other rules, the work counted inside each mesh's tree, and the policy driving real trees
+// through the animation loop (update_scene, render_frame, record_render_cost, as run_frames
+// does): an exploding mesh is rebuilt, a mesh that never changes is not, and a frame's loss is
+// charged once however many trees degrade.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <random>
 
 #include "base/stopwatch.h"
 #include "io/sequence.h"
 #include "policy/policy.h"
 #include "render/render.h"
 #include "scene/frame_update.h"
+#include "scene/trace.h"
 #include "test_support.h"
 
 using namespace dr;
@@ -27,8 +31,9 @@ TreeHistory with_cost(double build_ms, double lost_ms, uint32_t since = 1) {
 }
 
 // A sequence file: width x height (48x36 by default), one sun, the given [[meshes]] /
-// [[instances]] tables.
-std::string small_sequence(int count, const std::string& meshes, int width = 48, int height = 36) {
+// [[instances]] tables, and a ground box under them unless `ground` is false.
+std::string small_sequence(int count, const std::string& meshes, int width = 48, int height = 36,
+                           bool ground = true) {
     return "frames = { count = " + std::to_string(count) +
            ", fps = 24 }\n"
            "output = { pattern = \"out/f.####.png\", width = " +
@@ -40,12 +45,13 @@ std::string small_sequence(int count, const std::string& meshes, int width = 48,
            "type = \"direct\"\n"
            "direction = [1, 2, 1]\n" +
            meshes +
-           "[[meshes]]\n"
-           "name = \"ground\"\n"
-           "box = [6, 0.1, 6]\n"
-           "[[instances]]\n"
-           "mesh = \"ground\"\n"
-           "translate = [0, -1.2, 0]\n";
+           (ground ? "[[meshes]]\n"
+                     "name = \"ground\"\n"
+                     "box = [6, 0.1, 6]\n"
+                     "[[instances]]\n"
+                     "mesh = \"ground\"\n"
+                     "translate = [0, -1.2, 0]\n"
+                   : "");
 }
 
 const MeshObject& mesh_named(const Scene& s, const std::string& name) {
@@ -59,21 +65,25 @@ struct FrameResult {
     int frame;
     TreeFrameStats trees;
     double render_ms, work_per_ray;
+    RenderCounters counters;
+    // Tests per ray inside the tree of mesh `m`.
+    double work_in(size_t m) const {
+        return double(counters.mesh_work.at(m)) / double(std::max<uint64_t>(counters.rays(), 1));
+    }
 };
 
 // One frame the way app::run_frames does it: update the trees under the policy, render, then
 // hand the measured render time and work per ray to the auto policy's bookkeeping.
 FrameResult step(Sequence& seq, const RebuildPolicy& policy, int frame) {
     const SequenceSettings& s = seq.settings;
-    FrameResult r{frame, {}, 0, 0};
+    FrameResult r{frame, {}, 0, 0, {}};
     r.trees = update_scene(seq.scene, frame, s.time_of(frame), policy, s.build);
-    RenderCounters counters;
     const RenderSettings rs{s.width, s.height, s.samples, uint32_t(frame)};
     Stopwatch clock;
-    render_frame(seq.scene, rs, counters);
+    render_frame(seq.scene, rs, r.counters);
     r.render_ms = clock.ms();
-    r.work_per_ray = double(counters.work()) / double(std::max<uint64_t>(counters.rays(), 1));
-    record_render_cost(seq.scene, r.render_ms, r.work_per_ray);
+    r.work_per_ray = double(r.counters.work()) / double(std::max<uint64_t>(r.counters.rays(), 1));
+    record_render_cost(seq.scene, r.render_ms, r.counters);
     return r;
 }
 
@@ -88,42 +98,57 @@ TEST_CASE("TreeCost: baseline after a build, lost time from extra work, reset on
     CHECK(c.lost_ms == 0);
 
     SECTION("the first render after a build sets the baseline and adds nothing") {
-        c.on_render(40, 12);
+        c.on_render(40, 12, 12);
         CHECK(c.baseline_work == 12);
         CHECK(c.lost_ms == 0);
         CHECK(c.build_ms == 3.5);
     }
     SECTION("equal work adds nothing however slow the frame") {
-        c.on_render(1, 12);
-        for (double ms : {1.0, 50.0, 1e6}) c.on_render(ms, 12);
+        c.on_render(1, 12, 12);
+        for (double ms : {1.0, 50.0, 1e6}) c.on_render(ms, 12, 12);
         CHECK(c.lost_ms == 0);
         CHECK(c.baseline_work == 12);
     }
     SECTION("less work than the baseline adds nothing") {
-        c.on_render(1, 12);
-        c.on_render(30, 6);
+        c.on_render(1, 12, 12);
+        c.on_render(30, 6, 6);
         CHECK(c.lost_ms == 0);
         CHECK(c.baseline_work == 12);  // the baseline stays the frame after the build
     }
     SECTION("work doubling adds half the render time, and frames add up") {
-        c.on_render(5, 12);
-        c.on_render(10, 24);
+        c.on_render(5, 12, 12);
+        c.on_render(10, 24, 24);
         CHECK(c.lost_ms == Approx(5));
-        c.on_render(8, 48);  // four times the work: 3/4 of the frame was lost
+        c.on_render(8, 48, 48);  // four times the work: 3/4 of the frame was lost
         CHECK(c.lost_ms == Approx(5 + 6));
-        c.on_render(4, 24);
+        c.on_render(4, 24, 24);
         CHECK(c.lost_ms == Approx(5 + 6 + 2));
     }
+    SECTION("a tree doing part of the frame's work is charged the growth of its part") {
+        c.on_render(5, 12, 48);
+        c.on_render(10, 24, 48);  // 12 more tests of 48 in all: a quarter of the frame
+        CHECK(c.lost_ms == Approx(2.5));
+        c.on_render(10, 36, 40);
+        CHECK(c.lost_ms == Approx(2.5 + 6));
+        c.on_render(10, 12, 100);  // back to its baseline: nothing, however the frame grew
+        CHECK(c.lost_ms == Approx(2.5 + 6));
+    }
+    SECTION("a tree whose boxes are as built is charged nothing") {
+        c.on_render(5, 12, 12);
+        c.degraded = false;
+        c.on_render(10, 48, 48);
+        CHECK(c.lost_ms == 0);
+    }
     SECTION("on_build resets everything but the new build time") {
-        c.on_render(5, 12);
-        c.on_render(10, 24);
+        c.on_render(5, 12, 12);
+        c.on_render(10, 24, 24);
         REQUIRE(c.lost_ms > 0);
         c.on_build(0.25);
         CHECK(c.build_ms == 0.25);
         CHECK(c.baseline_work < 0);
         CHECK(c.lost_ms == 0);
         // And the next render is a baseline again, whatever its work.
-        c.on_render(100, 1000);
+        c.on_render(100, 1000, 1000);
         CHECK(c.baseline_work == 1000);
         CHECK(c.lost_ms == 0);
     }
@@ -196,6 +221,7 @@ TEST_CASE("auto rebuilds an exploding mesh and leaves a mesh without deformers a
     const int first = 2, last = 21;
     const MeshObject& bomb = mesh_named(seq.scene, "bomb");
     const MeshObject& ground = mesh_named(seq.scene, "ground");
+    const size_t bomb_id = size_t(&bomb - seq.scene.meshes.data());
     REQUIRE(bomb.animated());
     REQUIRE_FALSE(ground.animated());
 
@@ -203,34 +229,34 @@ TEST_CASE("auto rebuilds an exploding mesh and leaves a mesh without deformers a
     double first_work = 0, most_work = 0;
     for (int f = first; f <= last; ++f) {
         INFO("frame " << f);
-        const TreeCost before = bomb.cost;
+        const TreeCost before = bomb.tree.cost();
         INFO("before: build " << before.build_ms << " ms, lost " << before.lost_ms
                               << " ms, baseline work " << before.baseline_work);
         const FrameResult r = step(seq, policy, f);
         if (f == first) {
-            CHECK(bomb.built_frame == first);
+            CHECK(bomb.tree.built_frame() == first);
             first_work = r.work_per_ray;
         } else {
             // The rule as the tree saw it before this frame: rebuilt exactly when the time lost
             // since the last build exceeded that build's time.
-            const bool rebuilt = bomb.built_frame == f;
+            const bool rebuilt = bomb.tree.built_frame() == f;
             CHECK(rebuilt == (before.lost_ms > before.build_ms));
             if (rebuilt) {
                 ++later_builds;
                 CHECK(r.trees.rebuilds > 0);
                 // This frame's render was the new tree's baseline.
-                CHECK(bomb.cost.baseline_work == r.work_per_ray);
-                CHECK(bomb.cost.lost_ms == 0);
+                CHECK(bomb.tree.cost().baseline_work == r.work_in(bomb_id));
+                CHECK(bomb.tree.cost().lost_ms == 0);
             }
         }
         most_work = std::max(most_work, r.work_per_ray);
-        CHECK(ground.built_frame == first);  // no deformers: never rebuilt
+        CHECK(ground.tree.built_frame() == first);  // no deformers: never rebuilt
     }
     INFO("work per ray: first frame " << first_work << ", most " << most_work);
     // Refit of an exploding mesh balloons its boxes: the traversal work must have grown.
     CHECK(most_work > 1.5 * first_work);
     CHECK(later_builds > 0);
-    CHECK(bomb.built_frame > first);
+    CHECK(bomb.tree.built_frame() > first);
 }
 
 TEST_CASE("auto never rebuilds a mesh that does not move", "[policy][auto][scene]") {
@@ -247,33 +273,36 @@ TEST_CASE("auto never rebuilds a mesh that does not move", "[policy][auto][scene
     const RebuildPolicy policy = RebuildPolicy::parse("auto");
     const MeshObject& still = mesh_named(seq.scene, "still");
     const MeshObject& ground = mesh_named(seq.scene, "ground");
+    const size_t still_id = size_t(&still - seq.scene.meshes.data());
     REQUIRE(still.animated());  // animated, but the deformer is the identity
     const int first = 5, last = 24;
-    double first_work = -1;
+    double first_work = -1, first_still_work = -1;
     for (int f = first; f <= last; ++f) {
         INFO("frame " << f);
         const FrameResult r = step(seq, policy, f);
         if (f == first) {
             first_work = r.work_per_ray;
+            first_still_work = r.work_in(still_id);
             CHECK(r.trees.rebuilds == 3);  // two meshes and the top tree
             continue;
         }
         // The same tree over the same triangles: the same traversal, so nothing is lost.
         CHECK(r.work_per_ray == first_work);
+        CHECK(r.work_in(still_id) == first_still_work);
         CHECK(r.trees.rebuilds == 0);
-        CHECK(still.built_frame == first);
-        CHECK(ground.built_frame == first);
-        CHECK(seq.scene.top_built_frame == first);
-        CHECK(still.cost.lost_ms == 0);
-        CHECK(still.cost.baseline_work == first_work);
-        CHECK(seq.scene.top_cost.lost_ms == 0);
+        CHECK(still.tree.built_frame() == first);
+        CHECK(ground.tree.built_frame() == first);
+        CHECK(seq.scene.top.built_frame() == first);
+        CHECK(still.tree.cost().lost_ms == 0);
+        CHECK(still.tree.cost().baseline_work == first_still_work);
+        CHECK(seq.scene.top.cost().lost_ms == 0);
     }
 }
 
 TEST_CASE("auto does not rebuild a still mesh because another mesh degrades the frame",
           "[policy][auto][scene]") {
-    // Each tree follows the policy on its own: record_render_cost charges the scene's work per
-    // ray only to trees whose boxes changed since their build, so the still
+    // Each tree follows the policy on its own: record_render_cost charges a tree only for the
+    // growth of its own work, and only while its boxes differ from their build, so the still
     // mesh's tree, which never changes, is not rebuilt when the exploding one slows the frame.
     TempDir d;
     const std::string path = d.write(
@@ -300,9 +329,186 @@ TEST_CASE("auto does not rebuild a still mesh because another mesh degrades the 
     int still_builds = 0;
     for (int f = 0; f < 20; ++f) {
         step(seq, policy, f);
-        still_builds += f > 0 && still.built_frame == f;
+        still_builds += f > 0 && still.tree.built_frame() == f;
     }
-    INFO("the exploding mesh was last built at frame " << bomb.built_frame);
+    INFO("the exploding mesh was last built at frame " << bomb.tree.built_frame());
     CHECK(still_builds == 0);
-    CHECK(still.built_frame == 0);
+    CHECK(still.tree.built_frame() == 0);
+}
+
+namespace {
+
+// `count` exploding icospheres of radius 0.4 in a row along x, `spacing` apart and centred on
+// x = 0, each its own mesh and instance, and nothing else.
+std::string exploding_row(int count, float spacing = 1) {
+    std::string meshes;
+    for (int k = 0; k < count; ++k) {
+        const std::string name = "bomb" + std::to_string(k);
+        meshes += "[[meshes]]\nname = \"" + name +
+                  "\"\nicosphere = { level = 3, radius = 0.4 }\n"
+                  "deform = [{ type = \"explode\", speed = 2.5, spin = 8, seed = " +
+                  std::to_string(k + 3) + " }]\n[[instances]]\nmesh = \"" + name +
+                  "\"\ntranslate = [" +
+                  std::to_string(spacing * (float(k) - 0.5f * float(count - 1))) + ", 0, 0]\n";
+    }
+    return small_sequence(24, meshes, 96, 72, false);
+}
+
+// The render time lost so far, summed over every tree of the scene.
+double total_lost(const Scene& s) {
+    double sum = s.top.cost().lost_ms;
+    for (const MeshObject& m : s.meshes) sum += m.tree.cost().lost_ms;
+    return sum;
+}
+
+}  // namespace
+
+TEST_CASE("auto charges a frame's lost time once, however many trees degrade",
+          "[policy][auto][scene]") {
+    // Three meshes degrade together under refit. Whatever their shares, the time charged to all
+    // trees for one frame cannot exceed that frame's render time; charging every degraded tree
+    // the whole frame's loss counts it once per tree. The render time is fixed so that the test
+    // rests on the counted work alone.
+    TempDir d;
+    Sequence seq = load_sequence(d.write("row.toml", exploding_row(3)));
+    const RebuildPolicy policy = RebuildPolicy::parse("refit");
+    const double render_ms = 10;
+    double lost = 0, first_work = 0, most_work = 0;
+    for (int f = 0; f < 20; ++f) {
+        INFO("frame " << f);
+        const SequenceSettings& s = seq.settings;
+        update_scene(seq.scene, f, s.time_of(f), policy, s.build);
+        RenderCounters counters;
+        render_frame(seq.scene, {s.width, s.height, s.samples, uint32_t(f)}, counters);
+        const double work = double(counters.work()) / double(counters.rays());
+        if (f == 0) first_work = work;
+        most_work = std::max(most_work, work);
+        record_render_cost(seq.scene, render_ms, counters);
+        const double now = total_lost(seq.scene);
+        CHECK(now - lost <= render_ms * (1 + 1e-12));
+        lost = now;
+    }
+    INFO("work per ray: first frame " << first_work << ", most " << most_work);
+    // The trace must degrade enough that counting the loss three times would exceed the frame.
+    CHECK(most_work > 2 * first_work);
+    CHECK(lost > 0);
+}
+
+TEST_CASE("the trees sharing a frame are charged at most its render time", "[policy][auto]") {
+    // Random trees splitting one frame's work (and the top tree's rest): each is charged the
+    // growth of its own part over its baseline, so their charges add up to the frame's loss
+    // counted once, and never to more than the frame took.
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> unit(0, 1);
+    for (int trial = 0; trial < 200; ++trial) {
+        INFO("trial " << trial);
+        const size_t trees = 1 + rng() % 6;
+        std::vector<TreeCost> costs(trees);
+        std::vector<double> work(trees);
+        double frame_work = 20 * unit(rng), growth = 0;
+        for (size_t k = 0; k < trees; ++k) {
+            const double baseline = 30 * unit(rng);
+            work[k] = baseline * (0.5 + 3 * unit(rng));
+            frame_work += work[k];
+            growth += std::max(0.0, work[k] - baseline);
+            costs[k].on_build(1);
+            costs[k].on_render(1, baseline, 1);
+        }
+        const double render_ms = 1 + 99 * unit(rng);
+        double charged = 0;
+        for (size_t k = 0; k < trees; ++k) {
+            costs[k].on_render(render_ms, work[k], frame_work);
+            charged += costs[k].lost_ms;
+        }
+        CHECK(charged == Approx(render_ms * growth / frame_work));
+        CHECK(charged <= render_ms * (1 + 1e-12));
+    }
+}
+
+TEST_CASE("each mesh's counted work is the work of its own walks", "[policy][auto][render]") {
+    // No lights: only primary rays. Two instances, each walked for every ray in turn
+    // (trace_scene_packet), either side of the camera's x = 0, so that no ray meets both: each
+    // mesh's tests are then exactly those of the scene with its instance alone.
+    TempDir d;
+    Sequence both = load_sequence(d.write("row.toml", exploding_row(2, 3)));
+    both.scene.lights.clear();
+    const RebuildPolicy policy = RebuildPolicy::parse("refit");
+    const SequenceSettings& s = both.settings;
+    int frames = 0;
+    for (int f = 0; f < 12; ++f) {
+        INFO("frame " << f);
+        update_scene(both.scene, f, s.time_of(f), policy, s.build);
+        if (instance_world_box(both.scene, 0).max.x >= 0 ||
+            instance_world_box(both.scene, 1).min.x <= 0)
+            break;  // the pieces have crossed x = 0
+        ++frames;
+        const RenderSettings rs{s.width, s.height, s.samples, uint32_t(f)};
+        RenderCounters together;
+        render_frame(both.scene, rs, together);
+        REQUIRE(together.mesh_work.size() == 2);
+        CHECK(together.mesh_work[0] + together.mesh_work[1] == together.work());
+        const std::vector<Instance> all = both.scene.instances;
+        for (uint32_t k = 0; k < 2; ++k) {
+            both.scene.instances = {all[k]};
+            RenderCounters own;
+            render_frame(both.scene, rs, own);
+            both.scene.instances = all;
+            INFO("mesh " << k);
+            CHECK(together.mesh_work[k] == own.work());
+            CHECK(own.mesh_work[k] == own.work());
+            CHECK(own.mesh_work[1 - k] == 0);
+        }
+    }
+    CHECK(frames >= 3);
+}
+
+TEST_CASE("with many instances the top tree's tests are the rest of the work",
+          "[policy][auto][render]") {
+    // Past kPacketInstances the rays go one by one through the top tree: its box tests are
+    // counted in no mesh, and every mesh hit by some ray counts some.
+    TempDir d;
+    const int count = int(kPacketInstances) + 1;
+    Sequence seq = load_sequence(d.write("row.toml", exploding_row(count, 0.35f)));
+    const SequenceSettings& s = seq.settings;
+    update_scene(seq.scene, 0, 0, RebuildPolicy::parse("refit"), s.build);
+    RenderCounters c;
+    render_frame(seq.scene, {s.width, s.height, s.samples, 0}, c);
+    REQUIRE(c.mesh_work.size() == size_t(count));
+    uint64_t in_meshes = 0;
+    for (uint64_t w : c.mesh_work) {
+        CHECK(w > 0);
+        in_meshes += w;
+    }
+    CHECK(in_meshes < c.work());
+}
+
+TEST_CASE("a tree doing all the frame's work is charged the frame's whole loss",
+          "[policy][auto][scene]") {
+    // One instance: the packet walk never enters the top tree, so the mesh tree's share is the
+    // whole frame and its charge is render_ms * (1 - baseline / work) from the frame's counters.
+    TempDir d;
+    Sequence seq = load_sequence(d.write("one.toml", exploding_row(1)));
+    const RebuildPolicy policy = RebuildPolicy::parse("refit");
+    const SequenceSettings& s = seq.settings;
+    const MeshObject& bomb = seq.scene.meshes[0];
+    const double render_ms = 10;
+    double first_work = 0, lost = 0;
+    for (int f = 0; f < 12; ++f) {
+        INFO("frame " << f);
+        update_scene(seq.scene, f, s.time_of(f), policy, s.build);
+        RenderCounters counters;
+        render_frame(seq.scene, {s.width, s.height, s.samples, uint32_t(f)}, counters);
+        record_render_cost(seq.scene, render_ms, counters);
+        const double work = double(counters.work()) / double(counters.rays());
+        CHECK(seq.scene.top.cost().lost_ms == 0);
+        if (f == 0) {
+            first_work = work;
+            CHECK(bomb.tree.cost().baseline_work == work);
+            continue;
+        }
+        const double expected = work > first_work ? render_ms * (1 - first_work / work) : 0;
+        CHECK(bomb.tree.cost().lost_ms - lost == Approx(expected).margin(1e-12));
+        lost = bomb.tree.cost().lost_ms;
+    }
+    CHECK(lost > 0);
 }

@@ -279,12 +279,12 @@ Scene deforming_scene(float amplitude = 0.15f) {
 void check_trees_valid(const Scene& s, int frame) {
     for (const MeshObject& obj : s.meshes) {
         INFO("frame " << frame << " mesh " << obj.name);
-        CHECK(validate(obj.bvh, triangle_boxes(obj.mesh)).empty());
+        CHECK(validate(obj.tree.bvh(), triangle_boxes(obj.mesh)).empty());
     }
     std::vector<Aabb> boxes;
     for (uint32_t i = 0; i < s.instances.size(); ++i) boxes.push_back(instance_world_box(s, i));
     INFO("frame " << frame << " top tree");
-    CHECK(validate(s.top, boxes).empty());
+    CHECK(validate(s.top.bvh(), boxes).empty());
 }
 
 }  // namespace
@@ -318,8 +318,8 @@ TEST_CASE("update_scene applies the rebuild policy to every tree", "[policy][sce
                     CHECK(st.rebuilds + st.refits == 2);
                     CHECK(st.rebuilds == (c.build_frames.count(f) ? 2u : 0u));
                 }
-                CHECK(s.meshes[0].built_frame == *std::prev(c.build_frames.upper_bound(f)));
-                CHECK(s.meshes[1].built_frame == 0);
+                CHECK(s.meshes[0].tree.built_frame() == *std::prev(c.build_frames.upper_bound(f)));
+                CHECK(s.meshes[1].tree.built_frame() == 0);
                 check_trees_valid(s, f);
             }
             CHECK(built == c.build_frames);
@@ -336,23 +336,23 @@ TEST_CASE("update_scene applies the rebuild policy to every tree", "[policy][sce
         for (int f = 0; f <= 16; ++f) {
             INFO("frame " << f);
             // The oracle: the tree as it stands, refit by hand to this frame's positions.
-            Bvh before = s.meshes[0].bvh;
-            const TreeMetrics at_build = s.meshes[0].metrics_at_build;
+            Bvh before = s.meshes[0].tree.bvh();
+            const TreeMetrics at_build = s.meshes[0].tree.metrics_at_build();
             update_scene(s, f, float(f) / 24.f, policy, build);
             const MeshObject& obj = s.meshes[0];
             if (f == 0) {
-                CHECK(obj.built_frame == 0);
+                CHECK(obj.tree.built_frame() == 0);
                 continue;
             }
             refit(before, obj.mesh);
             const double ratio = compute_metrics(before).total_volume / at_build.total_volume;
             INFO("refit volume ratio " << ratio);
-            CHECK((obj.built_frame == f) == (ratio > G));
-            if (obj.built_frame == f) {
+            CHECK((obj.tree.built_frame() == f) == (ratio > G));
+            if (obj.tree.built_frame() == f) {
                 ++rebuilt_later;
                 // A fresh reference for the next frames.
-                CHECK(compute_metrics(obj.bvh).total_volume ==
-                      Approx(obj.metrics_at_build.total_volume));
+                CHECK(compute_metrics(obj.tree.bvh()).total_volume ==
+                      Approx(obj.tree.metrics_at_build().total_volume));
             } else {
                 ++refit_frames;
             }

@@ -90,8 +90,8 @@ std::string dir_name(const std::string& policy) {
 // notice.
 void break_tree(Scene& scene) {
     for (MeshObject& obj : scene.meshes) {
-        if (obj.trace.empty()) continue;
-        WideNode& n = obj.trace.wide.nodes[0];
+        if (obj.tree.trace().empty()) continue;
+        WideNode& n = obj.tree.trace().wide.nodes[0];
         for (int a = 0; a < 3; ++a) n.hi[a][0] = n.lo[a][0];
         return;
     }

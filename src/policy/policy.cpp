@@ -85,13 +85,14 @@ bool RebuildPolicy::measures_tree() const {
     return false;
 }
 
-void TreeCost::on_render(double render_ms, double work_per_ray) {
+void TreeCost::on_render(double render_ms, double tree_work, double frame_work) {
     if (baseline_work < 0) {
-        baseline_work = work_per_ray;
+        baseline_work = tree_work;
         return;
     }
-    if (degraded && work_per_ray > baseline_work)
-        lost_ms += render_ms * (1.0 - baseline_work / work_per_ray);
+    // tree_work > baseline_work >= 0 makes frame_work, which includes it, positive.
+    if (degraded && tree_work > baseline_work)
+        lost_ms += render_ms * (tree_work - baseline_work) / frame_work;
 }
 
 std::vector<RebuildPolicy> parse_policy_list(const std::string& list) {

@@ -14,23 +14,30 @@ struct PolicyRule {
     double param = 0;  // N for every, G for volume and sah
 };
 
-// The measured costs that `auto` weighs, kept per tree.
+// The measured costs that `auto` weighs, kept per tree: the cost model. A tree's lost time is
+// the render time its own degradation has cost since its last build. A frame's render time is
+// split among the trees by their shares of its traversal work (box and triangle tests per ray,
+// counted inside each tree: a mesh tree's walks, and the top tree's for the rest), and a tree is
+// charged the part of its share that is new since the frame after its build:
+//     render_ms * (tree_work - baseline_work) / frame_work,
+// only while `degraded`, and nothing when its work is at or below the baseline. The charges of
+// one frame add up to at most its render time however many trees degrade; a tree doing all the
+// frame's work is charged render_ms * (1 - baseline / work). Timer noise, or another tree's
+// decay, adds nothing to a tree that holds.
 struct TreeCost {
     double build_ms = 0;        // the last build's measured time
-    double baseline_work = -1;  // box + triangle tests per ray on the first frame after it
+    double baseline_work = -1;  // this tree's tests per ray on the first frame after it
     double lost_ms = 0;         // render time lost to degradation since the last build
     // Whether the tree's boxes have changed since it was built. A tree that has not changed is
-    // charged nothing, whatever the frame's work did: another mesh may have slowed the frame.
+    // charged nothing, whatever its work did: another mesh moving in front of it changes that.
     bool degraded = true;
     void on_build(double ms) { *this = TreeCost{ms, -1, 0, true}; }
-    // Each frame's render time minus the render time right after the build, summed. The
-    // difference is taken from the traversal work per ray (box and triangle tests), which is
-    // what a degrading tree increases: render_ms * (1 - baseline / work), counted only while
-    // `degraded`. So timer noise, or another tree's decay, adds nothing to a tree that holds.
-    void on_render(double render_ms, double work_per_ray);
+    // A frame rendered in `render_ms`: `tree_work` tests per ray inside this tree, of
+    // `frame_work` in all.
+    void on_render(double render_ms, double tree_work, double frame_work);
 };
 
-// What a rule sees about one tree on one frame.
+// What a rule sees about one tree on one frame: a view of it that MaintainedTree::history makes.
 struct TreeHistory {
     uint32_t frames_since_build = 0;  // this frame's number minus the last build's
     double volume_ratio = 1;          // summed node volume now / at the last build

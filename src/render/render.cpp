@@ -87,7 +87,7 @@ void shade_span(const Scene& scene, const Ray* rays, const SceneHit* hits, int n
                 pixel[m++] = i;
         bool blocked[kTile];
         TraceCounters tests[kTile];
-        occluded_packet(scene, shadow, m, blocked, tests, &caches[l]);
+        occluded_packet(scene, shadow, m, blocked, tests, &caches[l], c.mesh_work.data());
         c.shadow_rays += uint64_t(m);
         for (int j = 0; j < m; ++j) {
             c.shadow += tests[j];
@@ -120,7 +120,7 @@ void render_span(const Scene& scene, const Camera& cam, const RenderSettings& s,
         }
         SceneHit hits[kTile];
         TraceCounters primary[kTile];
-        trace_scene_packet(scene, rays, n, hits, primary);
+        trace_scene_packet(scene, rays, n, hits, primary, nullptr, c.mesh_work.data());
         c.primary_rays += uint64_t(n);
         for (int i = 0; i < n; ++i) {
             c.primary += primary[i];
@@ -143,6 +143,8 @@ RenderCounters& RenderCounters::operator+=(const RenderCounters& o) {
     shadow_rays += o.shadow_rays;
     primary += o.primary;
     shadow += o.shadow;
+    if (mesh_work.size() < o.mesh_work.size()) mesh_work.resize(o.mesh_work.size());
+    for (size_t i = 0; i < o.mesh_work.size(); ++i) mesh_work[i] += o.mesh_work[i];
     return *this;
 }
 
@@ -172,6 +174,7 @@ Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& 
     const int spans = (s.width + kTile - 1) / kTile;
     auto render_tile = [&](const tbb::blocked_range2d<int>& tile) {
         RenderCounters& c = per_thread.local();
+        c.mesh_work.resize(scene.meshes.size());
         std::vector<OccluderCache> caches(scene.lights.size());
         for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
             for (int span = tile.cols().begin(); span < tile.cols().end(); ++span) {

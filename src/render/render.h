@@ -24,6 +24,9 @@ struct Image {
 struct RenderCounters {
     uint64_t primary_rays = 0, shadow_rays = 0;
     TraceCounters primary, shadow;
+    // Box and triangle tests inside each mesh's trace tree, by mesh id, of all rays: each mesh
+    // tree's part of work(), for the auto policy's shares (the top tree's is the rest).
+    std::vector<uint64_t> mesh_work;
     uint64_t rays() const { return primary_rays + shadow_rays; }
     // Box and triangle tests of all rays: the traversal work.
     uint64_t work() const {

@@ -5,6 +5,7 @@
 
 #include "bvh/build.h"
 #include "policy/policy.h"
+#include "render/render.h"
 #include "scene/scene.h"
 
 namespace dr {
@@ -21,9 +22,10 @@ struct TreeFrameStats {
 TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
                             const BuildOptions& build);
 
-// After rendering a frame: its measured render time and traversal work (box and triangle tests
-// per ray), which the auto policy weighs against each tree's build time.
-void record_render_cost(Scene& scene, double render_ms, double work_per_ray);
+// After rendering a frame: its measured render time and its counted traversal work (box and
+// triangle tests per ray, in all and inside each mesh's tree; the rest is the top tree's), from
+// which the auto policy charges each tree its share of the time lost (TreeCost).
+void record_render_cost(Scene& scene, double render_ms, const RenderCounters& counters);
 
 // The world box of each instance: its mesh tree's root box through its transform.
 Aabb instance_world_box(const Scene& scene, uint32_t instance);

@@ -9,11 +9,8 @@
 
 #include "anim/deformer.h"
 #include "bvh/build.h"
-#include "bvh/bvh.h"
-#include "bvh/mesh_bvh.h"
-#include "bvh/metrics.h"
 #include "geom/mesh.h"
-#include "policy/policy.h"
+#include "policy/maintained_tree.h"
 #include "scene/camera.h"
 
 namespace dr {
@@ -45,11 +42,7 @@ struct MeshObject {
     // Mesh sequences: the mesh of a frame (its rest pose; deformers still apply on top). A
     // frame whose faces differ from the last one's forces a rebuild.
     std::function<TriangleMesh(int frame)> frame_source;
-    Bvh bvh;
-    MeshTraceTree trace;  // derived from bvh after every build and refit: what rays walk
-    TreeMetrics metrics_at_build;
-    int64_t built_frame = -1;
-    TreeCost cost;  // measured build and render costs, for the auto policy
+    MaintainedTree tree;  // over the mesh's triangles, with the trace tree rays walk
 
     bool animated() const { return !deformers.empty() || frame_source; }
 };
@@ -68,11 +61,8 @@ struct Scene {
     CameraSpec camera;
     glm::vec3 ambient{0.1f};
     glm::vec3 background{0.05f, 0.07f, 0.1f};
-    Bvh top;  // primitives are instance ids
-    TreeMetrics top_metrics_at_build;
-    int64_t top_built_frame = -1;
-    TreeCost top_cost;
-    float scale = 1.f;  // the scene's diagonal: sets the shadow-ray offset
+    MaintainedTree top;  // over the instances' world boxes: primitives are instance ids
+    float scale = 1.f;   // the scene's diagonal: sets the shadow-ray offset
     // Shared by every mesh's rebuilds (one at a time), so that a tree rebuilt every frame
     // reuses memory instead of faulting in fresh pages; it stays at the largest mesh's size.
     BuildWorkspace build_workspace;

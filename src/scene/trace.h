@@ -20,6 +20,15 @@ struct SceneHit {
     bool found() const { return prim != kNoHit; }
 };
 
+// Box and triangle tests of the counters of n rays. With a `mesh_work` array (by mesh id), the
+// calls below add to it the tests spent inside each mesh's trace tree, for the auto policy's
+// share of each tree; the top tree's are the rest.
+inline uint64_t tests_of(const TraceCounters* c, int n = 1) {
+    uint64_t sum = 0;
+    for (int i = 0; i < n; ++i) sum += c[i].box_tests + c[i].tri_tests;
+    return sum;
+}
+
 // Ties at equal t go to the lower (instance, primitive): images never depend on tree shape.
 inline bool closer(float t, uint32_t inst, uint32_t prim, const SceneHit& best) {
     return t < best.t ||
@@ -57,21 +66,23 @@ inline void finish_scene_hit(const Scene& scene, SceneHit& h, const HitLane& at,
 }
 
 inline SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters,
-                            glm::vec3* normal = nullptr) {
+                            glm::vec3* normal = nullptr, uint64_t* mesh_work = nullptr) {
     SceneHit best;
     best.t = ray.tmax;
     HitLane at;
     closest_hit(
-        scene.top, ray, best,
+        scene.top.bvh(), ray, best,
         [&](uint32_t i, SceneHit& h) {
             const Instance& inst = scene.instances[i];
             const MeshObject& obj = scene.meshes[inst.mesh];
+            const uint64_t before = tests_of(&counters);
             closest_hit(
-                obj.trace, to_object(inst, ray), h,
+                obj.tree.trace(), to_object(inst, ray), h,
                 [&](const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& hh) {
                     take_closer(i, q, lane, th, hh, at);
                 },
                 counters);
+            if (mesh_work) mesh_work[inst.mesh] += tests_of(&counters) - before;
         },
         counters);
     finish_scene_hit(scene, best, at, normal);
@@ -88,10 +99,12 @@ inline constexpr size_t kPacketInstances = 8;
 // tests of ray i. Ties go to the same (instance, primitive) as there, whatever the order in which
 // instances are walked.
 inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits,
-                               TraceCounters* work, glm::vec3* normals = nullptr) {
+                               TraceCounters* work, glm::vec3* normals = nullptr,
+                               uint64_t* mesh_work = nullptr) {
     if (scene.instances.size() > kPacketInstances) {
         for (int i = 0; i < n; ++i)
-            hits[i] = trace_scene(scene, rays[i], work[i], normals ? normals + i : nullptr);
+            hits[i] =
+                trace_scene(scene, rays[i], work[i], normals ? normals + i : nullptr, mesh_work);
         return;
     }
     for (int at = 0; at < n; at += kRaysPerPacket) {
@@ -105,12 +118,14 @@ inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, Scene
             const Instance& inst = scene.instances[k];
             Ray local[kRaysPerPacket];
             for (int i = 0; i < m; ++i) local[i] = to_object(inst, rays[at + i]);
+            const uint64_t before = mesh_work ? tests_of(work + at, m) : 0;
             closest_hit_packet(
-                scene.meshes[inst.mesh].trace, local, m, hits + at,
+                scene.meshes[inst.mesh].tree.trace(), local, m, hits + at,
                 [&](int i, const TrianglePacket& q, int lane, const TriangleHit& th, SceneHit& h) {
                     take_closer(k, q, lane, th, h, where[i]);
                 },
                 work + at);
+            if (mesh_work) mesh_work[inst.mesh] += tests_of(work + at, m) - before;
         }
         for (int i = 0; i < m; ++i)
             finish_scene_hit(scene, hits[at + i], where[i], normals ? normals + at + i : nullptr);
@@ -120,13 +135,16 @@ inline void trace_scene_packet(const Scene& scene, const Ray* rays, int n, Scene
 // With a cache (mesh_bvh.h), each instance's mesh tree tests the cached leaf first when it is
 // that tree's: a triangle of the instance's own mesh, so the answer stays exact.
 inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters,
-                     OccluderCache* cache = nullptr) {
+                     OccluderCache* cache = nullptr, uint64_t* mesh_work = nullptr) {
     return any_hit(
-        scene.top, ray,
+        scene.top.bvh(), ray,
         [&](uint32_t i) {
             const Instance& inst = scene.instances[i];
             const MeshObject& obj = scene.meshes[inst.mesh];
-            return any_hit(obj.trace, to_object(inst, ray), counters, cache);
+            const uint64_t before = tests_of(&counters);
+            const bool hit = any_hit(obj.tree.trace(), to_object(inst, ray), counters, cache);
+            if (mesh_work) mesh_work[inst.mesh] += tests_of(&counters) - before;
+            return hit;
         },
         counters);
 }
@@ -135,9 +153,11 @@ inline bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters
 // rays[i]) gives it, work[i] the tests of ray i. Scenes of up to kPacketInstances instances walk
 // each instance's mesh tree in turn with the rays not yet blocked; larger ones go ray by ray.
 inline void occluded_packet(const Scene& scene, const Ray* rays, int n, bool* blocked,
-                            TraceCounters* work, OccluderCache* cache = nullptr) {
+                            TraceCounters* work, OccluderCache* cache = nullptr,
+                            uint64_t* mesh_work = nullptr) {
     if (scene.instances.size() > kPacketInstances) {
-        for (int i = 0; i < n; ++i) blocked[i] = occluded(scene, rays[i], work[i], cache);
+        for (int i = 0; i < n; ++i)
+            blocked[i] = occluded(scene, rays[i], work[i], cache, mesh_work);
         return;
     }
     for (int at = 0; at < n; at += kRaysPerPacket) {
@@ -154,7 +174,8 @@ inline void occluded_packet(const Scene& scene, const Ray* rays, int n, bool* bl
             if (open == 0) break;
             bool hit[kRaysPerPacket];
             TraceCounters tests[kRaysPerPacket];
-            any_hit_packet(scene.meshes[inst.mesh].trace, local, open, hit, tests, cache);
+            any_hit_packet(scene.meshes[inst.mesh].tree.trace(), local, open, hit, tests, cache);
+            if (mesh_work) mesh_work[inst.mesh] += tests_of(tests, open);
             for (int j = 0; j < open; ++j) {
                 blocked[ray_of[j]] = hit[j];
                 work[ray_of[j]] += tests[j];

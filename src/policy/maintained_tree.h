@@ -1,0 +1,76 @@
+#pragma once
+// One tree kept up to date through an animation, the same object for every mesh tree and for the
+// top tree over instances. It owns the binary tree, the trace tree derived from it (mesh trees
+// only: the top tree's stays empty, since rays walk the top tree's binary one), the tree's
+// metrics and frame at its last build, and the auto policy's measured costs. `update` asks the
+// policy, through `history`, whether to refit or rebuild, and does it.
+#include <cstdint>
+#include <span>
+
+#include "bvh/build.h"
+#include "bvh/bvh.h"
+#include "bvh/mesh_bvh.h"  // MeshTraceTree
+#include "bvh/metrics.h"
+#include "geom/mesh.h"
+#include "policy/policy.h"
+
+namespace dr {
+
+// What one update did to a tree.
+struct TreeStep {
+    bool built = false;
+    double ms = 0;        // the refit, the metrics a rule needed, and any build
+    TreeMetrics metrics;  // the tree's, after this step
+};
+
+class MaintainedTree {
+  public:
+    // A mesh tree over `mesh`'s triangles, with its trace tree. `force` rebuilds whatever the
+    // policy says: the mesh's topology changed, so the tree cannot be refit to it.
+    TreeStep update(int64_t frame, const RebuildPolicy& policy, bool force,
+                    const TriangleMesh& mesh, const BuildOptions& build, BuildWorkspace& workspace);
+    // The top tree over `boxes` (one per instance, by instance id); it has no trace tree.
+    TreeStep update(int64_t frame, const RebuildPolicy& policy, std::span<const Aabb> boxes,
+                    const BuildOptions& build);
+
+    // The tree and its trace tree made anew for this frame, and its build bookkeeping reset.
+    void rebuild(int64_t frame, const TriangleMesh& mesh, const BuildOptions& build,
+                 BuildWorkspace& workspace);
+    void rebuild(int64_t frame, std::span<const Aabb> boxes, const BuildOptions& build);
+    // The same tree's boxes (and trace tree) made to bound the primitives where they are now.
+    void refit(const TriangleMesh& mesh);
+    void refit(std::span<const Aabb> boxes);
+
+    // What a rule sees before this frame's refit, and after it once the refit tree measures `now`.
+    TreeHistory history(int64_t frame) const;
+    TreeHistory history(int64_t frame, const TreeMetrics& now) const;
+
+    // After rendering a frame: the traversal work per ray inside this tree, and the whole
+    // frame's, for the auto policy's lost time (TreeCost::on_render).
+    void on_render(double render_ms, double tree_work_per_ray, double frame_work_per_ray) {
+        cost_.on_render(render_ms, tree_work_per_ray, frame_work_per_ray);
+    }
+
+    bool built() const { return built_frame_ >= 0; }
+    int64_t built_frame() const { return built_frame_; }  // -1 before the first build
+    const TreeMetrics& metrics_at_build() const { return metrics_at_build_; }
+    const TreeCost& cost() const { return cost_; }
+    const Bvh& bvh() const { return bvh_; }
+    const MeshTraceTree& trace() const { return trace_; }
+    // For damaging the tree on purpose (the sweep's self-check); nothing else writes it.
+    MeshTraceTree& trace() { return trace_; }
+
+  private:
+    template <class Refit, class Rebuild>
+    TreeStep step(int64_t frame, const RebuildPolicy& policy, bool force, Refit&& refit_tree,
+                  Rebuild&& rebuild_tree);
+    void after_build(int64_t frame, double build_ms);
+
+    Bvh bvh_;
+    MeshTraceTree trace_;  // derived from bvh_ after every build and refit: what rays walk
+    TreeMetrics metrics_at_build_;
+    int64_t built_frame_ = -1;
+    TreeCost cost_;
+};
+
+}  // namespace dr
