@@ -18,6 +18,7 @@ add_executable(deformray_tests
   test_anim_sequences.cpp
   test_sweep.cpp
   test_auto_policy.cpp
+  test_topology.cpp
   test_farm.cpp
   test_soak.cpp
   test_reliability_cli.cpp

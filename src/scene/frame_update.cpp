@@ -18,10 +18,11 @@ void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const 
     count(stats, scene.top.update(frame, policy, boxes, build));
 }
 
-// Replaces the rest pose with this frame's file; true when its faces differ from the last ones.
+// Replaces the rest pose with this frame's file; true when it is not the same topology as the
+// last one (other faces, or another vertex count), which remakes the per-vertex data.
 bool load_frame_mesh(MeshObject& obj, int64_t frame) {
     TriangleMesh m = obj.frame_source(int(frame));
-    const bool changed = m.indices != obj.mesh.indices;
+    const bool changed = !m.same_topology(obj.mesh);
     obj.mesh.rest = std::move(m.rest);
     obj.mesh.current.resize(obj.mesh.rest.size());
     if (changed) {

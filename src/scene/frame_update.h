@@ -12,7 +12,7 @@ namespace dr {
 
 struct TreeFrameStats {
     uint32_t rebuilds = 0, refits = 0;  // over all trees of the scene this frame
-    uint32_t topology_changes = 0;      // mesh-sequence frames whose faces changed (rebuilt)
+    uint32_t topology_changes = 0;      // mesh-sequence frames of another topology (rebuilt)
     double deform_ms = 0, build_ms = 0, refit_ms = 0;
     // Summed over the animated meshes' trees, after this frame's update, and their ratio to the
     // same sums right after each tree's last build.

@@ -40,7 +40,8 @@ struct MeshObject {
     VertexFaces vertex_faces;
     std::vector<glm::vec3> normals;  // per vertex (smooth) or per triangle (faceted)
     // Mesh sequences: the mesh of a frame (its rest pose; deformers still apply on top). A
-    // frame whose faces differ from the last one's forces a rebuild.
+    // frame that is not the same topology as the last one (TriangleMesh::same_topology: other
+    // faces or another vertex count) forces a rebuild.
     std::function<TriangleMesh(int frame)> frame_source;
     MaintainedTree tree;  // over the mesh's triangles, with the trace tree rays walk
 
