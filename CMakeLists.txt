@@ -112,6 +112,7 @@ add_library(deformray_core
   src/io/keyframe_header.cpp
   src/io/md3_reader.cpp
   src/io/vertex_weld.cpp
+  src/policy/maintained_tree.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp

@@ -17,7 +17,12 @@ Ray to_object(const Instance& inst, const Ray& r) {
 }
 
 const MeshTraceTree& trace_tree_of(const Scene& scene, uint32_t inst) {
-    return scene.meshes[scene.instances[inst].mesh].trace;
+    return scene.meshes[scene.instances[inst].mesh].tree.trace();
+}
+
+// Adds `tests` to instance inst's mesh in mesh_work, if there is one.
+void add_mesh_work(const Scene& scene, uint32_t inst, uint64_t tests, uint64_t* mesh_work) {
+    if (mesh_work) mesh_work[scene.instances[inst].mesh] += tests;
 }
 
 // A hit's world-space geometric normal, when asked for (trace_scene).
@@ -111,7 +116,7 @@ int gather(const Instance& inst, const Ray* rays, int lanes, Ray* local, int* of
 
 // trace_scene_packet for at most kRaysPerPacket rays.
 void closest_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits, HitLane* at,
-                    TraceCounters* work) {
+                    TraceCounters* work, uint64_t* mesh_work) {
     auto on_instance = [&](uint32_t inst, int lanes) {
         Ray local[kRaysPerPacket];
         int of[kRaysPerPacket];
@@ -124,6 +129,7 @@ void closest_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits, 
             where[j] = at[of[j]];
         }
         kernels().closest_packet(trace_tree_of(scene, inst), local, k, inst, best, where, tests);
+        add_mesh_work(scene, inst, tests_of(tests, k), mesh_work);
         for (int j = 0; j < k; ++j) {
             hits[of[j]] = best[j];
             at[of[j]] = where[j];
@@ -131,13 +137,13 @@ void closest_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits, 
         }
     };
     walk_top<true>(
-        scene.top, rays, (1 << n) - 1, [&](int i) { return hits[i].t; }, [] { return ~0; },
+        scene.top.bvh(), rays, (1 << n) - 1, [&](int i) { return hits[i].t; }, [] { return ~0; },
         on_instance, work);
 }
 
 // occluded_packet for at most kRaysPerPacket rays.
 void any_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, TraceCounters* work,
-                OccluderCache* cache) {
+                OccluderCache* cache, uint64_t* mesh_work) {
     int open = (1 << n) - 1;
     auto on_instance = [&](uint32_t inst, int lanes) {
         Ray local[kRaysPerPacket];
@@ -146,29 +152,32 @@ void any_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, Trace
         TraceCounters tests[kRaysPerPacket];
         const int k = gather(scene.instances[inst], rays, lanes, local, of);
         kernels().any_packet(trace_tree_of(scene, inst), local, k, hit, tests, cache);
+        add_mesh_work(scene, inst, tests_of(tests, k), mesh_work);
         for (int j = 0; j < k; ++j) {
             work[of[j]] += tests[j];
             if (hit[j]) open &= ~(1 << of[j]);
         }
     };
     walk_top<false>(
-        scene.top, rays, open, [&](int i) { return rays[i].tmax; }, [&] { return open; },
+        scene.top.bvh(), rays, open, [&](int i) { return rays[i].tmax; }, [&] { return open; },
         on_instance, work);
     for (int i = 0; i < n; ++i) blocked[i] = !(open >> i & 1);
 }
 
 }  // namespace
 
-SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters,
-                     glm::vec3* normal) {
+SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters, glm::vec3* normal,
+                     uint64_t* mesh_work) {
     SceneHit best;
     best.t = ray.tmax;
     HitLane at{};
     closest_hit(
-        scene.top, ray, best,
+        scene.top.bvh(), ray, best,
         [&](uint32_t i, SceneHit& h) {
+            const uint64_t before = tests_of(&counters);
             kernels().closest(trace_tree_of(scene, i), to_object(scene.instances[i], ray), i, h, at,
                               counters);
+            add_mesh_work(scene, i, tests_of(&counters) - before, mesh_work);
         },
         counters);
     if (!best.found()) best.t = std::numeric_limits<float>::infinity();
@@ -177,7 +186,7 @@ SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters
 }
 
 void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits,
-                        TraceCounters* work, glm::vec3* normals) {
+                        TraceCounters* work, glm::vec3* normals, uint64_t* mesh_work) {
     for (int at = 0; at < n; at += kRaysPerPacket) {
         const int m = std::min(kRaysPerPacket, n - at);
         HitLane where[kRaysPerPacket] = {};
@@ -185,7 +194,7 @@ void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hi
             hits[at + i] = SceneHit{};
             hits[at + i].t = rays[at + i].tmax;
         }
-        closest_packet(scene, rays + at, m, hits + at, where, work + at);
+        closest_packet(scene, rays + at, m, hits + at, where, work + at, mesh_work);
         for (int i = 0; i < m; ++i) {
             SceneHit& h = hits[at + i];
             if (!h.found()) h.t = std::numeric_limits<float>::infinity();
@@ -194,21 +203,25 @@ void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hi
     }
 }
 
-bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters, OccluderCache* cache) {
+bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters, OccluderCache* cache,
+              uint64_t* mesh_work) {
     return any_hit(
-        scene.top, ray,
+        scene.top.bvh(), ray,
         [&](uint32_t i) {
-            return kernels().any(trace_tree_of(scene, i), to_object(scene.instances[i], ray),
-                                 counters, cache);
+            const uint64_t before = tests_of(&counters);
+            const bool hit = kernels().any(trace_tree_of(scene, i),
+                                           to_object(scene.instances[i], ray), counters, cache);
+            add_mesh_work(scene, i, tests_of(&counters) - before, mesh_work);
+            return hit;
         },
         counters);
 }
 
 void occluded_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, TraceCounters* work,
-                     OccluderCache* cache) {
+                     OccluderCache* cache, uint64_t* mesh_work) {
     for (int at = 0; at < n; at += kRaysPerPacket)
         any_packet(scene, rays + at, std::min(kRaysPerPacket, n - at), blocked + at, work + at,
-                   cache);
+                   cache, mesh_work);
 }
 
 }  // namespace dr
