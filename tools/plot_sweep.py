@@ -32,7 +32,9 @@ def stacked_times(axes, policies):
         frames = [r["frame"] for r in p["frames"]]
         ax.stackplot(frames, *[[r[k] for r in p["frames"]] for k, _, _ in parts],
                      labels=[label for _, label, _ in parts], colors=[c for _, _, c in parts], step="mid")
-        total = sum(r[k] for r in p["frames"] for k, _, _ in parts) / 1000
+        # The table's own total (with --repeat, the median run's), so that the plot and the
+        # sweep's table agree; the stacked frames are per-frame medians.
+        total = p.get("total_s", sum(r[k] for r in p["frames"] for k, _, _ in parts) / 1000)
         ax.set_ylim(0, top * 1.05)
         ax.set_ylabel("ms")
         ax.set_title(f"{p['policy']}: {total:.2f} s in all, {p['rebuilds']} rebuilds"

@@ -114,8 +114,8 @@ same_frames ref farm 0 7
 
 # Chunk 2 (frames 4:5) again, at a size where a frame takes seconds, killed once frame 4 is out.
 # The frame must outlast the kill's delivery under a loaded machine: with 128 samples a Release
-# frame had come down to 4.5 s (2 threads, session 8), and under ctest -j2 frame 5 sometimes
-# finished first; 384 samples take about 15 s. DEFORMRAY_SLURM_SLOW_SAMPLES: fewer samples for a
+# frame takes about 4.5 s (2 threads), and under ctest -j2 frame 5 sometimes finished first;
+# 384 samples take about 15 s. DEFORMRAY_SLURM_SLOW_SAMPLES: fewer samples for a
 # build whose frames are slow anyway (a sanitizer build, tests/CMakeLists.txt), so that the step
 # stays seconds, not minutes.
 slow=(--resolution 800x600 --samples "${DEFORMRAY_SLURM_SLOW_SAMPLES:-384}")

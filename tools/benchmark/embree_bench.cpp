@@ -305,7 +305,7 @@ class EmbreeEngine {
     void build() { update(); }
     void refit() { update(); }
 
-    // One rtcIntersect1 per pixel: the yardstick of the issue is Embree's single-ray API.
+    // One rtcIntersect1 per pixel: the yardstick is Embree's single-ray API.
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
         for (int i = 0; i < n; ++i) out[i] = closest(o, dirs[i], tc);

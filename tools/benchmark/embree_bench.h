@@ -1,6 +1,6 @@
 #pragma once
-// `deformray-bench embree`: deformray's tree against Embree 3 on deforming-mesh workloads (issue
-// 6). Embree is used here only, never by src/ or the renderer.
+// `deformray-bench embree`: deformray's tree against Embree 3 on deforming-mesh workloads
+// (docs/performance.md). Embree is used here only, never by src/ or the renderer.
 #include <string>
 
 #include "bvh/build.h"

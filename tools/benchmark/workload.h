@@ -1,5 +1,5 @@
 #pragma once
-// Deforming-mesh workloads of the Embree comparison (issue 6): a mesh in its rest pose and a pose
+// Deforming-mesh workloads of the Embree comparison: a mesh in its rest pose and a pose
 // per frame, a pure function of the frame number. Only the benchmark uses them.
 #include <functional>
 #include <string>

@@ -1,0 +1,263 @@
+#!/usr/bin/env bash
+# Regenerates every figure and picture the documents show, and writes the generated text into
+# the marked regions of README.md and docs/performance.md (between `<!-- figures:NAME -->` and
+# `<!-- /figures:NAME -->`), so that no document quotes a figure that its files do not hold.
+#
+#   tools/figures.sh            measure everything (takes a while), then fill the documents
+#   tools/figures.sh --splice   fill the documents again from the saved outputs in docs/figures/
+#   tools/figures.sh --quick    a short, small run of every step into out/figures-quick/, with
+#                               filled copies of the documents there; the repository is untouched
+#
+# What it runs (the full run; --quick makes each one smaller):
+#   tools/bench embree --workload all --runs 5 --threads 2          -> docs/figures/embree.txt
+#   tools/bench --sizes 10k,100k,1M,10M --runs 3 --threads 2        -> docs/figures/scaling.txt
+#   tools/sweep-all.sh --resolution 320x240 --repeat 3 --clock cpu  -> docs/figures/sweeps.txt
+#     (its explode sweep is docs/sweep-explode.{json,txt}, drawn by tools/plot_sweep.py)
+#   deformray plan sequences/NAME.toml --chunks 4 --threads 2       -> docs/figures/plan.txt
+#   deformray render sequences/default.toml --frames 24             -> docs/default.png
+# Run it on a quiet machine: the figures are timings. DR_BUILD_DIR picks the build (default build).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode=full
+case "${1:-}" in
+  "") ;;
+  --quick) mode=quick ;;
+  --splice) mode=splice ;;
+  -h | --help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+  *) echo "figures: unknown argument '$1' (see tools/figures.sh --help)" >&2; exit 2 ;;
+esac
+
+build=${DR_BUILD_DIR:-build}
+bin=$build/deformray
+if [ "$mode" = quick ]; then
+  dest=out/figures-quick        # pictures and sweep files
+  raw=$dest/figures             # the programs' own output
+  docs_out=$dest                # filled copies of the documents
+else
+  dest=docs
+  raw=docs/figures
+  docs_out=.
+fi
+scratch=out/figures-scratch
+mkdir -p "$raw" "$dest" "$scratch"
+
+if [ "$mode" != splice ]; then
+  if [ "$mode" = quick ]; then
+    embree_args=(--workload all --runs 1 --threads 2 --subdiv 0 --frames 3 --res 64)
+    scaling_args=(--sizes 10k,100k --runs 1 --threads 2)
+    sweep_args=(--resolution 64x48 --repeat 1 --clock cpu)
+    sweep_frames=3
+    plan_resolution=(--resolution 160x120)
+  else
+    embree_args=(--workload all --runs 5 --threads 2)
+    scaling_args=(--sizes 10k,100k,1M,10M --runs 3 --threads 2)
+    sweep_args=(--resolution 320x240 --repeat 3 --clock cpu)
+    sweep_frames=48
+    plan_resolution=()
+  fi
+  cmake --build "$build" -j"$(nproc)" --target deformray deformray-bench >/dev/null
+  start=$SECONDS
+  lscpu | sed -n 's/^Model name: *//p' | head -1 > "$raw/machine.txt"
+  nproc >> "$raw/machine.txt"
+
+  echo "figures: the picture" >&2
+  "$bin" render sequences/default.toml --frames 24 -o "$scratch/default.####.png" --overwrite \
+    -q "${plan_resolution[@]}"
+  mv "$scratch/default.0024.png" "$dest/default.png"
+
+  echo "figures: Embree comparison" >&2
+  DR_BUILD_DIR=$build tools/bench embree "${embree_args[@]}" > "$raw/embree.txt"
+
+  echo "figures: scaling" >&2
+  DR_BUILD_DIR=$build tools/bench "${scaling_args[@]}" > "$raw/scaling.txt"
+
+  echo "figures: policy sweeps of every sequence" >&2
+  SWEEP_OUT=$scratch/sweeps SWEEP_FRAMES=$sweep_frames tools/sweep-all.sh "${sweep_args[@]}" \
+    > "$raw/sweeps.txt"
+  cp "$scratch/sweeps/explode.json" "$dest/sweep-explode.json"
+  cp "$scratch/sweeps/explode.txt" "$dest/sweep-explode.txt"
+  tools/plot_sweep.py "$dest/sweep-explode.json" -o "$dest/sweep-explode.png" >/dev/null
+
+  echo "figures: time and memory per frame" >&2
+  : > "$raw/plan.txt"
+  for seq in sequences/*.toml; do
+    "$bin" plan "$seq" --chunks 4 --threads 2 "${plan_resolution[@]}" >> "$raw/plan.txt"
+  done
+  if [ "$mode" = full ]; then
+    "$bin" plan sequences/large.toml --chunks 4 --threads 2 --resolution 3840x2160 >> "$raw/plan.txt"
+  fi
+  echo "figures: measured in $((SECONDS - start)) s" >&2
+fi
+
+# Fill the marked regions from the saved outputs.
+python3 - "$raw" "$dest" "$docs_out" README.md docs/performance.md <<'EOF'
+import json
+import os
+import re
+import sys
+
+raw, dest, docs_out, *docs = sys.argv[1:]
+
+
+def read(name):
+    with open(os.path.join(raw, name)) as f:
+        return f.read()
+
+
+def table(header, rows):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def embree():
+    """The Embree comparison: one column per workload, deformray / Embree."""
+    text = read("embree.txt")
+    head = text.splitlines()[0]
+    parts = re.split(r"^workload (\S+): ", text, flags=re.M)
+    row = re.compile(r"^  (.*?)\s+([\d.]+|-)\s+([\d.]+|-)\s+([\d.]+x|-)\s*(.*)$")
+    work = {}
+    for name, body in zip(parts[1::2], parts[2::2]):
+        rows = {}
+        for line in body.splitlines():
+            m = row.match(line)
+            if m:
+                rows[m.group(1)] = m.groups()[1:]
+        work[name] = rows
+    names = list(work)
+    wanted = [
+        ("build ms (SAH | MEDIUM)", "SAH build, with the trace tree"),
+        ("refit ms (refit | DYNAMIC LOW scene, REFIT)", "refit, with the trace tree"),
+        ("primary Mrays/s, rebuilt tree", "primary rays, rebuilt tree"),
+        ("primary Mrays/s, refit tree", "primary rays, refit tree"),
+        ("shadow Mrays/s, rebuilt tree", "shadow rays, rebuilt tree"),
+        ("shadow Mrays/s, refit tree", "shadow rays, refit tree"),
+        ("frame ms, best policy", "best policy's frame"),
+    ]
+
+    def find(rows, prefix):
+        for label, values in rows.items():
+            if label.startswith(prefix):
+                return label, values
+        sys.exit(f"figures: embree.txt has no row '{prefix}'")
+
+    ratios, absolute = [], []
+    for prefix, title in wanted:
+        cells, abs_cells, target = [], [], ""
+        for n in names:
+            label, (dr, em, ratio, verdict) = find(work[n], prefix)
+            cell = ratio.rstrip("x")
+            policy = re.search(r"\((\S+) \|", label)
+            if policy:
+                cell += f" ({policy.group(1)})"
+            if verdict.endswith("NOT met"):
+                cell += " **not met**"
+            cells.append(cell)
+            abs_cells.append(f"{dr} / {em}")
+            target = " ".join(verdict.split()[:2]).replace("<=", "≤").replace(">=", "≥")
+        ratios.append([title] + cells + [target])
+        unit = "ms" if " ms" in prefix else "Mrays/s"
+        absolute.append([f"{title} ({unit})"] + abs_cells)
+    cols = [n.upper() if n == "w1" else n for n in names]
+    m = re.search(r"(\d+) threads .*Embree (\S+) .*deformray (\S+) traversal", head)
+    threads, version, isa = m.groups() if m else ("?", "?", "?")
+    return {
+        "embree": table(["deformray / Embree"] + cols + ["target"], ratios),
+        "embree-absolute": table(["deformray / Embree"] + cols, absolute),
+        "embree-setup": f"{threads} threads, Embree {version}, deformray's {isa} kernels",
+    }
+
+
+def scaling():
+    text = read("scaling.txt")
+    rows, current, out = {}, None, []
+    for line in text.splitlines()[2:]:
+        f = line.split()
+        if len(f) == 10:
+            current = f[0]
+            rows.setdefault(current, {})[f[1]] = f
+        elif "peak RSS" in line and current:
+            per = re.search(r"([\d.]+) bytes per triangle", line).group(1)
+            sah, refit = rows[current]["sah"], rows[current]["sah+refit"]
+            n = int(current)
+            size = f"{n / 1e6:g}M" if n >= 1e6 else f"{n / 1e3:.0f}k"
+            mrays = float(sah[6])
+            out.append([size, sah[3], refit[4], f"{mrays:.2f} ({1e3 / mrays:.0f})",
+                        f"{float(sah[7]):.1f} + {float(sah[8]):.1f}", f"{float(per):.0f} B"])
+    return {"scaling": table(["triangles", "build ms", "refit ms", "Mrays/s (ns per ray)",
+                              "boxes + triangles per ray", "peak memory per triangle"], out)}
+
+
+def sweeps():
+    rows = []
+    for line in read("sweeps.txt").splitlines()[1:]:
+        name, best, best_s, auto_s, ratio = line.split()
+        rows.append([name, best, best_s, auto_s, ratio])
+    worst = max(rows, key=lambda r: float(r[4]))
+    within = (float(worst[4]) - 1) * 100
+    headline = (f"auto's total is within {max(within, 0):.0f}% of the best fixed policy's on every "
+                f"shipped sequence (the furthest: {worst[0]}, {worst[4]}x)" if within > 0 else
+                "auto's total is at or below the best fixed policy's on every shipped sequence")
+    with open(os.path.join(dest, "sweep-explode.json")) as f:
+        explode = json.load(f)
+    policies = explode["policies"]
+    best = min(policies, key=lambda p: p["total_s"])
+    auto = next(p for p in policies if p["policy"] == "auto")
+    explode_line = (f"auto {auto['total_s']:.2f} s with {auto['rebuilds']} rebuilds, the best "
+                    f"fixed policy ({best['policy']}) {best['total_s']:.2f} s: "
+                    f"{auto['total_s'] / best['total_s']:.3f}x")
+    with open(os.path.join(dest, "sweep-explode.txt")) as f:
+        explode_txt = f.read().rstrip("\n")
+    return {
+        "sweeps": table(["sequence", "best fixed policy", "its total s", "auto s", "auto / best"], rows),
+        "sweeps-headline": headline,
+        "sweep-explode": "```\n" + explode_txt + "\n```",
+        "sweep-explode-line": explode_line,
+    }
+
+
+def plan():
+    rows = []
+    for block in re.split(r"^(?=plan: )", read("plan.txt"), flags=re.M):
+        if not block.strip():
+            continue
+        m1 = re.match(r"plan: sequences/(\S+)\.toml, frames \S+ \(\d+\), (\d+x\d+), (\d+) spp", block)
+        m2 = re.search(r"load ([\d.]+) s .*; frame \d+ \(builds the trees\) ([\d.]+) s; next frame "
+                       r"([\d.]+) s; peak (\d+) MiB", block)
+        rows.append([f"`{m1.group(1)}`", f"{m1.group(2)}, {m1.group(3)}",
+                     f"{float(m2.group(1)):.2f}", f"{float(m2.group(2)):.2f}",
+                     f"{float(m2.group(3)):.2f}", m2.group(4)])
+    return {"plan": table(["sequence", "size, spp", "load s", "first frame s", "next frame s",
+                           "peak MiB"], rows)}
+
+
+def machine():
+    model, cores = read("machine.txt").split("\n")[:2]
+    return {"machine": f"{model}, {cores} cores"}
+
+
+regions = {}
+for part in (embree, scaling, sweeps, plan, machine):
+    regions.update(part())
+
+marker = re.compile(r"(<!-- figures:([\w-]+) -->)(.*?)(<!-- /figures:\2 -->)", re.S)
+for doc in docs:
+    with open(doc) as f:
+        text = f.read()
+
+    def fill(m):
+        name = m.group(2)
+        if name not in regions:
+            sys.exit(f"figures: {doc}: no figure named '{name}'")
+        body = regions[name]
+        sep = "\n" if "\n" in body else ""
+        return m.group(1) + sep + body + sep + m.group(4)
+
+    filled = marker.sub(fill, text)
+    out = os.path.join(docs_out, doc)
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    with open(out, "w") as f:
+        f.write(filled)
+    print(f"figures: {out}: {len(marker.findall(text))} regions filled")
+EOF
