@@ -7,6 +7,7 @@
 #   tools/figures.sh --splice   fill the documents again from the saved outputs in docs/figures/
 #   tools/figures.sh --quick    a short, small run of every step into out/figures-quick/, with
 #                               filled copies of the documents there; the repository is untouched
+#                               (--quick --splice: fill those copies again from that run's outputs)
 #
 # What it runs (the full run; --quick makes each one smaller):
 #   tools/bench embree --workload all --runs 5 --threads 2          -> docs/figures/embree.txt
@@ -19,18 +20,19 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-mode=full
-case "${1:-}" in
-  "") ;;
-  --quick) mode=quick ;;
-  --splice) mode=splice ;;
-  -h | --help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
-  *) echo "figures: unknown argument '$1' (see tools/figures.sh --help)" >&2; exit 2 ;;
-esac
+quick=false measure=true
+for arg in "$@"; do
+  case "$arg" in
+    --quick) quick=true ;;
+    --splice) measure=false ;;
+    -h | --help) sed -n '2,/^set -euo/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
+    *) echo "figures: unknown argument '$arg' (see tools/figures.sh --help)" >&2; exit 2 ;;
+  esac
+done
 
 build=${DR_BUILD_DIR:-build}
 bin=$build/deformray
-if [ "$mode" = quick ]; then
+if $quick; then
   dest=out/figures-quick        # pictures and sweep files
   raw=$dest/figures             # the programs' own output
   docs_out=$dest                # filled copies of the documents
@@ -42,8 +44,8 @@ fi
 scratch=out/figures-scratch
 mkdir -p "$raw" "$dest" "$scratch"
 
-if [ "$mode" != splice ]; then
-  if [ "$mode" = quick ]; then
+if $measure; then
+  if $quick; then
     embree_args=(--workload all --runs 1 --threads 2 --subdiv 0 --frames 3 --res 64)
     scaling_args=(--sizes 10k,100k --runs 1 --threads 2)
     sweep_args=(--resolution 64x48 --repeat 1 --clock cpu)
@@ -67,10 +69,13 @@ if [ "$mode" != splice ]; then
   mv "$scratch/default.0024.png" "$dest/default.png"
 
   echo "figures: Embree comparison" >&2
-  DR_BUILD_DIR=$build tools/bench embree "${embree_args[@]}" > "$raw/embree.txt"
+  # tools/bench builds first; keep only the program's own lines.
+  DR_BUILD_DIR=$build tools/bench embree "${embree_args[@]}" | sed -n '/^deformray-bench/,$p' \
+    > "$raw/embree.txt"
 
   echo "figures: scaling" >&2
-  DR_BUILD_DIR=$build tools/bench "${scaling_args[@]}" > "$raw/scaling.txt"
+  DR_BUILD_DIR=$build tools/bench "${scaling_args[@]}" | sed -n '/^deformray-bench/,$p' \
+    > "$raw/scaling.txt"
 
   echo "figures: policy sweeps of every sequence" >&2
   SWEEP_OUT=$scratch/sweeps SWEEP_FRAMES=$sweep_frames tools/sweep-all.sh "${sweep_args[@]}" \
@@ -84,7 +89,7 @@ if [ "$mode" != splice ]; then
   for seq in sequences/*.toml; do
     "$bin" plan "$seq" --chunks 4 --threads 2 "${plan_resolution[@]}" >> "$raw/plan.txt"
   done
-  if [ "$mode" = full ]; then
+  if ! $quick; then
     "$bin" plan sequences/large.toml --chunks 4 --threads 2 --resolution 3840x2160 >> "$raw/plan.txt"
   fi
   echo "figures: measured in $((SECONDS - start)) s" >&2
@@ -92,7 +97,6 @@ fi
 
 # Fill the marked regions from the saved outputs.
 python3 - "$raw" "$dest" "$docs_out" README.md docs/performance.md <<'EOF'
-import json
 import os
 import re
 import sys
@@ -147,10 +151,9 @@ def embree():
         cells, abs_cells, target = [], [], ""
         for n in names:
             label, (dr, em, ratio, verdict) = find(work[n], prefix)
-            cell = ratio.rstrip("x")
-            policy = re.search(r"\((\S+) \|", label)
-            if policy:
-                cell += f" ({policy.group(1)})"
+            cell = f"{float(ratio.rstrip('x')):.2f}"
+            if prefix.startswith("frame ms, best policy"):
+                cell += " (" + re.search(r"\((\S+) \|", label).group(1) + ")"
             if verdict.endswith("NOT met"):
                 cell += " **not met**"
             cells.append(cell)
@@ -162,7 +165,13 @@ def embree():
     cols = [n.upper() if n == "w1" else n for n in names]
     m = re.search(r"(\d+) threads .*Embree (\S+) .*deformray (\S+) traversal", head)
     threads, version, isa = m.groups() if m else ("?", "?", "?")
+    work = re.compile(r"shadow rays at frame (\d+): rebuilt tree ([\d.]+) boxes \+ ([\d.]+) tris per "
+                      r"ray; refit tree ([\d.]+) boxes \+ ([\d.]+) tris")
+    f, rb, rt, fb, ft = work.search(parts[names.index("explode") * 2 + 2]).groups()
+    explode_work = (f"{float(fb):.0f} boxes + {float(ft):.0f} triangles per shadow ray at frame {f} "
+                    f"against {float(rb):.0f} + {float(rt):.0f} on the rebuilt tree")
     return {
+        "explode-shadow-work": explode_work,
         "embree": table(["deformray / Embree"] + cols + ["target"], ratios),
         "embree-absolute": table(["deformray / Embree"] + cols, absolute),
         "embree-setup": f"{threads} threads, Embree {version}, deformray's {isa} kernels",
@@ -196,19 +205,21 @@ def sweeps():
         rows.append([name, best, best_s, auto_s, ratio])
     worst = max(rows, key=lambda r: float(r[4]))
     within = (float(worst[4]) - 1) * 100
-    headline = (f"auto's total is within {max(within, 0):.0f}% of the best fixed policy's on every "
+    headline = (f"auto's total is within {within:.0f}% of the best fixed policy's on every "
                 f"shipped sequence (the furthest: {worst[0]}, {worst[4]}x)" if within > 0 else
                 "auto's total is at or below the best fixed policy's on every shipped sequence")
-    with open(os.path.join(dest, "sweep-explode.json")) as f:
-        explode = json.load(f)
-    policies = explode["policies"]
-    best = min(policies, key=lambda p: p["total_s"])
-    auto = next(p for p in policies if p["policy"] == "auto")
-    explode_line = (f"auto {auto['total_s']:.2f} s with {auto['rebuilds']} rebuilds, the best "
-                    f"fixed policy ({best['policy']}) {best['total_s']:.2f} s: "
-                    f"{auto['total_s'] / best['total_s']:.3f}x")
+    # The explode sweep's own table, whose totals the summary above and the plot also show.
     with open(os.path.join(dest, "sweep-explode.txt")) as f:
         explode_txt = f.read().rstrip("\n")
+    policies = {}
+    for line in explode_txt.splitlines()[1:]:
+        f = line.split()
+        if len(f) >= 8 and not line.startswith("("):
+            policies[f[0]] = (int(f[1]), float(f[5]))
+    best = min((p for p in policies if p != "auto"), key=lambda p: policies[p][1])
+    (auto_rebuilds, auto_s), best_s = policies["auto"], policies[best][1]
+    explode_line = (f"auto {auto_s:.3f} s with {auto_rebuilds} rebuilds, the best fixed policy "
+                    f"({best}) {best_s:.3f} s: {auto_s / best_s:.3f}x")
     return {
         "sweeps": table(["sequence", "best fixed policy", "its total s", "auto s", "auto / best"], rows),
         "sweeps-headline": headline,
