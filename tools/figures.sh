@@ -41,8 +41,9 @@ else
   raw=docs/figures
   docs_out=.
 fi
-scratch=out/figures-scratch
-mkdir -p "$raw" "$dest" "$scratch"
+scratch=out/figures-scratch   # rendered frames and every sweep; not kept
+$quick && scratch=$dest/scratch
+mkdir -p "$raw" "$dest"
 
 if $measure; then
   if $quick; then
@@ -59,9 +60,11 @@ if $measure; then
     plan_resolution=()
   fi
   cmake --build "$build" -j"$(nproc)" --target deformray deformray-bench >/dev/null
+  rm -rf "$scratch" && mkdir -p "$scratch"
   start=$SECONDS
-  lscpu | sed -n 's/^Model name: *//p' | head -1 > "$raw/machine.txt"
-  nproc >> "$raw/machine.txt"
+  # The machine, and how busy it was when the run began: the figures are timings.
+  { lscpu | sed -n 's/^Model name: *//p' | head -1; nproc; cut -d' ' -f1 /proc/loadavg; } \
+    > "$raw/machine.txt"
 
   echo "figures: the picture" >&2
   "$bin" render sequences/default.toml --frames 24 -o "$scratch/default.####.png" --overwrite \
@@ -189,8 +192,8 @@ def scaling():
         elif "peak RSS" in line and current:
             per = re.search(r"([\d.]+) bytes per triangle", line).group(1)
             sah, refit = rows[current]["sah"], rows[current]["sah+refit"]
-            n = int(current)
-            size = f"{n / 1e6:g}M" if n >= 1e6 else f"{n / 1e3:.0f}k"
+            n = float(f"{int(current):.1g}")  # the size asked for: 999,600 triangles is 1M
+            size = f"{n / 1e6:g}M" if n >= 1e6 else f"{n / 1e3:g}k"
             mrays = float(sah[6])
             out.append([size, sah[3], refit[4], f"{mrays:.2f} ({1e3 / mrays:.0f})",
                         f"{float(sah[7]):.1f} + {float(sah[8]):.1f}", f"{float(per):.0f} B"])
@@ -244,8 +247,9 @@ def plan():
 
 
 def machine():
-    model, cores = read("machine.txt").split("\n")[:2]
-    return {"machine": f"{model}, {cores} cores"}
+    model, cores, load = (read("machine.txt").split("\n") + ["", ""])[:3]
+    busy = f", load average {load} when the run began" if load else ""
+    return {"machine": f"{model}, {cores} cores{busy}"}
 
 
 regions = {}
