@@ -173,7 +173,9 @@ def embree():
     f, rb, rt, fb, ft = work.search(parts[names.index("explode") * 2 + 2]).groups()
     explode_work = (f"{float(fb):.0f} boxes + {float(ft):.0f} triangles per shadow ray at frame {f} "
                     f"against {float(rb):.0f} + {float(rt):.0f} on the rebuilt tree")
+    hits = re.search(r"primary hits at frame \d+: ([\d.]+)% of pixels", parts[names.index("w1") * 2 + 2])
     return {
+        "w1-primary-hits": f"{float(hits.group(1)):.0f}%",
         "explode-shadow-work": explode_work,
         "embree": table(["deformray / Embree"] + cols + ["target"], ratios),
         "embree-absolute": table(["deformray / Embree"] + cols, absolute),
