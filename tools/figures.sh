@@ -51,13 +51,13 @@ if $measure; then
     scaling_args=(--sizes 10k,100k --runs 1 --threads 2)
     sweep_args=(--resolution 64x48 --repeat 1 --clock cpu)
     sweep_frames=3
-    plan_resolution=(--resolution 160x120)
+    small=(--resolution 160x120)  # the picture and the plans
   else
     embree_args=(--workload all --runs 5 --threads 2)
     scaling_args=(--sizes 10k,100k,1M,10M --runs 3 --threads 2)
     sweep_args=(--resolution 320x240 --repeat 3 --clock cpu)
     sweep_frames=48
-    plan_resolution=()
+    small=()
   fi
   cmake --build "$build" -j"$(nproc)" --target deformray deformray-bench >/dev/null
   rm -rf "$scratch" && mkdir -p "$scratch"
@@ -68,7 +68,7 @@ if $measure; then
 
   echo "figures: the picture" >&2
   "$bin" render sequences/default.toml --frames 24 -o "$scratch/default.####.png" --overwrite \
-    -q "${plan_resolution[@]}"
+    -q "${small[@]}"
   mv "$scratch/default.0024.png" "$dest/default.png"
 
   echo "figures: Embree comparison" >&2
@@ -90,7 +90,7 @@ if $measure; then
   echo "figures: time and memory per frame" >&2
   : > "$raw/plan.txt"
   for seq in sequences/*.toml; do
-    "$bin" plan "$seq" --chunks 4 --threads 2 "${plan_resolution[@]}" >> "$raw/plan.txt"
+    "$bin" plan "$seq" --chunks 4 --threads 2 "${small[@]}" >> "$raw/plan.txt"
   done
   if ! $quick; then
     "$bin" plan sequences/large.toml --chunks 4 --threads 2 --resolution 3840x2160 >> "$raw/plan.txt"
