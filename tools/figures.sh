@@ -11,6 +11,7 @@
 #
 # What it runs (the full run; --quick makes each one smaller):
 #   tools/bench embree --workload all --runs 5 --threads 2          -> docs/figures/embree.txt
+#     (and again once the sweeps are done, minutes later,             -> docs/figures/embree-2.txt)
 #   tools/bench --sizes 10k,100k,1M,10M --runs 3 --threads 2        -> docs/figures/scaling.txt
 #   tools/sweep-all.sh --resolution 320x240 --repeat 3 --clock cpu  -> docs/figures/sweeps.txt
 #     (its explode sweep is docs/sweep-explode.{json,txt}, drawn by tools/plot_sweep.py)
@@ -71,10 +72,14 @@ if $measure; then
     -q "${small[@]}"
   mv "$scratch/default.0024.png" "$dest/default.png"
 
-  echo "figures: Embree comparison" >&2
-  # tools/bench builds first; keep only the program's own lines.
-  DR_BUILD_DIR=$build tools/bench embree "${embree_args[@]}" | sed -n '/^deformray-bench/,$p' \
-    > "$raw/embree.txt"
+  # tools/bench builds first; keep only the program's own lines. Run twice, minutes apart: the
+  # spread of the two is what a reader should take a ratio to be.
+  run_embree() {
+    echo "figures: Embree comparison" >&2
+    DR_BUILD_DIR=$build tools/bench embree "${embree_args[@]}" | sed -n '/^deformray-bench/,$p' \
+      > "$raw/$1"
+  }
+  run_embree embree.txt
 
   echo "figures: scaling" >&2
   DR_BUILD_DIR=$build tools/bench "${scaling_args[@]}" | sed -n '/^deformray-bench/,$p' \
@@ -86,6 +91,8 @@ if $measure; then
   cp "$scratch/sweeps/explode.json" "$dest/sweep-explode.json"
   cp "$scratch/sweeps/explode.txt" "$dest/sweep-explode.txt"
   tools/plot_sweep.py "$dest/sweep-explode.json" -o "$dest/sweep-explode.png" >/dev/null
+
+  run_embree embree-2.txt
 
   echo "figures: time and memory per frame" >&2
   : > "$raw/plan.txt"
@@ -118,9 +125,9 @@ def table(header, rows):
     return "\n".join(lines)
 
 
-def embree():
-    """The Embree comparison: one column per workload, deformray / Embree."""
-    text = read("embree.txt")
+def embree_run(name):
+    """One run of the Embree comparison: its first line, its parts by workload, its rows."""
+    text = read(name)
     head = text.splitlines()[0]
     parts = re.split(r"^workload (\S+): ", text, flags=re.M)
     row = re.compile(r"^  (.*?)\s+([\d.]+|-)\s+([\d.]+|-)\s+([\d.]+x|-)\s*(.*)$")
@@ -132,6 +139,13 @@ def embree():
             if m:
                 rows[m.group(1)] = m.groups()[1:]
         work[name] = rows
+    return head, parts, work
+
+
+def embree():
+    """The Embree comparison, both runs: one column per workload, deformray / Embree."""
+    head, parts, work = embree_run("embree.txt")
+    _, _, work2 = embree_run("embree-2.txt")
     names = list(work)
     wanted = [
         ("build ms (SAH | MEDIUM)", "SAH build, with the trace tree"),
@@ -147,19 +161,20 @@ def embree():
         for label, values in rows.items():
             if label.startswith(prefix):
                 return label, values
-        sys.exit(f"figures: embree.txt has no row '{prefix}'")
+        sys.exit(f"figures: the Embree comparison has no row '{prefix}'")
 
     ratios, absolute = [], []
     for prefix, title in wanted:
         cells, abs_cells, target = [], [], ""
         for n in names:
             label, (dr, em, ratio, verdict) = find(work[n], prefix)
-            cell = f"{float(ratio.rstrip('x')):.2f}"
-            if prefix.startswith("frame ms, best policy"):
-                cell += " (" + re.search(r"\((\S+) \|", label).group(1) + ")"
-            if verdict.endswith("NOT met"):
-                cell += " **not met**"
-            cells.append(cell)
+            runs = []
+            for lab, (_, _, r, v) in (find(work[n], prefix), find(work2[n], prefix)):
+                run = f"{float(r.rstrip('x')):.2f}"
+                if prefix.startswith("frame ms, best policy"):
+                    run += " (" + re.search(r"\((\S+) \|", lab).group(1) + ")"
+                runs.append(run + (" **not met**" if v.endswith("NOT met") else ""))
+            cells.append(" / ".join(runs))
             abs_cells.append(f"{dr} / {em}")
             target = " ".join(verdict.split()[:2]).replace("<=", "≤").replace(">=", "≥")
         ratios.append([title] + cells + [target])
