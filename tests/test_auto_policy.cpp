@@ -83,7 +83,7 @@ FrameResult step(Sequence& seq, const RebuildPolicy& policy, int frame) {
     render_frame(seq.scene, rs, r.counters);
     r.render_ms = clock.ms();
     r.work_per_ray = double(r.counters.work()) / double(std::max<uint64_t>(r.counters.rays(), 1));
-    record_render_cost(seq.scene, r.render_ms, r.counters);
+    record_render_cost(seq.scene, r.render_ms, r.counters.frame_work());
     return r;
 }
 
@@ -383,7 +383,7 @@ TEST_CASE("auto charges a frame's lost time once, however many trees degrade",
         const double work = double(counters.work()) / double(counters.rays());
         if (f == 0) first_work = work;
         most_work = std::max(most_work, work);
-        record_render_cost(seq.scene, render_ms, counters);
+        record_render_cost(seq.scene, render_ms, counters.frame_work());
         const double now = total_lost(seq.scene);
         CHECK(now - lost <= render_ms * (1 + 1e-12));
         lost = now;
@@ -427,8 +427,9 @@ TEST_CASE("the trees sharing a frame are charged at most its render time", "[pol
 
 TEST_CASE("each mesh's counted work is the work of its own walks", "[policy][auto][render]") {
     // No lights: only primary rays. Two instances either side of the camera's x = 0, so that no
-    // ray meets both: each mesh's tests are then exactly those of the scene with its instance
-    // alone, and the rest of the work is the top tree's.
+    // ray meets both, each in a leaf of the top tree of its own: a ray walks a mesh only where it
+    // enters its instance's box, so each mesh's tests are exactly those of the scene with its
+    // instance alone, and the rest of the work is the top tree's.
     TempDir d;
     Sequence both = load_sequence(d.write("row.toml", exploding_row(2, 3)));
     both.scene.lights.clear();
@@ -443,13 +444,6 @@ TEST_CASE("each mesh's counted work is the work of its own walks", "[policy][aut
             break;  // the pieces have crossed x = 0
         ++frames;
         const RenderSettings rs{s.width, s.height, s.samples, uint32_t(f)};
-        // A leaf per instance, so that a ray walks a mesh only where it enters its instance's
-        // box, as it does in the scene of that instance alone.
-        BuildOptions leaf_each = s.build;
-        leaf_each.leaf_size = 1;
-        const Aabb boxes[2] = {instance_world_box(both.scene, 0),
-                               instance_world_box(both.scene, 1)};
-        both.scene.top.rebuild(f, boxes, leaf_each);
         RenderCounters together;
         render_frame(both.scene, rs, together);
         REQUIRE(together.mesh_work.size() == 2);
@@ -514,7 +508,7 @@ TEST_CASE("a tree is charged the frame's loss in proportion to its own work",
         update_scene(seq.scene, f, s.time_of(f), policy, s.build);
         RenderCounters counters;
         render_frame(seq.scene, {s.width, s.height, s.samples, uint32_t(f)}, counters);
-        record_render_cost(seq.scene, render_ms, counters);
+        record_render_cost(seq.scene, render_ms, counters.frame_work());
         const double rays = double(counters.rays());
         const double work = double(counters.work()) / rays;
         const double own = double(counters.mesh_work.at(0)) / rays;

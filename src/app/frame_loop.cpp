@@ -72,7 +72,7 @@ LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vec
             render_frame(seq.scene, rs, counters, options.cost_aov ? &cost : nullptr);
         const double render_ms = render_clock.ms();
         const FrameStats row = frame_row(frame, tree, render_ms, counters);
-        record_render_cost(seq.scene, render_ms, counters);
+        record_render_cost(seq.scene, render_ms, counters.frame_work());
         on_frame({frame, image, options.cost_aov ? &cost : nullptr, row});
         totals.add(row);
         if (options.progress) {

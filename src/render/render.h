@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "geom/ray.h"
+#include "scene/frame_update.h"
 #include "scene/scene.h"
 
 namespace dr {
@@ -28,6 +29,7 @@ struct RenderCounters {
     // tree's part of work(), for the auto policy's shares (the top tree's is the rest).
     std::vector<uint64_t> mesh_work;
     uint64_t rays() const { return primary_rays + shadow_rays; }
+    FrameWork frame_work() const { return {rays(), work(), mesh_work}; }
     // Box and triangle tests of all rays: the traversal work.
     uint64_t work() const {
         return primary.box_tests + primary.tri_tests + shadow.box_tests + shadow.tri_tests;

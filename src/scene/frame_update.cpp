@@ -11,11 +11,15 @@ void count(TreeFrameStats& s, const TreeStep& step) {
     (step.built ? s.build_ms : s.refit_ms) += step.ms;
 }
 
+// The top tree's leaves hold one instance each: testing an instance is a whole walk of its mesh
+// tree, worth a box test of its own.
 void update_top(Scene& scene, int64_t frame, const RebuildPolicy& policy, const BuildOptions& build,
                 TreeFrameStats& stats) {
     std::vector<Aabb> boxes(scene.instances.size());
     for (uint32_t i = 0; i < boxes.size(); ++i) boxes[i] = instance_world_box(scene, i);
-    count(stats, scene.top.update(frame, policy, boxes, build));
+    BuildOptions one_per_leaf = build;
+    one_per_leaf.leaf_size = 1;
+    count(stats, scene.top.update(frame, policy, boxes, one_per_leaf));
 }
 
 // Replaces the rest pose with this frame's file; true when it is not the same topology as the
@@ -49,17 +53,17 @@ bool move_mesh(MeshObject& obj, int64_t frame, float t, TreeFrameStats& stats) {
 
 }  // namespace
 
-void record_render_cost(Scene& scene, double render_ms, const RenderCounters& counters) {
-    const double rays = double(std::max<uint64_t>(counters.rays(), 1));
-    const double frame_work = double(counters.work()) / rays;
+void record_render_cost(Scene& scene, double render_ms, const FrameWork& frame) {
+    const double rays = double(std::max<uint64_t>(frame.rays, 1));
+    const double frame_work = double(frame.tests) / rays;
     uint64_t in_meshes = 0;
     for (size_t i = 0; i < scene.meshes.size(); ++i) {
-        const uint64_t work = i < counters.mesh_work.size() ? counters.mesh_work[i] : 0;
+        const uint64_t work = i < frame.mesh_tests.size() ? frame.mesh_tests[i] : 0;
         in_meshes += work;
         MeshObject& obj = scene.meshes[i];
         if (obj.animated()) obj.tree.on_render(render_ms, double(work) / rays, frame_work);
     }
-    scene.top.on_render(render_ms, double(counters.work() - in_meshes) / rays, frame_work);
+    scene.top.on_render(render_ms, double(frame.tests - in_meshes) / rays, frame_work);
 }
 
 Aabb instance_world_box(const Scene& scene, uint32_t instance) {

@@ -3,9 +3,9 @@
 // the policy choose refit or rebuild for each mesh tree and for the tree over instances.
 #include <cstdint>
 
+#include <span>
 #include "bvh/build.h"
 #include "policy/policy.h"
-#include "render/render.h"
 #include "scene/scene.h"
 
 namespace dr {
@@ -22,10 +22,16 @@ struct TreeFrameStats {
 TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
                             const BuildOptions& build);
 
-// After rendering a frame: its measured render time and its counted traversal work (box and
-// triangle tests per ray, in all and inside each mesh's tree; the rest is the top tree's), from
-// which the auto policy charges each tree its share of the time lost (TreeCost).
-void record_render_cost(Scene& scene, double render_ms, const RenderCounters& counters);
+// A rendered frame's counted traversal work: its rays, their box and triangle tests in all, and
+// those inside each mesh's trace tree, by mesh id (the rest are the top tree's).
+struct FrameWork {
+    uint64_t rays = 0, tests = 0;
+    std::span<const uint64_t> mesh_tests;
+};
+
+// After rendering a frame: its measured render time and its work, from which the auto policy
+// charges each tree its share of the time lost (TreeCost), per ray.
+void record_render_cost(Scene& scene, double render_ms, const FrameWork& work);
 
 // The world box of each instance: its mesh tree's root box through its transform.
 Aabb instance_world_box(const Scene& scene, uint32_t instance);
