@@ -41,7 +41,7 @@ if(NOT ASSIMP_FOUND)
 endif()
 
 set(DR_WARNINGS -Wall -Wextra)
-# Traversal must round every product and sum on its own, as the scalar tests do (base/simd_target.h):
+# Traversal must round every product and sum on its own, as the scalar tests do (trace/kernels.h):
 # clang fuses by default wherever a target has FMA, GCC only outside ISO mode.
 add_compile_options(-ffp-contract=off)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
@@ -73,8 +73,10 @@ target_compile_options(deformray_geom PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_geom PUBLIC glm::glm)
 
 # What rays walk (src/trace): the kernels are compiled once per instruction set, each translation
-# unit with its own flags, and reached through one table (trace/kernels.h). No FMA anywhere: a
-# fused multiply-add would round once where the scalar tests round twice.
+# unit with its own flags, and reached through one table (trace/kernels.h). -ffp-contract=off
+# (above) keeps every product and sum apart where the set has fused multiply-adds (AVX-512F
+# does): a fused one would round once where the scalar tests round twice. (-mno-fma would not
+# do: clang then drops AVX-512F too.)
 add_library(deformray_trace
   src/trace/kernels_sse2.cpp
   src/trace/kernels_avx2.cpp
@@ -83,8 +85,8 @@ add_library(deformray_trace
   src/trace/simd_isa.cpp
   src/trace/wide_bvh.cpp
 )
-set(DR_AVX2_FLAGS -mavx2 -mpopcnt -mno-fma)
-set(DR_AVX512_FLAGS -mavx512f -mavx512vl -mavx512dq -mavx512bw -mavx2 -mpopcnt -mno-fma)
+set(DR_AVX2_FLAGS -mavx2 -mpopcnt)
+set(DR_AVX512_FLAGS -mavx512f -mavx512vl -mavx512dq -mavx512bw -mavx2 -mpopcnt)
 set_source_files_properties(src/trace/kernels_avx2.cpp PROPERTIES COMPILE_OPTIONS
   "${DR_AVX2_FLAGS}")
 set_source_files_properties(src/trace/kernels_avx512.cpp PROPERTIES COMPILE_OPTIONS
