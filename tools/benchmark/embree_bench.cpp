@@ -171,7 +171,7 @@ class DeformrayEngine {
 
     std::vector<double> trace_tree_ms;  // every build's, all runs
 
-    // A packet of the row's pixels (ray_packet.h), as the renderer traces them; --no-packets
+    // A packet of the row's pixels (trace/trace.h), as the renderer traces them; --no-packets
     // traces them one by one.
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {

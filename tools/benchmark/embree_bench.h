@@ -24,7 +24,7 @@ struct EmbreeArgs {
     int trace_repeats = 3;       // passes over the last frame per run (throughput figures)
     BuildOptions options;        // deformray's builder (SAH by default)
     bool occluder_cache = true;  // deformray's shadow rays test the last blocking leaf first
-    bool packets = true;         // deformray's primary rays walk in packets (ray_packet.h)
+    bool packets = true;         // deformray's primary rays walk in packets (trace/trace.h)
 };
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a);
