@@ -97,6 +97,7 @@ target_link_libraries(deformray_trace PUBLIC deformray_geom TBB::tbb)
 
 add_library(deformray_core
   src/bvh/build.cpp
+  src/bvh/build_lbvh.cpp
   src/bvh/metrics.cpp
   src/bvh/mesh_bvh.cpp
   src/io/mesh_io.cpp

@@ -1,14 +1,18 @@
 // The builders terminate and produce valid trees on adversarial input, keep the structural
 // contract (32-byte nodes, children after parents, leaf sizes, node counts), are deterministic;
-// option checking and tree metrics.
+// option checking and tree metrics. The linear builder (lbvh) also against brute-force tracing
+// and the SAH builder's cost.
 #include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstddef>
 #include <cstring>
 
+#include "io/sequence.h"
 #include "test_support.h"
+#include "trace_support.h"
 
 using namespace dr;
 
@@ -448,4 +452,195 @@ TEST_CASE("compute_metrics agrees with a recomputation on built trees", "[build]
         // Any of these trees is cheaper than testing every triangle.
         CHECK(tm.sah_cost < double(m.triangle_count()));
     }
+}
+
+namespace {
+
+BuildOptions lbvh_options(int leaf_size) {
+    BuildOptions o;
+    o.strategy = SplitStrategy::lbvh;
+    o.leaf_size = leaf_size;
+    return o;
+}
+
+// The linear builder at several leaf sizes, each tree checked by the structural walk above and by
+// the validator.
+void check_lbvh_builds(const std::vector<Aabb>& boxes) {
+    for (int leaf : {1, 2, 3, 8, 16}) {
+        const BuildOptions o = lbvh_options(leaf);
+        INFO(drtest::name_of(o) << ", " << boxes.size() << " primitives");
+        const Bvh bvh = build_bvh(boxes, o);
+        const Shape s = check_structure(bvh, boxes.size(), leaf);
+        const std::vector<std::string> problems = validate(bvh, boxes);
+        INFO((problems.empty() ? std::string() : problems.front()));
+        CHECK(problems.empty());
+        CHECK(s.depth <= uint32_t(kTraversalStack));
+        CHECK(compute_metrics(bvh).depth == s.depth);
+    }
+}
+
+bool same_tree(const Bvh& a, const Bvh& b) {
+    return a.nodes.size() == b.nodes.size() && a.prims == b.prims &&
+           std::memcmp(a.nodes.data(), b.nodes.data(), a.nodes.size() * sizeof(Node)) == 0;
+}
+
+// Clusters of tiny triangles around a few far-apart centres: most Morton bits go to the gaps.
+std::vector<Aabb> clustered_boxes(uint32_t count, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    std::vector<glm::vec3> centres;
+    for (int k = 0; k < 5; ++k) centres.push_back(1000.f * glm::vec3(u(rng), u(rng), u(rng)));
+    std::vector<Aabb> boxes;
+    for (uint32_t i = 0; i < count; ++i) {
+        const glm::vec3 p = centres[i % centres.size()] + 0.01f * glm::vec3(u(rng), u(rng), u(rng));
+        boxes.push_back(Aabb{p, p + glm::vec3(0.001f)});
+    }
+    return boxes;
+}
+
+}  // namespace
+
+TEST_CASE("lbvh: valid trees on random, clustered and degenerate input", "[lbvh]") {
+    SECTION("a random triangle soup") {
+        check_lbvh_builds(boxes_of(make_triangle_soup(20000, 0.02f, 21)));
+    }
+    SECTION("clustered triangles") {
+        check_lbvh_builds(clustered_boxes(20000, 4));
+    }
+    SECTION("all centroids equal, the boxes of many sizes") {
+        std::vector<Aabb> boxes;
+        for (int i = 0; i < 5000; ++i) {
+            const float r = 0.001f * float(1 + i % 97);
+            boxes.push_back(Aabb{glm::vec3(0.5f - r), glm::vec3(0.5f + r)});
+        }
+        check_lbvh_builds(boxes);
+    }
+    SECTION("10000 copies of one triangle") {
+        const TriangleMesh m =
+            drtest::from_arrays({{0.1f, 0.2f, 0.3f}, {1.f, 0.2f, 0.3f}, {0.1f, 1.f, 0.5f}},
+                                std::vector<glm::uvec3>(10000, glm::uvec3(0, 1, 2)));
+        check_lbvh_builds(boxes_of(m));
+    }
+    SECTION("duplicates among distinct triangles") {
+        std::vector<Aabb> boxes = boxes_of(make_triangle_soup(3000, 0.05f, 8));
+        const size_t distinct = boxes.size();
+        for (size_t i = 0; i < distinct; i += 3) boxes.push_back(boxes[i]);
+        check_lbvh_builds(boxes);
+    }
+    SECTION("one and two primitives") {
+        const std::vector<Aabb> one = {Aabb{{0, 0, 0}, {1, 1, 0}}};
+        check_lbvh_builds(one);
+        const Bvh bvh = build_bvh(one, lbvh_options(4));
+        REQUIRE(bvh.nodes.size() == 1);
+        CHECK(bvh.prims == std::vector<uint32_t>{0});
+        CHECK(drtest::same_bits(bvh.bounds(), one[0]));
+        const std::vector<Aabb> two = {Aabb{{5, 0, 0}, {6, 1, 0}}, Aabb{{0, 0, 0}, {1, 1, 0}}};
+        check_lbvh_builds(two);
+        CHECK(build_bvh(two, lbvh_options(1)).nodes.size() == 3);
+        CHECK(build_bvh(two, lbvh_options(2)).nodes.size() == 1);
+    }
+    SECTION("no primitives") {
+        const Bvh none = build_bvh(std::vector<Aabb>{}, lbvh_options(4));
+        CHECK(none.empty());
+        CHECK(none.prims.empty());
+    }
+    SECTION("subnormal boxes, and boxes spanning most of the float range") {
+        std::mt19937 rng(6);
+        std::uniform_int_distribution<int> ui(0, 1000);
+        const float tiny = std::numeric_limits<float>::denorm_min();
+        std::vector<Aabb> small, huge;
+        for (int i = 0; i < 2000; ++i) {
+            const glm::vec3 lo(float(ui(rng)) * tiny, float(ui(rng)) * tiny, float(ui(rng)) * tiny);
+            small.push_back(Aabb{lo, lo + glm::vec3(float(ui(rng) % 4) * tiny)});
+        }
+        check_lbvh_builds(small);
+        std::uniform_real_distribution<float> u(-3.4e38f, 3.4e38f);
+        for (int i = 0; i < 2000; ++i) {
+            const glm::vec3 p(u(rng), u(rng), u(rng));
+            huge.push_back(Aabb{p, glm::min(p + glm::vec3(1e37f), glm::vec3(3.4e38f))});
+        }
+        huge.push_back(Aabb{glm::vec3(-3.4e38f), glm::vec3(3.4e38f)});
+        check_lbvh_builds(huge);
+    }
+}
+
+TEST_CASE("lbvh: the same tree for any thread count", "[lbvh]") {
+    // Above the builder's parallel grain and several sort blocks, so the parallel paths run.
+    const std::vector<Aabb> boxes = boxes_of(make_triangle_soup(150000, 0.01f, 17));
+    for (int leaf : {1, 16}) {
+        const BuildOptions o = lbvh_options(leaf);
+        INFO(drtest::name_of(o));
+        const Bvh reference = build_bvh(boxes, o);
+        CHECK(validate(reference, boxes).empty());
+        for (int threads : {1, 2, 4}) {
+            INFO(threads << " threads");
+            tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+            Bvh bvh;
+            tbb::task_arena(threads).execute([&] { bvh = build_bvh(boxes, o); });
+            CHECK(same_tree(bvh, reference));
+        }
+    }
+}
+
+TEST_CASE("lbvh: a reused workspace gives a fresh build's tree and allocates nothing new",
+          "[lbvh]") {
+    BuildWorkspace workspace;
+    Bvh reused;
+    for (const uint32_t count : {70000u, 7u, 20000u, 70000u, 1u}) {
+        const TriangleMesh m = make_triangle_soup(count, 0.02f, count);
+        INFO(count << " triangles");
+        rebuild_bvh(reused, m, lbvh_options(4), workspace);
+        CHECK(same_tree(reused, build_bvh(m, lbvh_options(4))));
+    }
+    const TriangleMesh m = make_triangle_soup(70000, 0.02f, 3);
+    rebuild_bvh(reused, m, lbvh_options(16), workspace);
+    const std::vector<const void*> before = {
+        workspace.keys.data(),          workspace.key_swap.data(), workspace.digit_counts.data(),
+        workspace.leaves_before.data(), reused.nodes.data(),       reused.prims.data()};
+    rebuild_bvh(reused, m, lbvh_options(16), workspace);
+    const std::vector<const void*> after = {
+        workspace.keys.data(),          workspace.key_swap.data(), workspace.digit_counts.data(),
+        workspace.leaves_before.data(), reused.nodes.data(),       reused.prims.data()};
+    CHECK(before == after);
+}
+
+TEST_CASE("lbvh: closest and any hits equal brute force", "[lbvh]") {
+    const TriangleMesh m = make_triangle_soup(4000, 0.05f, 29);
+    const std::vector<Ray> rays = tracetest::awkward_rays(m, 3000, 7);
+    const tracetest::BruteForce brute(m, rays);
+    REQUIRE(brute.hits > 100);
+    for (int leaf : {1, 4, 16}) {
+        const BuildOptions o = lbvh_options(leaf);
+        INFO(drtest::name_of(o));
+        const Bvh bvh = build_bvh(m, o);
+        CHECK(tracetest::compare_with_brute_force(bvh, m, rays, brute.closest, brute.any) == 0);
+        const MeshTraceTree tree = make_trace_tree(bvh, m);
+        CHECK(tracetest::compare_with_brute_force(tree, rays, brute.closest, brute.any) == 0);
+    }
+}
+
+TEST_CASE("lbvh: SAH cost within 1.5 times the SAH builder's", "[lbvh]") {
+    for (const TriangleMesh& m : {make_torus(1.f, 0.3f, 300, 100), make_icosphere(5),
+                                  make_triangle_soup(50000, 0.02f, 5)}) {
+        const std::vector<Aabb> boxes = boxes_of(m);
+        const double sah = compute_metrics(build_bvh(boxes, BuildOptions{})).sah_cost;
+        const double lbvh = compute_metrics(build_bvh(boxes, lbvh_options(16))).sah_cost;
+        INFO(m.triangle_count() << " triangles: lbvh " << lbvh << ", sah " << sah);
+        CHECK(lbvh <= 1.5 * sah);
+    }
+}
+
+TEST_CASE("lbvh: the builder's name in options and sequence files", "[lbvh]") {
+    CHECK(parse_split_strategy("lbvh") == SplitStrategy::lbvh);
+    CHECK(std::string(to_string(SplitStrategy::lbvh)) == "lbvh");
+    CHECK_THROWS_WITH(parse_split_strategy("LBVH"), Catch::Contains("LBVH"));
+    drtest::TempDir dir;
+    const std::string mesh = "[[meshes]]\nname = \"a\"\nbox = [1, 1, 1]\n";
+    const Sequence seq =
+        load_sequence(dir.write("good.toml", "[bvh]\nbuilder = \"lbvh\"\n" + mesh));
+    CHECK(seq.settings.build.strategy == SplitStrategy::lbvh);
+    const std::string bad = dir.write("bad.toml", "[bvh]\nbuilder = \"hlbvh\"\n" + mesh);
+    CHECK_THROWS_AS(load_sequence(bad), InputError);
+    CHECK_THROWS_WITH(load_sequence(bad),
+                      Catch::Contains("bvh.builder") && Catch::Contains("hlbvh"));
 }

@@ -94,7 +94,8 @@ void apply_resolution(const std::string& text, SequenceSettings& s) {
 }
 
 void TreeFlags::add_to(CLI::App& cmd) {
-    cmd.add_option("--builder", builder, "tree builder: midpoint or sah")->capture_default_str();
+    cmd.add_option("--builder", builder, "tree builder: midpoint, sah or lbvh")
+        ->capture_default_str();
     cmd.add_option("--leaf-size", options.leaf_size, "most triangles per leaf (1-255)")
         ->capture_default_str();
     cmd.add_option("--bins", options.sah_bins,

@@ -15,6 +15,7 @@
 #include <memory>
 
 #include "base/huge_pages.h"
+#include "bvh/build_lbvh.h"
 
 #include "geom/mesh.h"
 
@@ -455,11 +456,20 @@ void check_build_options(const BuildOptions& o) {
 SplitStrategy parse_split_strategy(const std::string& name) {
     if (name == "midpoint") return SplitStrategy::midpoint;
     if (name == "sah") return SplitStrategy::sah;
-    throw InputError("builder '" + name + "': expected midpoint or sah");
+    if (name == "lbvh") return SplitStrategy::lbvh;
+    throw InputError("builder '" + name + "': expected midpoint, sah or lbvh");
 }
 
 const char* to_string(SplitStrategy s) {
-    return s == SplitStrategy::sah ? "sah" : "midpoint";
+    switch (s) {
+        case SplitStrategy::midpoint:
+            return "midpoint";
+        case SplitStrategy::sah:
+            return "sah";
+        case SplitStrategy::lbvh:
+            return "lbvh";
+    }
+    return "?";
 }
 
 void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
@@ -470,7 +480,10 @@ void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
         out.prims.clear();
         return;
     }
-    Builder(prim_boxes, options, workspace).run(out);
+    if (options.strategy == SplitStrategy::lbvh)
+        build_lbvh(prim_boxes, options, workspace, out);
+    else
+        Builder(prim_boxes, options, workspace).run(out);
 }
 
 Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {

@@ -12,6 +12,7 @@ namespace dr {
 enum class SplitStrategy {
     midpoint,  // the longest axis of the centroid bounds, cut at its middle
     sah,       // binned surface area heuristic: minimise a1*n1 + a2*n2 over the bin planes
+    lbvh,      // linear: sorted by the Morton codes of the centroids, split where codes differ
 };
 
 struct BuildOptions {
@@ -27,7 +28,7 @@ struct BuildOptions {
 
 // Throws InputError for a bad option (names the option); never for bad geometry.
 void check_build_options(const BuildOptions& options);
-SplitStrategy parse_split_strategy(const std::string& name);  // "midpoint" | "sah"
+SplitStrategy parse_split_strategy(const std::string& name);  // "midpoint" | "sah" | "lbvh"
 const char* to_string(SplitStrategy s);
 
 // One primitive as the builder moves it around: its box, with its id in the padding, 32 bytes.
@@ -46,6 +47,11 @@ struct BuildWorkspace {
     std::vector<uint8_t> used;    // which slots hold a node
     std::vector<uint32_t> remap;  // slot -> index in the compacted tree
     std::vector<Aabb> boxes;      // room for the caller's primitive boxes, reused likewise
+    // The linear builder's: (Morton code, id) keys and the radix sort's second buffer, its
+    // per-block digit counts, and the number of leaves before each sorted position.
+    std::vector<uint64_t> keys, key_swap;
+    std::vector<uint32_t> digit_counts;
+    std::vector<uint32_t> leaves_before;
 };
 
 // Builds over prim_boxes[i], i = 0..n-1; centroids are the box centres. Deterministic: the same

@@ -258,10 +258,11 @@ void read_settings(Fields& root, SequenceSettings& s) {
     s.samples = out.integer("samples", s.samples, 1, 65536);
     out.finish();
     Fields bvh = root.table("bvh");
+    const std::string builder = bvh.string("builder", to_string(s.build.strategy));
     try {
-        s.build.strategy = parse_split_strategy(bvh.string("builder", to_string(s.build.strategy)));
-    } catch (const InputError& e) {
-        bvh.fail("builder", "expected \"midpoint\" or \"sah\"");
+        s.build.strategy = parse_split_strategy(builder);
+    } catch (const InputError&) {
+        bvh.fail("builder", "'" + builder + "': expected \"midpoint\", \"sah\" or \"lbvh\"");
     }
     s.build.leaf_size = bvh.integer("leaf_size", s.build.leaf_size, 1, 255);
     s.build.sah_bins = bvh.integer("bins", s.build.sah_bins, 2, 256);

@@ -39,6 +39,7 @@ struct Args {
     int threads = 0;  // 0: every core
     int resolution = 512;
     BuildOptions options;
+    std::string builder;  // empty: the midpoint and SAH rows only
 };
 
 // "100k", "1M", "4m", "250000" -> a triangle count. Throws InputError naming the item.
@@ -228,25 +229,65 @@ void print_row(size_t triangles, const Row& r) {
     std::fflush(stdout);  // rows of large meshes take a while: show each as it is done
 }
 
-// midpoint and SAH trees traced on the rest pose, then the SAH tree refit to a wave and traced
-// on the deformed pose (what a refit-only policy traces).
+// The median time of build_bvh alone over precomputed triangle boxes, reusing the tree's and a
+// workspace's memory (the first build, with fresh memory, left out): the builder's own cost.
+double builder_ms(const std::vector<Aabb>& boxes, BuildOptions options, SplitStrategy s,
+                  const Args& a) {
+    options.strategy = s;
+    std::vector<double> ms;
+    Bvh bvh;
+    BuildWorkspace workspace;
+    for (int r = 0; r <= a.runs; ++r) {
+        Stopwatch clock;
+        build_bvh(boxes, options, workspace, bvh);
+        ms.push_back(clock.ms());
+    }
+    ms.erase(ms.begin());
+    return median(ms);
+}
+
+// One line comparing `row`'s builder with SAH: the builder alone, the whole rebuild (boxes,
+// binary tree, trace tree) and the SAH cost, each with its ratio to SAH's.
+void print_comparison(const TriangleMesh& mesh, SplitStrategy s, const Row& row, const Row& sah,
+                      const Args& a) {
+    const std::vector<Aabb> boxes = triangle_boxes(mesh);
+    const double own = builder_ms(boxes, a.options, s, a);
+    const double base = builder_ms(boxes, a.options, SplitStrategy::sah, a);
+    std::printf(
+        "%10s  %s against sah: build_bvh %.2f / %.2f ms = %.3fx, whole rebuild %.2f / %.2f ms = "
+        "%.3fx, SAH cost %.2f / %.2f = %.3fx\n",
+        "", to_string(s), own, base, own / base, *row.build_ms, *sah.build_ms,
+        *row.build_ms / *sah.build_ms, row.sah_cost, sah.sah_cost, row.sah_cost / sah.sah_cost);
+    std::fflush(stdout);
+}
+
+// midpoint and SAH trees (and --builder's, if another) traced on the rest pose, then the SAH tree
+// refit to a wave and traced on the deformed pose (what a refit-only policy traces).
 // Returns the mesh's triangle count.
 size_t bench_size(uint64_t target, const Args& a) {
     TriangleMesh mesh = make_bench_mesh(target);
     const Camera cam(mesh.bounds(), a.resolution);
+    std::vector<SplitStrategy> builders = {SplitStrategy::midpoint, SplitStrategy::sah};
+    std::optional<SplitStrategy> compared;
+    if (!a.builder.empty()) compared = parse_split_strategy(a.builder);
+    if (compared == SplitStrategy::lbvh) builders.push_back(SplitStrategy::lbvh);
     Bvh sah_tree;
     MeshTraceTree sah_trace;
-    for (SplitStrategy s : {SplitStrategy::midpoint, SplitStrategy::sah}) {
+    Row sah_row, compared_row;
+    for (SplitStrategy s : builders) {
         Row row;
         MeshTraceTree trace;
         Bvh bvh = measure_build(mesh, a.options, s, a, row, trace);
         measure_tree(bvh, trace, cam, a, row);
         print_row(mesh.triangle_count(), row);
+        if (compared == s) compared_row = row;
         if (s == SplitStrategy::sah) {
+            sah_row = row;
             sah_tree = std::move(bvh);
             sah_trace = std::move(trace);
         }
     }
+    if (compared) print_comparison(mesh, *compared, compared_row, sah_row, a);
     Row row;
     measure_refit(sah_tree, sah_trace, mesh, a, row);
     measure_tree(sah_tree, sah_trace, cam, a, row);
@@ -263,6 +304,7 @@ double peak_rss_bytes() {
 
 int run(const Args& a) {
     check_build_options(a.options);
+    if (!a.builder.empty()) parse_split_strategy(a.builder);
     const std::vector<uint64_t> sizes = parse_sizes(a.sizes);
     std::unique_ptr<tbb::global_control> limit;
     if (a.threads > 0)
@@ -302,6 +344,9 @@ void add_flags(CLI::App& app, Args& a) {
         ->capture_default_str();
     app.add_option("--bins", a.options.sah_bins, "SAH bins per axis (2-256)")
         ->capture_default_str();
+    app.add_option("--builder", a.builder,
+                   "also compare this builder with sah (midpoint, sah or lbvh): lbvh gets its "
+                   "own row, and each size a line of build times and SAH cost ratios");
     app.add_option("--resolution", a.resolution, "primary rays per image side")
         ->check(CLI::Range(1, 16384))
         ->capture_default_str();
