@@ -4,6 +4,7 @@ include(Catch)
 add_executable(deformray_tests
   main.cpp
   test_refit.cpp
+  test_rotate.cpp
   test_triangle.cpp
   test_traverse.cpp
   test_occluder_cache.cpp
