@@ -99,6 +99,7 @@ add_library(deformray_core
   src/bvh/build.cpp
   src/bvh/metrics.cpp
   src/bvh/mesh_bvh.cpp
+  src/bvh/subtree_rebuild.cpp
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
   src/io/sequence.cpp

@@ -14,6 +14,7 @@ add_executable(deformray_tests
   kernel_probes_avx512.cpp
   test_wide.cpp
   test_build.cpp
+  test_subtree_rebuild.cpp
   test_mesh_io.cpp
   test_cli.cpp
   test_render.cpp

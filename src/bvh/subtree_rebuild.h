@@ -1,0 +1,81 @@
+#pragma once
+// Selective restructuring (after Yoon, Curtis and Manocha 2007; Lauterbach et al. 2006): after a
+// refit, rebuild only the subtrees whose quality fell since their build, each within its own node
+// range. A subtree rooted at r with L leaves owns r and the 2L - 2 nodes starting at
+// nodes[r].first (the contract's contiguous descendants); its rebuild has exactly L leaves, fills
+// exactly that range and reuses exactly the primitive slots its old leaves held, so no node or
+// primitive slot outside the subtree moves, and the derived trees' shapes elsewhere stay valid.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "bvh/build.h"
+
+namespace dr {
+
+// The memory one subtree rebuild needs besides the builder's workspace, kept between calls.
+struct SubtreeScratch {
+    std::vector<uint32_t> stack;
+    std::vector<uint32_t> leaves;     // the old leaves' node indices, by first prim slot
+    std::vector<uint32_t> run_start;  // maximal runs of contiguous prim slots: first slot
+    std::vector<uint32_t> run_pos;    // position of each run in the concatenated slot order
+    std::vector<uint32_t> ids;        // primitive ids in concatenated slot order
+    std::vector<Aabb> boxes;          // their boxes, what the subtree is built over
+    Bvh local;                        // the subtree built alone, over positions 0..P-1
+    std::vector<Node> tree;           // the local tree while its leaf count is adjusted
+    std::vector<uint32_t> parent;     // of each node of `tree`
+    std::vector<uint32_t> order;      // positions in leaf order: tree leaves index into it
+    std::vector<std::pair<double, uint32_t>> heap;
+    std::vector<uint32_t> leaf_count;  // leaves below each node of `tree`
+    std::vector<uint32_t> place;       // (tree node, slot, descendants) triples for the layout
+    std::vector<uint32_t> path;        // the ancestors of a subtree's root
+};
+
+// Each node's subtree quality when it was last built: the SAH cost of its subtree (interior
+// nodes 1, leaves their count, each times its area) relative to its own box area. Recorded after
+// every full build, updated for each rebuilt subtree. The other vectors are per-call state kept
+// here so that a tree maintained every frame allocates nothing after its first call.
+struct SubtreeQuality {
+    std::vector<float> at_build;
+    // Subtrees with fewer primitives are never rebuilt alone: their rebuild gains little.
+    uint32_t min_prims = 256;
+    // At most this share of the primitives is rebuilt per call, which bounds the call's time.
+    double max_share = 0.25;
+
+    std::vector<uint32_t> rebuilt;  // the roots the last call rebuilt, in the order it did
+
+    std::vector<double> cost;     // current unnormalised subtree cost (sum of area * weight)
+    std::vector<uint32_t> prims;  // primitives under each node
+    std::vector<std::pair<double, uint32_t>> candidates;
+    std::vector<uint32_t> ancestors;
+    SubtreeScratch scratch;
+};
+
+void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q);
+
+struct SubtreeRebuildStats {
+    uint32_t subtrees = 0;  // subtrees rebuilt
+    uint32_t prims = 0;     // primitives under them
+};
+
+// After a refit: finds the top-most subtrees (never the root) whose quality ratio grew by more
+// than the factor `growth` since their build, prefers those whose share of the tree's SAH cost
+// grew most, rebuilds at most q.max_share of the primitives with build_bvh over each subtree's
+// current primitive boxes, writes each back into exactly its own node range and refits the nodes
+// above them. prim_boxes[i] is primitive i's current box (triangle_boxes in bvh/mesh_bvh.h); the
+// node boxes come out bit for bit what a refit computes. Deterministic for any thread count. A
+// tree whose quality was not recorded (sizes differ) gets it recorded and nothing rebuilt.
+// Throws InputError for a growth factor that is not a finite number >= 1.
+SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> prim_boxes,
+                                              double growth, const BuildOptions& options,
+                                              BuildWorkspace& workspace, SubtreeQuality& q);
+
+// Rebuilds the subtree rooted at `root` in place (as above: its range, its prim slots, exactly
+// its leaf count) and recomputes the boxes of its ancestors. Returns false, with the tree
+// unchanged, for a leaf, for a subtree not laid out in one contiguous range, or when no tree with
+// exactly its leaf count fits its prim slots (possible only when those slots are not contiguous).
+bool rebuild_subtree(Bvh& bvh, uint32_t root, std::span<const Aabb> prim_boxes,
+                     const BuildOptions& options, BuildWorkspace& workspace,
+                     SubtreeScratch& scratch);
+
+}  // namespace dr
