@@ -196,15 +196,21 @@ TEST_CASE("a subtree rebuild stays in its range, keeps its prims and leaves exac
             BuildWorkspace ws;
             SubtreeScratch scratch;
             const uint32_t n = uint32_t(bvh.nodes.size());
-            size_t rebuilt = 0, tried = 0;
-            // Roots at every depth, the root itself included, rebuilt in turn on one tree.
-            for (uint32_t root = 0; root < n; root += 1 + n / 97) {
+            size_t rebuilt = 0, tried = 0, reshaped = 0;
+            // Roots at every depth, rebuilt in turn on one tree from the deepest indices up, the
+            // root itself last (rebuilding a fresh subtree again gives it back unchanged).
+            for (uint32_t k = n / (1 + n / 97) + 1; k-- > 0;) {
+                const uint32_t root = k * (1 + n / 97);
+                if (root >= n) continue;
                 if (bvh.nodes[root].is_leaf()) continue;
                 ++tried;
+                const Bvh before = bvh;
                 rebuilt += check_rebuild(bvh, root, tm.mesh, options, ws, scratch);
+                reshaped += !same_bits(before, bvh);
             }
             CHECK(rebuilt == tried);
             CHECK(tried > 30);
+            CHECK(reshaped > tried / 4);  // the deformation left many subtrees worth rebuilding
             // A later deformation refits to exact boxes.
             deform(tm.mesh, 1.3f, 9);
             refit(bvh, tm.mesh);

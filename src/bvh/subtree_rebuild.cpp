@@ -181,24 +181,25 @@ uint32_t split_straddlers(SubtreeScratch& s) {
     return added;
 }
 
-// What merging interior node t's two leaves into one adds to the subtree's unnormalised SAH
-// cost, or a negative value when they cannot merge.
-double merge_cost(const SubtreeScratch& s, uint32_t t) {
+// Whether interior node t's two children are leaves that may merge into one; if so, `cost` is
+// what the merge adds to the subtree's unnormalised SAH cost (negative when it saves).
+bool merge_cost(const SubtreeScratch& s, uint32_t t, double& cost) {
     const Node& n = s.tree[t];
-    if (n.is_leaf()) return -1;
+    if (n.is_leaf()) return false;
     const Node& l = s.tree[n.first];
     const Node& r = s.tree[n.first + 1];
-    if (!l.is_leaf() || !r.is_leaf()) return -1;
+    if (!l.is_leaf() || !r.is_leaf()) return false;
     const uint32_t count = l.count + r.count;
-    if (count > kMaxLeafPrims || straddles(s, l.first, l.first + count)) return -1;
+    if (count > kMaxLeafPrims || straddles(s, l.first, l.first + count)) return false;
     const double a = n.box().area();
-    return a * count - a - double(l.box().area()) * l.count - double(r.box().area()) * r.count;
+    cost = a * count - a - double(l.box().area()) * l.count - double(r.box().area()) * r.count;
+    return true;
 }
 
 // Min-heap on (cost, node): the cheapest merge first, ties to the lower node.
 void push_merge(SubtreeScratch& s, uint32_t t) {
-    const double c = merge_cost(s, t);
-    if (c < 0) return;
+    double c = 0;
+    if (!merge_cost(s, t, c)) return;
     s.heap.emplace_back(c, t);
     std::push_heap(s.heap.begin(), s.heap.end(), std::greater<>());
 }
@@ -212,7 +213,8 @@ bool merge_down(SubtreeScratch& s, uint32_t& leaves, uint32_t target) {
         std::pop_heap(s.heap.begin(), s.heap.end(), std::greater<>());
         const uint32_t t = s.heap.back().second;
         s.heap.pop_back();
-        if (merge_cost(s, t) < 0) continue;
+        double unused = 0;
+        if (!merge_cost(s, t, unused)) continue;
         const Node& l = s.tree[s.tree[t].first];
         s.tree[t].count = l.count + s.tree[s.tree[t].first + 1].count;
         s.tree[t].first = l.first;
