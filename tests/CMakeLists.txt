@@ -4,6 +4,7 @@ include(Catch)
 add_executable(deformray_tests
   main.cpp
   test_refit.cpp
+  test_rotate.cpp
   test_triangle.cpp
   test_traverse.cpp
   test_occluder_cache.cpp
@@ -14,6 +15,7 @@ add_executable(deformray_tests
   kernel_probes_avx512.cpp
   test_wide.cpp
   test_build.cpp
+  test_subtree_rebuild.cpp
   test_mesh_io.cpp
   test_cli.cpp
   test_render.cpp
