@@ -154,6 +154,57 @@ TEST_CASE("TreeCost: baseline after a build, lost time from extra work, reset on
     }
 }
 
+TEST_CASE("auto chooses the builder whose measured cost per frame is lower", "[policy][auto]") {
+    const RebuildPolicy a = RebuildPolicy::parse("auto");
+    TreeHistory h;
+    h.learned.sah_ms = 160;
+    SECTION("nothing measured of the degradation yet: the sequence's builder") {
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
+    }
+    SECTION("a tree that degrades: the fast builder is tried, then its own figures decide") {
+        h.learned.degradation = 10;
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
+        // sqrt(2 a B): sah 56.6 ms per frame; fast at 40 ms: 28.3 plus its extra render time.
+        h.learned.fast_ms = 40;
+        h.learned.sah_work = 10;
+        h.learned.fast_work = 11;
+        h.learned.share_ms = 200;  // 10% more work of 200 ms: 20 ms, still cheaper
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
+        h.learned.share_ms = 300;  // 30 ms: dearer
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
+        h.learned.share_ms = 0;
+        h.learned.fast_ms = 170;  // a fast build that is not faster
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
+    }
+    SECTION("only auto chooses, and only over a SAH sequence builder") {
+        h.learned.degradation = 10;
+        CHECK(RebuildPolicy::parse("every:3").rebuild_builder(h, SplitStrategy::sah) ==
+              SplitStrategy::sah);
+        CHECK(a.rebuild_builder(h, SplitStrategy::midpoint) == SplitStrategy::midpoint);
+        CHECK(RebuildPolicy::parse("auto@sah").rebuild_builder(h, SplitStrategy::sah) ==
+              SplitStrategy::sah);
+    }
+}
+
+TEST_CASE("auto repairs a degraded tree while the repair saves more than it costs",
+          "[policy][auto]") {
+    const RebuildPolicy a = RebuildPolicy::parse("auto");
+    TreeHistory h;
+    h.cost.degraded = true;
+    CHECK(a.rotates(h));  // never measured since the build: tried
+    CHECK(a.partial_growth(h) == kAutoPartialGrowth);
+    h.learned.rotate.on_use(2, 1);  // cost 2 ms, saved 1 ms a frame
+    h.learned.partial.on_use(1, 3);
+    CHECK_FALSE(a.rotates(h));
+    CHECK(a.partial_growth(h) == kAutoPartialGrowth);
+    h.learned.rotate.on_use(2, 2.5);
+    CHECK(a.rotates(h));
+    h.cost.degraded = false;  // a tree as built needs no repair
+    CHECK_FALSE(a.rotates(h));
+    CHECK(a.partial_growth(h) == 0);
+    CHECK_FALSE(RebuildPolicy::parse("every:4").rotates(TreeHistory{}));
+}
+
 TEST_CASE("the auto rule fires exactly when lost time exceeds the build time", "[policy][auto]") {
     const RebuildPolicy a = RebuildPolicy::parse("auto");
     REQUIRE(a.rules().size() == 1);

@@ -11,8 +11,10 @@
 #include "policy/policy.h"
 #include "scene/frame_update.h"
 #include "test_support.h"
+#include "trace_support.h"
 
 using namespace dr;
+using namespace tracetest;
 
 namespace {
 
@@ -212,6 +214,39 @@ TEST_CASE("policy parser: errors, rules and lists", "[policy]") {
         CHECK(RebuildPolicy::parse("sah:2").measures_tree());
         CHECK(RebuildPolicy::parse("every:5+sah:2").measures_tree());
     }
+    SECTION("repair rules and a policy's own builder") {
+        using K = PolicyRule::Kind;
+        const TreeHistory h;
+        const RebuildPolicy p = RebuildPolicy::parse("partial:1.5+rotate+every:10@lbvh");
+        REQUIRE(p.rules().size() == 3);
+        CHECK(p.rules()[0].kind == K::partial);
+        CHECK(p.rules()[0].param == 1.5);
+        CHECK(p.rules()[1].kind == K::rotate);
+        CHECK(p.rotates(h));
+        CHECK(p.partial_growth(h) == 1.5);
+        REQUIRE(p.builder());
+        CHECK(*p.builder() == SplitStrategy::lbvh);
+        CHECK(p.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
+        CHECK(RebuildPolicy::parse("partial:3+partial:1.2").partial_growth(h) == 1.2);
+        const RebuildPolicy plain = RebuildPolicy::parse("every:10");
+        CHECK_FALSE(plain.rotates(h));
+        CHECK(plain.partial_growth(h) == 0);
+        CHECK_FALSE(plain.builder());
+        CHECK(plain.rebuild_builder(h, SplitStrategy::midpoint) == SplitStrategy::midpoint);
+        CHECK(RebuildPolicy::parse("rebuild@sah").rebuild_builder(h, SplitStrategy::lbvh) ==
+              SplitStrategy::sah);
+        for (const std::string bad : {"partial:1", "partial:", "partial:x", "partial"}) {
+            INFO(bad);
+            CHECK_THAT(parse_error(bad), Catch::Contains(bad) && Catch::Contains("partial:G"));
+        }
+        CHECK_THAT(parse_error("rotate:2"), Catch::Contains("unknown"));
+        for (const std::string bad : {"rebuild@", "rebuild@bogus", "@lbvh"}) {
+            INFO(bad);
+            CHECK_THROWS_AS(RebuildPolicy::parse(bad), InputError);
+        }
+        CHECK_THAT(parse_error("every:5@fast"),
+                   Catch::Contains("every:5@fast") && Catch::Contains("builder"));
+    }
     SECTION("parse_policy_list splits on commas") {
         const auto list = parse_policy_list("refit,every:3,volume:1.5+sah:2,rebuild");
         REQUIRE(list.size() == 4);
@@ -248,12 +283,12 @@ struct TestWave : anim::Deformer {
 
 // One animated icosphere (a travelling wave, so its tree degrades under refit) and one static
 // box, each placed once.
-Scene deforming_scene(float amplitude = 0.15f) {
+Scene deforming_scene(float amplitude = 0.15f, int level = 2) {
     Scene s;
     {
         MeshObject obj;
         obj.name = "blob";
-        obj.mesh = make_icosphere(2);
+        obj.mesh = make_icosphere(level);
         obj.deformers.push_back(std::make_unique<TestWave>(amplitude, 0.6f, 2.f));
         prepare_mesh_object(obj);
         s.meshes.push_back(std::move(obj));
@@ -360,5 +395,47 @@ TEST_CASE("update_scene applies the rebuild policy to every tree", "[policy][sce
         // The trace must exercise both outcomes, or the test proves nothing.
         CHECK(rebuilt_later > 0);
         CHECK(refit_frames > 0);
+    }
+}
+
+// Every tree after every frame: valid (exact boxes bit for bit, every primitive once, children
+// after parents), and its trace tree gives brute force's answers under every instruction set.
+TEST_CASE("update_scene repairs refit trees: rotate, partial and a policy's own builder",
+          "[policy][scene]") {
+    BuildOptions build;
+    build.leaf_size = 4;
+    struct Case {
+        std::string policy;
+        int rotations, subtrees;  // 1: some, 0: none, -1: auto's to measure and choose
+        bool rebuilds_after_0;
+    };
+    for (const Case& c : {Case{"rotate", 1, 0, false}, Case{"partial:1.02", 0, 1, false},
+                          Case{"rotate+partial:1.02", 1, 1, false},
+                          Case{"every:3@lbvh", 0, 0, true}, Case{"auto", -1, -1, false}}) {
+        INFO("policy " << c.policy);
+        Scene s = deforming_scene(0.3f, 4);
+        const RebuildPolicy policy = RebuildPolicy::parse(c.policy);
+        uint32_t rotations = 0, subtrees = 0, rebuilds = 0;
+        for (int f = 0; f <= 8; ++f) {
+            const TreeFrameStats st = update_scene(s, f, float(f) / 12.f, policy, build);
+            rotations += st.rotations;
+            subtrees += st.subtrees_rebuilt;
+            if (f > 0) rebuilds += st.rebuilds;
+            CHECK(st.subtree_prims <= s.meshes[0].mesh.triangle_count() * st.subtrees_rebuilt);
+            CHECK((st.subtrees_rebuilt == 0) == (st.subtree_prims == 0));
+            check_trees_valid(s, f);
+            if (f % 4 != 0) continue;
+            const TriangleMesh& mesh = s.meshes[0].mesh;
+            const std::vector<Ray> rays = awkward_rays(mesh, 300, uint32_t(f + 1));
+            const BruteForce expect(mesh, rays);
+            CHECK(compare_with_brute_force(s.meshes[0].tree.trace(), rays, expect.closest,
+                                           expect.any) == 0);
+        }
+        if (c.rotations >= 0) CHECK((rotations > 0) == bool(c.rotations));
+        if (c.subtrees >= 0) CHECK((subtrees > 0) == bool(c.subtrees));
+        if (c.rebuilds_after_0) {
+            CHECK(rebuilds > 0);
+            CHECK(s.meshes[0].tree.built_with() == SplitStrategy::lbvh);
+        }
     }
 }

@@ -17,6 +17,9 @@ FrameStats frame_row(int frame, const TreeFrameStats& t, double render_ms,
     r.rebuilds = t.rebuilds;
     r.refits = t.refits;
     r.topology_changes = t.topology_changes;
+    r.rotations = t.rotations;
+    r.subtrees_rebuilt = t.subtrees_rebuilt;
+    r.subtree_prims = t.subtree_prims;
     r.deform_ms = t.deform_ms;
     r.build_ms = t.build_ms;
     r.refit_ms = t.refit_ms;

@@ -15,6 +15,8 @@ namespace dr {
 
 // Canonical boxes of every triangle at its current positions, computed in parallel.
 std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh);
+// The same into `boxes`, resized to the triangle count (its storage reused).
+void fill_triangle_boxes(const TriangleMesh& mesh, std::vector<Aabb>& boxes);
 
 inline Bvh build_bvh(const TriangleMesh& mesh, const BuildOptions& options = {}) {
     return build_bvh(triangle_boxes(mesh), options);

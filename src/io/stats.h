@@ -12,6 +12,7 @@ struct FrameStats {
     int frame = 0;
     std::string action;  // "build" when any tree was rebuilt this frame, else "refit"
     uint32_t rebuilds = 0, refits = 0, topology_changes = 0;
+    uint32_t rotations = 0, subtrees_rebuilt = 0, subtree_prims = 0;  // repairs of refit trees
     double deform_ms = 0, build_ms = 0, refit_ms = 0, render_ms = 0;
     uint64_t rays = 0;
     double rays_per_s = 0, box_tests_per_ray = 0, tri_tests_per_ray = 0;

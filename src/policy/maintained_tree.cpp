@@ -16,26 +16,38 @@ bool changed_since_build(const TreeMetrics& now, const TreeMetrics& at_build) {
            now.sah_cost != at_build.sah_cost;
 }
 
+// The render time a repair saves per frame: the tree's share of the frame, in proportion to the
+// SAH cost the repair took off.
+double predicted_saving(double share_ms, double sah_before, double sah_after) {
+    return sah_before > 0 ? share_ms * std::max(0.0, 1 - sah_after / sah_before) : 0;
+}
+
 }  // namespace
 
-// Metrics are taken after the refit because volume:G and sah:G judge the refit tree.
-template <class Refit, class Rebuild>
+// Metrics are taken after the refit and its repairs because volume:G and sah:G judge the tree
+// that rays will walk.
+template <class Refit, class Repair, class Rebuild>
 TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool force,
-                              Refit&& refit_tree, Rebuild&& rebuild_tree) {
+                              const BuildOptions& build, Refit&& refit_tree, Repair&& repair_tree,
+                              Rebuild&& rebuild_tree) {
     TreeStep step;
     Stopwatch clock;
-    auto build = [&] {
-        rebuild_tree();
+    auto full_build = [&] {
+        learn_from_kept_tree(frame);
+        BuildOptions options = build;
+        options.strategy = policy.rebuild_builder(history(frame), build.strategy);
+        rebuild_tree(options);
         step.metrics = metrics_at_build_;
         step.built = true;
     };
     if (force || !built() || frame < built_frame_ || policy.rebuild_before_refit(history(frame))) {
-        build();
+        full_build();
     } else {
         refit_tree();
+        repair_tree(step);
         if (policy.measures_tree()) {
             step.metrics = compute_metrics(bvh_);
-            if (policy.rebuild_after_refit(history(frame, step.metrics))) build();
+            if (policy.rebuild_after_refit(history(frame, step.metrics))) full_build();
         }
     }
     step.ms = clock.ms();
@@ -49,20 +61,84 @@ TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool f
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool force,
                                 const TriangleMesh& mesh, const BuildOptions& build,
                                 BuildWorkspace& workspace) {
+    auto repair_mesh_tree = [&](TreeStep& s) {
+        if (policy.partial_growth(history(frame)) > 0) fill_triangle_boxes(mesh, prim_boxes_);
+        if (repair(frame, policy, prim_boxes_, build, workspace, s))
+            remake_trace_tree(trace_, bvh_, mesh);
+    };
     return step(
-        frame, policy, force, [&] { refit(mesh); },
-        [&] { rebuild(frame, mesh, build, workspace); });
+        frame, policy, force, build, [&] { refit(mesh); }, repair_mesh_tree,
+        [&](const BuildOptions& options) { rebuild(frame, mesh, options, workspace); });
 }
 
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy,
                                 std::span<const Aabb> boxes, const BuildOptions& build) {
     return step(
-        frame, policy, false, [&] { refit(boxes); }, [&] { rebuild(frame, boxes, build); });
+        frame, policy, false, build, [&] { refit(boxes); },
+        [&](TreeStep& s) { repair(frame, policy, boxes, build, own_workspace_, s); },
+        [&](const BuildOptions& options) { rebuild(frame, boxes, options); });
 }
 
-void MaintainedTree::after_build(int64_t frame, double build_ms) {
+// Each repair is timed on its own and its saving predicted from the SAH cost it took off, for
+// auto; the metrics that prediction needs are taken only when auto decides.
+bool MaintainedTree::repair(int64_t frame, const RebuildPolicy& policy,
+                            std::span<const Aabb> prim_boxes, const BuildOptions& build,
+                            BuildWorkspace& workspace, TreeStep& step) {
+    const TreeHistory h = history(frame);
+    bool reshaped = false;
+    if (policy.rotates(h)) {
+        Stopwatch clock;
+        const RotateStats r = rotate_tree(bvh_, rotate_workspace_);
+        learned_.rotate.on_use(clock.ms(),
+                               predicted_saving(learned_.share_ms, r.sah_before, r.sah_after));
+        step.rotations = r.rotations;
+        reshaped = r.rotations > 0;
+        if (reshaped) follow_rotations(subtree_quality_.at_build);
+    }
+    if (const double growth = policy.partial_growth(h); growth > 0) {
+        Stopwatch clock;
+        const double before = compute_metrics(bvh_).sah_cost;
+        BuildOptions options = build;
+        if (policy.builder()) options.strategy = *policy.builder();
+        const SubtreeRebuildStats s = rebuild_degraded_subtrees(bvh_, prim_boxes, growth, options,
+                                                                workspace, subtree_quality_);
+        const double after = s.subtrees > 0 ? compute_metrics(bvh_).sah_cost : before;
+        learned_.partial.on_use(clock.ms(), predicted_saving(learned_.share_ms, before, after));
+        step.subtrees_rebuilt = s.subtrees;
+        step.subtree_prims = s.prims;
+        reshaped = reshaped || s.subtrees > 0;
+    }
+    return reshaped;
+}
+
+// Rotations lay the tree out again: each node's quality as built moves with it. (A rotated
+// node's subtree holds other nodes now; its recorded quality stays that of its position.)
+void MaintainedTree::follow_rotations(std::vector<float>& per_node) {
+    const std::vector<uint32_t>& from = rotate_workspace_.order;
+    if (per_node.size() != from.size()) return;
+    std::vector<float>& moved = moved_quality_;
+    moved.resize(from.size());
+    for (size_t i = 0; i < from.size(); ++i) moved[i] = per_node[from[i]];
+    per_node.swap(moved);
+}
+
+// Before a tree is replaced: how fast it degraded (its loss over the frames it was kept, as
+// a T^2 / 2), and what its builder's tree cost to render on the frame after its build.
+void MaintainedTree::learn_from_kept_tree(int64_t frame) {
+    if (!built()) return;
+    const double kept = double(frame - built_frame_);
+    if (kept > 0 && cost_.lost_ms > 0) learned_.degradation = 2 * cost_.lost_ms / (kept * kept);
+    (built_with_ == SplitStrategy::lbvh ? learned_.fast_work : learned_.sah_work) =
+        cost_.baseline_work;
+}
+
+void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy builder) {
     cost_.on_build(build_ms);
+    (builder == SplitStrategy::lbvh ? learned_.fast_ms : learned_.sah_ms) = build_ms;
+    learned_.rotate.measured = learned_.partial.measured = false;
+    built_with_ = builder;
     metrics_at_build_ = compute_metrics(bvh_);
+    record_subtree_quality(bvh_, subtree_quality_);
     built_frame_ = frame;
 }
 
@@ -71,14 +147,14 @@ void MaintainedTree::rebuild(int64_t frame, const TriangleMesh& mesh, const Buil
     Stopwatch clock;
     rebuild_bvh(bvh_, mesh, build, workspace);
     remake_trace_tree(trace_, bvh_, mesh);
-    after_build(frame, clock.ms());
+    after_build(frame, clock.ms(), build.strategy);
 }
 
 void MaintainedTree::rebuild(int64_t frame, std::span<const Aabb> boxes,
                              const BuildOptions& build) {
     Stopwatch clock;
     bvh_ = build_bvh(boxes, build);
-    after_build(frame, clock.ms());
+    after_build(frame, clock.ms(), build.strategy);
 }
 
 void MaintainedTree::refit(const TriangleMesh& mesh) {
@@ -93,10 +169,18 @@ void MaintainedTree::refit(std::span<const Aabb> boxes) {
     });
 }
 
+void MaintainedTree::on_render(double render_ms, double tree_work_per_ray,
+                               double frame_work_per_ray) {
+    cost_.on_render(render_ms, tree_work_per_ray, frame_work_per_ray);
+    learned_.share_ms =
+        frame_work_per_ray > 0 ? render_ms * tree_work_per_ray / frame_work_per_ray : 0;
+}
+
 TreeHistory MaintainedTree::history(int64_t frame) const {
     TreeHistory h;
     h.frames_since_build = uint32_t(frame - built_frame_);
     h.cost = cost_;
+    h.learned = learned_;
     return h;
 }
 

@@ -10,6 +10,8 @@
 #include "bvh/build.h"
 #include "bvh/bvh.h"
 #include "bvh/metrics.h"
+#include "bvh/rotate.h"
+#include "bvh/subtree_rebuild.h"
 #include "geom/mesh.h"
 #include "policy/policy.h"
 #include "trace/mesh_trace_tree.h"
@@ -19,8 +21,11 @@ namespace dr {
 // What one update did to a tree.
 struct TreeStep {
     bool built = false;
-    double ms = 0;        // the refit, the metrics a rule needed, and any build
-    TreeMetrics metrics;  // the tree's, after this step
+    double ms = 0;           // the refit, its repairs, the metrics a rule needed, and any build
+    uint32_t rotations = 0;  // by `rotate`
+    uint32_t subtrees_rebuilt = 0;  // by `partial:G`
+    uint32_t subtree_prims = 0;     // the primitives under those subtrees
+    TreeMetrics metrics;            // the tree's, after this step
 };
 
 class MaintainedTree {
@@ -47,30 +52,44 @@ class MaintainedTree {
 
     // After rendering a frame: the traversal work per ray inside this tree, and the whole
     // frame's, for the auto policy's lost time (TreeCost::on_render).
-    void on_render(double render_ms, double tree_work_per_ray, double frame_work_per_ray) {
-        cost_.on_render(render_ms, tree_work_per_ray, frame_work_per_ray);
-    }
+    void on_render(double render_ms, double tree_work_per_ray, double frame_work_per_ray);
 
     bool built() const { return built_frame_ >= 0; }
     int64_t built_frame() const { return built_frame_; }  // -1 before the first build
     const TreeMetrics& metrics_at_build() const { return metrics_at_build_; }
     const TreeCost& cost() const { return cost_; }
+    const AutoRecord& learned() const { return learned_; }
+    SplitStrategy built_with() const { return built_with_; }
     const Bvh& bvh() const { return bvh_; }
     const MeshTraceTree& trace() const { return trace_; }
     // For damaging the tree on purpose (the sweep's self-check); nothing else writes it.
     MeshTraceTree& trace() { return trace_; }
 
   private:
-    template <class Refit, class Rebuild>
-    TreeStep step(int64_t frame, const RebuildPolicy& policy, bool force, Refit&& refit_tree,
-                  Rebuild&& rebuild_tree);
-    void after_build(int64_t frame, double build_ms);
+    template <class Refit, class Repair, class Rebuild>
+    TreeStep step(int64_t frame, const RebuildPolicy& policy, bool force, const BuildOptions& build,
+                  Refit&& refit_tree, Repair&& repair_tree, Rebuild&& rebuild_tree);
+    // The policy's repairs of the refit tree over its primitives' current boxes; true when the
+    // tree's shape changed, so that a trace tree derived from it must be made again.
+    bool repair(int64_t frame, const RebuildPolicy& policy, std::span<const Aabb> prim_boxes,
+                const BuildOptions& build, BuildWorkspace& workspace, TreeStep& step);
+    void follow_rotations(std::vector<float>& per_node);
+    void learn_from_kept_tree(int64_t frame);
+    void after_build(int64_t frame, double build_ms, SplitStrategy builder);
 
     Bvh bvh_;
     MeshTraceTree trace_;  // derived from bvh_ after every build and refit: what rays walk
     TreeMetrics metrics_at_build_;
     int64_t built_frame_ = -1;
     TreeCost cost_;
+    AutoRecord learned_;  // kept across builds
+    SplitStrategy built_with_ = SplitStrategy::sah;
+    // The repairs' own memory, kept between frames so that they allocate nothing once warm.
+    RotateWorkspace rotate_workspace_;
+    SubtreeQuality subtree_quality_;    // each subtree's cost as built, for partial:G
+    std::vector<float> moved_quality_;  // the same, following a rotation's new layout
+    std::vector<Aabb> prim_boxes_;      // a mesh tree's triangle boxes, for partial:G
+    BuildWorkspace own_workspace_;      // the top tree's subtree builds (mesh trees share one)
 };
 
 }  // namespace dr

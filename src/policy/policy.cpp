@@ -1,5 +1,6 @@
 #include "policy/policy.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 
@@ -39,9 +40,12 @@ PolicyRule parse_rule(const std::string& rule) {
         return {K::volume, parse_number(rule, arg, 1, "a number greater than 1 (volume:G)")};
     if (name == "sah")
         return {K::sah, parse_number(rule, arg, 1, "a number greater than 1 (sah:G)")};
-    throw InputError(
-        "policy '" + rule +
-        "': unknown; expected refit, rebuild, every:N, volume:G, sah:G or auto, joined by '+'");
+    if (rule == "rotate") return {K::rotate};
+    if (name == "partial")
+        return {K::partial, parse_number(rule, arg, 1, "a number greater than 1 (partial:G)")};
+    throw InputError("policy '" + rule +
+                     "': unknown; expected refit, rebuild, every:N, volume:G, sah:G, auto, rotate "
+                     "or partial:G, joined by '+'");
 }
 
 }  // namespace
@@ -49,11 +53,20 @@ PolicyRule parse_rule(const std::string& rule) {
 RebuildPolicy RebuildPolicy::parse(const std::string& spelling) {
     RebuildPolicy p;
     p.spelling_ = spelling;
+    const size_t at = spelling.rfind('@');
+    if (at != std::string::npos) {
+        try {
+            p.builder_ = parse_split_strategy(spelling.substr(at + 1));
+        } catch (const InputError& e) {
+            throw InputError("policy '" + spelling + "': " + e.what());
+        }
+    }
+    const std::string rules = spelling.substr(0, at);
     size_t start = 0;
     for (;;) {
-        const size_t plus = spelling.find('+', start);
+        const size_t plus = rules.find('+', start);
         const std::string rule =
-            spelling.substr(start, plus == std::string::npos ? plus : plus - start);
+            rules.substr(start, plus == std::string::npos ? plus : plus - start);
         if (rule.empty()) throw InputError("policy '" + spelling + "': empty rule");
         p.rules_.push_back(parse_rule(rule));
         if (plus == std::string::npos) break;
@@ -79,10 +92,51 @@ bool RebuildPolicy::rebuild_after_refit(const TreeHistory& h) const {
     return false;
 }
 
-bool RebuildPolicy::measures_tree() const {
+bool RebuildPolicy::has(PolicyRule::Kind kind) const {
     for (const PolicyRule& r : rules_)
-        if (r.kind == PolicyRule::Kind::volume || r.kind == PolicyRule::Kind::sah) return true;
+        if (r.kind == kind) return true;
     return false;
+}
+
+bool RebuildPolicy::measures_tree() const {
+    return has(PolicyRule::Kind::volume) || has(PolicyRule::Kind::sah);
+}
+
+bool RebuildPolicy::rotates(const TreeHistory& h) const {
+    return has(PolicyRule::Kind::rotate) ||
+           (has(PolicyRule::Kind::cost) && h.cost.degraded && h.learned.rotate.pays());
+}
+
+// Several partial rules: the smallest growth wins, since it rebuilds whatever the others would.
+double RebuildPolicy::partial_growth(const TreeHistory& h) const {
+    double growth = 0;
+    for (const PolicyRule& r : rules_)
+        if (r.kind == PolicyRule::Kind::partial && (growth == 0 || r.param < growth))
+            growth = r.param;
+    if (growth == 0 && has(PolicyRule::Kind::cost) && h.cost.degraded && h.learned.partial.pays())
+        growth = kAutoPartialGrowth;
+    return growth;
+}
+
+// With the threshold rule (rebuild once the loss exceeds the build time B), a tree whose loss
+// grows as a T^2 / 2 is kept T = sqrt(2 B / a) frames and costs (B + B) / T = sqrt(2 a B) per
+// frame. The fast tree also renders slower than a SAH tree every frame, by its extra work's
+// share of the tree's render time. A fast build never measured is assumed to take a quarter of
+// the SAH build and to render as well, so that auto tries it where it might pay; from then on
+// its own figures decide.
+SplitStrategy RebuildPolicy::rebuild_builder(const TreeHistory& h,
+                                             SplitStrategy sequence_builder) const {
+    if (builder_) return *builder_;
+    const AutoRecord& r = h.learned;
+    if (!has(PolicyRule::Kind::cost) || sequence_builder != SplitStrategy::sah || r.sah_ms < 0 ||
+        r.degradation <= 0)
+        return sequence_builder;
+    const double fast_ms = r.fast_ms >= 0 ? r.fast_ms : r.sah_ms / 4;
+    const double extra =
+        r.fast_work > 0 && r.sah_work > 0 ? std::max(0.0, r.fast_work / r.sah_work - 1) : 0;
+    const double sah_cost = std::sqrt(2 * r.degradation * r.sah_ms);
+    const double fast_cost = std::sqrt(2 * r.degradation * fast_ms) + extra * r.share_ms;
+    return fast_cost < sah_cost ? SplitStrategy::lbvh : sequence_builder;
 }
 
 void TreeCost::on_render(double render_ms, double tree_work, double frame_work) {

@@ -1,17 +1,23 @@
 #pragma once
-// Rebuild policies: when a refit tree is thrown away and built again. A policy is a set of rules
-// joined by '+'; the tree is rebuilt when any rule says so. Rules that look at the tree itself
-// (volume, sah) measure it after this frame's refit, against its value right after the last build.
+// Rebuild policies: when a refit tree is thrown away and built again, and how a refit tree is
+// repaired in between. A policy is a set of rules joined by '+'; the tree is rebuilt when any rule
+// says so. Rules that look at the tree itself (volume, sah) measure it after this frame's refit,
+// against its value right after the last build. Repair rules (rotate, partial) act on every
+// refit frame, before those measurements. A final `@builder` names the builder of the policy's
+// full rebuilds, in place of the sequence's.
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
+
+#include "bvh/build.h"
 
 namespace dr {
 
 struct PolicyRule {
-    enum class Kind { refit, rebuild, every, volume, sah, cost };
+    enum class Kind { refit, rebuild, every, volume, sah, cost, rotate, partial };
     Kind kind;
-    double param = 0;  // N for every, G for volume and sah
+    double param = 0;  // N for every, G for volume, sah and partial
 };
 
 // The measured costs that `auto` weighs, kept per tree: the cost model. A tree's lost time is
@@ -37,19 +43,49 @@ struct TreeCost {
     void on_render(double render_ms, double tree_work, double frame_work);
 };
 
+// A repair of refit trees (rotate, partial) as auto measured it on its last use: its time, and
+// the render time it saves per frame, predicted from the drop in SAH cost it made on the tree's
+// share of the frame.
+struct RepairRecord {
+    double ms = 0, saving_ms = 0;
+    bool measured = false;  // since the tree's last build
+    // Tried once after every build, then kept while it saves more than it costs.
+    bool pays() const { return !measured || saving_ms > ms; }
+    void on_use(double used_ms, double saved_ms) { *this = {used_ms, saved_ms, true}; }
+};
+
+// What auto learns of one tree across its builds, to choose how to rebuild and repair it.
+struct AutoRecord {
+    // The last build's time and the tests per ray on the frame after it, by builder: the
+    // sequence's (a SAH build) and the fast one (lbvh). Negative: not measured yet.
+    double sah_ms = -1, fast_ms = -1;
+    double sah_work = -1, fast_work = -1;
+    // How fast the tree degrades: a kept tree loses about degradation * T^2 / 2 ms of render
+    // time over T frames (its loss grows linearly per frame), measured on the last kept tree.
+    double degradation = 0;
+    double share_ms = 0;  // the last frame's render time spent inside this tree
+    RepairRecord rotate, partial;
+};
+
 // What a rule sees about one tree on one frame: a view of it that MaintainedTree::history makes.
 struct TreeHistory {
     uint32_t frames_since_build = 0;  // this frame's number minus the last build's
     double volume_ratio = 1;          // summed node volume now / at the last build
     double sah_ratio = 1;             // SAH cost now / at the last build
     TreeCost cost;                    // for auto
+    AutoRecord learned;               // for auto
 };
+
+// The subtree growth past which auto's partial repair rebuilds a subtree.
+constexpr double kAutoPartialGrowth = 1.5;
 
 class RebuildPolicy {
   public:
-    // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G`, `auto` and '+'-joined
-    // combinations. `auto` rebuilds before a frame once the render time lost since the last build
-    // exceeds that build's measured time.
+    // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G`, `auto`, `rotate`, `partial:G`
+    // and '+'-joined combinations, optionally ending in `@midpoint`, `@sah` or `@lbvh`. `auto`
+    // rebuilds before a frame once the render time lost since the last build exceeds that
+    // build's measured time. `rotate` restructures the refit tree by rotations; `partial:G`
+    // rebuilds the subtrees whose cost grew by more than G since they were built.
     // Throws InputError, e.g. "volume:abc: expected a number greater than 1".
     static RebuildPolicy parse(const std::string& spelling);
 
@@ -60,11 +96,24 @@ class RebuildPolicy {
     bool rebuild_after_refit(const TreeHistory& h) const;
     // True when some rule needs the tree's metrics after refit.
     bool measures_tree() const;
+    // The repairs of a refit tree this frame: rotations, and the growth factor past which
+    // subtrees are rebuilt (0: none). Under auto, each while its last use paid (RepairRecord).
+    bool rotates(const TreeHistory& h) const;
+    double partial_growth(const TreeHistory& h) const;
+    // The builder of a full rebuild: the one named after '@'; under auto with a SAH sequence
+    // builder, the SAH build or the fast one, whichever costs less per frame as measured
+    // (build time amortised over the interval the degradation allows, plus the fast tree's
+    // extra render time); else the sequence's.
+    SplitStrategy rebuild_builder(const TreeHistory& h, SplitStrategy sequence_builder) const;
+    const std::optional<SplitStrategy>& builder() const { return builder_; }
     const std::vector<PolicyRule>& rules() const { return rules_; }
 
   private:
+    bool has(PolicyRule::Kind kind) const;
+
     std::string spelling_;
     std::vector<PolicyRule> rules_;
+    std::optional<SplitStrategy> builder_;
 };
 
 // Parses a comma-separated list of policies (the sweep's --policies).

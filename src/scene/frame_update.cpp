@@ -9,6 +9,9 @@ namespace {
 void count(TreeFrameStats& s, const TreeStep& step) {
     (step.built ? s.rebuilds : s.refits) += 1;
     (step.built ? s.build_ms : s.refit_ms) += step.ms;
+    s.rotations += step.rotations;
+    s.subtrees_rebuilt += step.subtrees_rebuilt;
+    s.subtree_prims += step.subtree_prims;
 }
 
 // The top tree's leaves hold one instance each: testing an instance is a whole walk of its mesh

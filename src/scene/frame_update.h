@@ -13,6 +13,8 @@ namespace dr {
 struct TreeFrameStats {
     uint32_t rebuilds = 0, refits = 0;  // over all trees of the scene this frame
     uint32_t topology_changes = 0;      // mesh-sequence frames of another topology (rebuilt)
+    // The repairs of refit trees: rotations made, subtrees rebuilt and the primitives under them.
+    uint32_t rotations = 0, subtrees_rebuilt = 0, subtree_prims = 0;
     double deform_ms = 0, build_ms = 0, refit_ms = 0;
     // Summed over the animated meshes' trees, after this frame's update, and their ratio to the
     // same sums right after each tree's last build.
