@@ -151,8 +151,9 @@ void check_rotated(const Bvh& refit_tree, const Bvh& rotated, const RotateStats&
     CHECK(scattered_nodes(rotated) == 0);
     CHECK(inexact_nodes(rotated, mesh) == 0);
     const TreeMetrics before = compute_metrics(refit_tree), after = compute_metrics(rotated);
-    CHECK(stats.sah_before == before.sah_cost);
-    CHECK(stats.sah_after == after.sah_cost);
+    // The same sums in another order.
+    CHECK(stats.sah_before == Approx(before.sah_cost).epsilon(1e-9));
+    CHECK(stats.sah_after == Approx(after.sah_cost).epsilon(1e-9));
     CHECK(after.sah_cost <= before.sah_cost);
     CHECK(after.depth <= std::max(before.depth, kRotateMaxLevels));
     if (stats.rotations == 0) CHECK(same_bits(rotated, refit_tree));
@@ -285,6 +286,7 @@ TEST_CASE("rotate: a fresh SAH build changes little; trees of 0, 1 and 3 nodes a
         CHECK(stats.rotations == 0);
         CHECK(same_bits(bvh, tree));
         CHECK(stats.sah_before == stats.sah_after);
+        if (!tree.empty()) CHECK(stats.sah_before == Approx(compute_metrics(tree).sah_cost));
     }
 }
 
@@ -361,39 +363,61 @@ TEST_CASE("rotate: deep trees grow no deeper than the level limit", "[rotate]") 
     }
 }
 
-TEST_CASE("rotate: SAH and time of refit, refit + rotate and rebuild on an exploding mesh",
+// The SAH cost's interior part: what rotations can change (leaves keep their boxes).
+double interior_sah(const Bvh& bvh) {
+    const double root = bvh.nodes[0].box().area();
+    double cost = 0;
+    for (const Node& n : bvh.nodes)
+        if (!n.is_leaf()) cost += n.box().area() / root;
+    return cost;
+}
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+}
+
+// Not a test: figures for docs/performance.md, run by name.
+TEST_CASE("rotate: SAH cost and time of refit, refit + rotate and rebuild on an exploding mesh",
           "[.rotate-benchmark]") {
     using Clock = std::chrono::steady_clock;
     auto ms_since = [](Clock::time_point t0) {
         return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
     };
     const TriangleMesh loose = anim::unweld(make_icosphere(8));
-    anim::ExplodeParams p;
-    const auto explode = anim::make_explode(p, loose);
+    const auto explode = anim::make_explode(anim::ExplodeParams{}, loose);
     const anim::RestInfo info = anim::measure_rest(loose.rest);
-    TriangleMesh mesh = loose;
-    const Bvh built = build_bvh(mesh);
-    Bvh refit_only = built, rotated = built;
-    RotateWorkspace ws;
-    WARN(mesh.triangle_count() << " triangles, " << built.nodes.size() << " nodes");
-    for (int frame = 1; frame <= 20; ++frame) {
-        const float t = 0.05f * float(frame);
-        mesh.current = loose.rest;
-        explode->apply(mesh.current, info, t);
-        auto t0 = Clock::now();
-        refit(refit_only, mesh);
-        const double refit_ms = ms_since(t0);
-        t0 = Clock::now();
-        refit(rotated, mesh);
-        const double refit_rotated_ms = ms_since(t0);
-        t0 = Clock::now();
-        const RotateStats s = rotate_tree(rotated, ws);
-        const double rotate_ms = ms_since(t0);
-        const double rebuilt = compute_metrics(build_bvh(mesh)).sah_cost;
-        WARN("frame " << frame << " t " << t << ": SAH refit "
-                      << compute_metrics(refit_only).sah_cost << ", refit+rotate " << s.sah_after
-                      << " (" << s.rotations << " rotations), rebuild " << rebuilt << "; refit "
-                      << refit_ms << " ms, refit of the rotated tree " << refit_rotated_ms
-                      << " ms, rotate " << rotate_ms << " ms");
+    for (int leaf : {16, 4}) {
+        BuildOptions opt;
+        opt.leaf_size = leaf;
+        TriangleMesh mesh = loose;
+        const Bvh built = build_bvh(mesh, opt);
+        Bvh refit_only = built, rotated = built, twice = built;
+        RotateWorkspace ws;
+        WARN(mesh.triangle_count()
+             << " triangles, leaf size " << leaf << ", " << built.nodes.size() << " nodes");
+        std::vector<double> refit_ms, rotate_ms;
+        for (int frame = 1; frame <= 10; ++frame) {
+            const float t = 0.1f * float(frame);
+            mesh.current = loose.rest;
+            explode->apply(mesh.current, info, t);
+            auto t0 = Clock::now();
+            refit(refit_only, mesh);
+            refit_ms.push_back(ms_since(t0));
+            refit(rotated, mesh);
+            t0 = Clock::now();
+            const RotateStats s = rotate_tree(rotated, ws);
+            rotate_ms.push_back(ms_since(t0));
+            refit(twice, mesh);
+            rotate_tree(twice, ws);
+            const RotateStats s2 = rotate_tree(twice, ws);
+            const Bvh rebuilt = build_bvh(mesh, opt);
+            WARN("t " << t << ": SAH (interior part) refit " << compute_metrics(refit_only).sah_cost
+                      << " (" << interior_sah(refit_only) << "), refit + rotate " << s.sah_after
+                      << " (" << interior_sah(rotated) << "), rebuild "
+                      << compute_metrics(rebuilt).sah_cost << " (" << interior_sah(rebuilt) << "); "
+                      << s.rotations << " rotations; two passes a frame " << s2.sah_after);
+        }
+        WARN("median refit " << median(refit_ms) << " ms, rotate " << median(rotate_ms) << " ms");
     }
 }

@@ -21,17 +21,6 @@ constexpr double kMinGain = 1e-9;
 // Subtrees with fewer descendants than this are laid out by one thread.
 constexpr uint32_t kLayoutGrain = 1u << 13;
 
-// compute_metrics' SAH cost, term for term and in the same order, without its allocation.
-double sah_cost(const std::vector<Node>& nodes) {
-    const double root_area = nodes[0].box().area();
-    double cost = 0;
-    for (const Node& n : nodes) {
-        const double rel = root_area > 0 ? n.box().area() / root_area : 1.0;
-        cost += n.is_leaf() ? rel * n.count : rel;
-    }
-    return cost;
-}
-
 // One swap: the node in kid slot `xs` of `xp` trades places with the one in slot `ys` of `yp`.
 struct Swap {
     uint32_t xp = 0, yp = 0;
@@ -47,7 +36,27 @@ struct Rotator {
     uint32_t* descendants;
     uint32_t* height;
     uint32_t* depth;
+    double root_area;
     double min_gain;
+
+    // What a run of rotate() calls found: swaps, the input's SAH terms and the area the swaps
+    // saved.
+    struct Tally {
+        uint32_t rotations = 0;
+        double sah = 0, saved = 0;
+        void add(const Tally& o) {
+            rotations += o.rotations;
+            sah += o.sah;
+            saved += o.saved;
+        }
+    };
+
+    // Node i's term of the SAH cost, as compute_metrics counts it. Only i's parent changes i's
+    // box, after this, so it is the input box's term.
+    double sah_term(uint32_t i) const {
+        const double rel = root_area > 0 ? area(i) / root_area : 1.0;
+        return nodes[i].is_leaf() ? rel * nodes[i].count : rel;
+    }
 
     // Top down: reads the input links of node i, and its children's level.
     void link(uint32_t i) {
@@ -112,13 +121,13 @@ struct Rotator {
         }
     }
 
-    // Bottom up: once every node below i is final, applies the best swap at i (if any). Returns
-    // whether it swapped.
-    bool rotate(uint32_t i) {
+    // Bottom up: once every node below i is final, applies the best swap at i (if any).
+    void rotate(uint32_t i, Tally& tally) {
+        tally.sah += sah_term(i);
         if (nodes[i].is_leaf()) {
             descendants[i] = 0;
             height[i] = 1;
-            return false;
+            return;
         }
         const auto [a, b] = kids[i];
         const uint32_t tall = 1 + std::max(height[a], height[b]);
@@ -130,8 +139,9 @@ struct Rotator {
         try_child_swaps(i, 0, max_height, best);
         try_child_swaps(i, 1, max_height, best);
         try_grandchild_swaps(a, b, max_height, best);
-        const bool swapped = best.gain > min_gain;
-        if (swapped) {
+        if (best.gain > min_gain) {
+            ++tally.rotations;
+            tally.saved += best.gain;
             std::swap(kids[best.xp][best.xs], kids[best.yp][best.ys]);
             // The children whose children changed; i's own box is the same union as before.
             if (best.xp != i) refresh(best.xp);
@@ -140,17 +150,16 @@ struct Rotator {
         const auto [c0, c1] = kids[i];
         descendants[i] = 2 + descendants[c0] + descendants[c1];
         height[i] = 1 + std::max(height[c0], height[c1]);
-        return swapped;
     }
 };
 
 // Links top down, then rotates bottom up, over the whole array: valid for any tree whose
 // children come after their parents.
-uint32_t rotate_serial(Rotator& r, uint32_t n) {
+Rotator::Tally rotate_serial(Rotator& r, uint32_t n) {
     for (uint32_t i = 0; i < n; ++i) r.link(i);
-    uint32_t rotations = 0;
-    for (uint32_t i = n; i-- > 0;) rotations += r.rotate(i);
-    return rotations;
+    Rotator::Tally tally;
+    for (uint32_t i = n; i-- > 0;) r.rotate(i, tally);
+    return tally;
 }
 
 // Whether every interior node in [lo, hi) has both children after it inside the range.
@@ -163,8 +172,9 @@ bool closed_range(const Node* nodes, uint32_t lo, uint32_t hi) {
 }
 
 // The subtrees a few levels down in parallel, then the levels above them: refit's plan. Each
-// node's swap depends only on its own subtree, so the result is the serial pass's.
-uint32_t rotate_parallel(Rotator& r, const Bvh& bvh) {
+// node's swap depends only on its own subtree, so the result is the serial pass's; the tallies are
+// summed in task order, whatever ran where.
+Rotator::Tally rotate_parallel(Rotator& r, const Bvh& bvh) {
     const uint32_t n = uint32_t(bvh.nodes.size());
     if (n < refit_detail::kParallelNodes) return rotate_serial(r, n);
     const refit_detail::Plan plan(bvh);
@@ -175,19 +185,18 @@ uint32_t rotate_parallel(Rotator& r, const Bvh& bvh) {
     });
     if (!closed) return rotate_serial(r, n);
     for (size_t k = 0; k < plan.top_count; ++k) r.link(plan.top[k]);
-    std::atomic<uint32_t> rotations = 0;
+    std::array<Rotator::Tally, refit_detail::kTopNodes / 2 + 1> tallies{};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, plan.task_count, 1),
                       [&](const tbb::blocked_range<size_t>& range) {
                           for (size_t t = range.begin(); t < range.end(); ++t) {
                               const uint32_t lo = plan.task_lo[t], hi = plan.task_hi[t];
                               for (uint32_t i = lo; i < hi; ++i) r.link(i);
-                              uint32_t local = 0;
-                              for (uint32_t i = hi; i-- > lo;) local += r.rotate(i);
-                              rotations += local;
+                              for (uint32_t i = hi; i-- > lo;) r.rotate(i, tallies[t]);
                           }
                       });
-    uint32_t total = rotations;
-    for (size_t k = plan.top_count; k-- > 0;) total += r.rotate(plan.top[k]);
+    Rotator::Tally total;
+    for (size_t t = 0; t < plan.task_count; ++t) total.add(tallies[t]);
+    for (size_t k = plan.top_count; k-- > 0;) r.rotate(plan.top[k], total);
     return total;
 }
 
@@ -254,19 +263,19 @@ void size_workspace(RotateWorkspace& ws, size_t n) {
 
 RotateStats rotate_tree(Bvh& bvh, RotateWorkspace& ws) {
     RotateStats stats;
-    if (bvh.empty()) return stats;
-    stats.sah_before = stats.sah_after = sah_cost(bvh.nodes);
-    // Below five nodes no node has a grandchild.
     const size_t n = bvh.nodes.size();
-    if (n < 5) return stats;
     size_workspace(ws, n);
+    if (n == 0) return stats;
     ws.depth[0] = 0;
-    Rotator rotator{bvh.nodes.data(), ws.kids.data(),  ws.descendants.data(),
-                    ws.height.data(), ws.depth.data(), kMinGain * bvh.nodes[0].box().area()};
-    stats.rotations = rotate_parallel(rotator, bvh);
-    if (stats.rotations == 0) return stats;
+    const double root_area = bvh.nodes[0].box().area();
+    Rotator rotator{bvh.nodes.data(), ws.kids.data(), ws.descendants.data(), ws.height.data(),
+                    ws.depth.data(),  root_area,      kMinGain * root_area};
+    const Rotator::Tally tally = rotate_parallel(rotator, bvh);
+    stats.rotations = tally.rotations;
+    stats.sah_before = stats.sah_after = tally.sah;
+    if (tally.rotations == 0) return stats;
     lay_out(bvh, ws);
-    stats.sah_after = sah_cost(bvh.nodes);
+    stats.sah_after = tally.sah - tally.saved / root_area;
     return stats;
 }
 

@@ -29,7 +29,8 @@ inline constexpr uint32_t kRotateMaxLevels = 96;
 
 struct RotateStats {
     uint32_t rotations = 0;
-    // compute_metrics(bvh).sah_cost before and after, computed the same way.
+    // compute_metrics(bvh).sah_cost before and after, up to rounding: the same terms summed in
+    // another order, the after cost as the before cost less what the swaps saved.
     double sah_before = 0, sah_after = 0;
 };
 
