@@ -372,52 +372,84 @@ double interior_sah(const Bvh& bvh) {
     return cost;
 }
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v[v.size() / 2];
+// The least of `runs` timings of f(copy) on a fresh copy of `tree` each time, in ms, on at most
+// `threads` threads: the least is what a loaded machine disturbs least.
+template <class F>
+double least_ms(const Bvh& tree, int threads, int runs, F&& f) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+    double best = 1e300;
+    for (int r = 0; r < runs; ++r) {
+        Bvh copy = tree;
+        const auto t0 = std::chrono::steady_clock::now();
+        f(copy);
+        best = std::min(
+            best, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                      .count());
+    }
+    return best;
+}
+
+// Rigid chunks: every triangle of `loose` moves with the cell of a coarse grid its centroid lies
+// in, each cell by its own random offset (a fracture whose pieces hold many leaves).
+void fracture(TriangleMesh& loose, float spread, float cell) {
+    for (const glm::uvec3& t : loose.indices) {
+        const glm::vec3 c = (loose.rest[t.x] + loose.rest[t.y] + loose.rest[t.z]) / 3.f;
+        const glm::ivec3 q = glm::ivec3(glm::floor(c / cell));
+        std::mt19937 rng(uint32_t(q.x * 73856093) ^ uint32_t(q.y * 19349663) ^
+                         uint32_t(q.z * 83492791));
+        std::uniform_real_distribution<float> u(-spread, spread);
+        const glm::vec3 off(u(rng), u(rng), u(rng));
+        for (uint32_t v : {t.x, t.y, t.z}) loose.current[v] = loose.rest[v] + off;
+    }
 }
 
 // Not a test: figures for docs/performance.md, run by name.
 TEST_CASE("rotate: SAH cost and time of refit, refit + rotate and rebuild on an exploding mesh",
           "[.rotate-benchmark]") {
-    using Clock = std::chrono::steady_clock;
-    auto ms_since = [](Clock::time_point t0) {
-        return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    };
     const TriangleMesh loose = anim::unweld(make_icosphere(8));
     const auto explode = anim::make_explode(anim::ExplodeParams{}, loose);
     const anim::RestInfo info = anim::measure_rest(loose.rest);
-    for (int leaf : {16, 4}) {
-        BuildOptions opt;
-        opt.leaf_size = leaf;
-        TriangleMesh mesh = loose;
-        const Bvh built = build_bvh(mesh, opt);
-        Bvh refit_only = built, rotated = built, twice = built;
-        RotateWorkspace ws;
-        WARN(mesh.triangle_count()
-             << " triangles, leaf size " << leaf << ", " << built.nodes.size() << " nodes");
-        std::vector<double> refit_ms, rotate_ms;
-        for (int frame = 1; frame <= 10; ++frame) {
-            const float t = 0.1f * float(frame);
-            mesh.current = loose.rest;
-            explode->apply(mesh.current, info, t);
-            auto t0 = Clock::now();
-            refit(refit_only, mesh);
-            refit_ms.push_back(ms_since(t0));
-            refit(rotated, mesh);
-            t0 = Clock::now();
-            const RotateStats s = rotate_tree(rotated, ws);
-            rotate_ms.push_back(ms_since(t0));
-            refit(twice, mesh);
-            rotate_tree(twice, ws);
-            const RotateStats s2 = rotate_tree(twice, ws);
-            const Bvh rebuilt = build_bvh(mesh, opt);
-            WARN("t " << t << ": SAH (interior part) refit " << compute_metrics(refit_only).sah_cost
-                      << " (" << interior_sah(refit_only) << "), refit + rotate " << s.sah_after
-                      << " (" << interior_sah(rotated) << "), rebuild "
-                      << compute_metrics(rebuilt).sah_cost << " (" << interior_sah(rebuilt) << "); "
-                      << s.rotations << " rotations; two passes a frame " << s2.sah_after);
+    for (const char* motion : {"explode", "fracture"})
+        for (int leaf : {16, 4}) {
+            BuildOptions opt;
+            opt.leaf_size = leaf;
+            TriangleMesh mesh = loose;
+            const Bvh built = build_bvh(mesh, opt);
+            Bvh refit_only = built, rotated = built, twice = built;
+            RotateWorkspace ws;
+            WARN(motion << ": " << mesh.triangle_count() << " triangles, leaf size " << leaf << ", "
+                        << built.nodes.size() << " nodes");
+            for (int frame = 1; frame <= 5; ++frame) {
+                const float t = 0.2f * float(frame);
+                mesh.current = loose.rest;
+                if (motion[0] == 'e')
+                    explode->apply(mesh.current, info, t);
+                else
+                    fracture(mesh, t, 0.25f);
+                refit(refit_only, mesh);
+                refit(rotated, mesh);
+                const RotateStats s = rotate_tree(rotated, ws);
+                refit(twice, mesh);
+                rotate_tree(twice, ws);
+                const RotateStats s2 = rotate_tree(twice, ws);
+                const Bvh rebuilt = build_bvh(mesh, opt);
+                WARN("t " << t << ": SAH (interior part) refit "
+                          << compute_metrics(refit_only).sah_cost << " ("
+                          << interior_sah(refit_only) << "), refit + rotate " << s.sah_after << " ("
+                          << interior_sah(rotated) << "), rebuild "
+                          << compute_metrics(rebuilt).sah_cost << " (" << interior_sah(rebuilt)
+                          << "); " << s.rotations << " rotations; two passes a frame "
+                          << s2.sah_after);
+            }
+            // Timings of the last frame's refit tree: refit, and rotate (whose workspace is
+            // warm, as it is frame after frame).
+            for (int threads : {1, 2}) {
+                const double refit_ms =
+                    least_ms(refit_only, threads, 5, [&](Bvh& b) { refit(b, mesh); });
+                const double rotate_ms =
+                    least_ms(refit_only, threads, 5, [&](Bvh& b) { rotate_tree(b, ws); });
+                WARN(threads << " thread(s), least of 5: refit " << refit_ms << " ms, rotate "
+                             << rotate_ms << " ms");
+            }
         }
-        WARN("median refit " << median(refit_ms) << " ms, rotate " << median(rotate_ms) << " ms");
-    }
 }
