@@ -116,6 +116,22 @@ std::vector<std::tuple<uint32_t, uint32_t, std::string>> leaves_of(const Bvh& bv
     return out;
 }
 
+// The same tree laid out breadth-first: children after parents, but a subtree's nodes scattered.
+Bvh breadth_first(const Bvh& tree) {
+    Bvh out;
+    out.prims = tree.prims;
+    out.nodes.push_back(tree.nodes[0]);
+    for (size_t k = 0; k < out.nodes.size(); ++k) {
+        Node node = out.nodes[k];  // `first` still indexes `tree`
+        if (node.is_leaf()) continue;
+        out.nodes.push_back(tree.nodes[node.first]);
+        out.nodes.push_back(tree.nodes[node.first + 1]);
+        node.first = uint32_t(out.nodes.size() - 2);
+        out.nodes[k] = node;
+    }
+    return out;
+}
+
 struct NamedMesh {
     std::string name;
     TriangleMesh mesh;
@@ -256,6 +272,12 @@ TEST_CASE("rotate: the same tree gives the same output, run after run and on 1 o
         CHECK(same_bits(a, b));
         CHECK(same_bits(a, one));
         CHECK(same_bits(a, two));
+        // The swaps depend on the tree, not its layout: a breadth-first copy (which takes the
+        // serial path) comes out laid out and swapped alike.
+        Bvh scattered = breadth_first(input);
+        REQUIRE(scattered_nodes(scattered) > 0);
+        rotate_tree(scattered, ws);
+        CHECK(same_bits(a, scattered));
     }
 }
 

@@ -162,11 +162,13 @@ Rotator::Tally rotate_serial(Rotator& r, uint32_t n) {
     return tally;
 }
 
-// Whether every interior node in [lo, hi) has both children after it inside the range.
-bool closed_range(const Node* nodes, uint32_t lo, uint32_t hi) {
+// Links nodes [lo, hi) top down. Returns false, having written nothing outside the range, at an
+// interior node whose children are not after it inside the range.
+bool link_range(Rotator& r, uint32_t lo, uint32_t hi) {
     for (uint32_t i = lo; i < hi; ++i) {
-        const Node& n = nodes[i];
+        const Node& n = r.nodes[i];
         if (!n.is_leaf() && (n.first <= i || n.first + 1 >= hi)) return false;
+        r.link(i);
     }
     return true;
 }
@@ -179,18 +181,19 @@ Rotator::Tally rotate_parallel(Rotator& r, const Bvh& bvh) {
     if (n < refit_detail::kParallelNodes) return rotate_serial(r, n);
     const refit_detail::Plan plan(bvh);
     if (!plan.ok) return rotate_serial(r, n);
+    for (size_t k = 0; k < plan.top_count; ++k) r.link(plan.top[k]);
+    // Linking writes only the workspace, so a range found open leaves the serial pass to start
+    // afresh.
     std::atomic<bool> closed = true;
     tbb::parallel_for(size_t(0), plan.task_count, [&](size_t t) {
-        if (!closed_range(bvh.nodes.data(), plan.task_lo[t], plan.task_hi[t])) closed = false;
+        if (!link_range(r, plan.task_lo[t], plan.task_hi[t])) closed = false;
     });
     if (!closed) return rotate_serial(r, n);
-    for (size_t k = 0; k < plan.top_count; ++k) r.link(plan.top[k]);
     std::array<Rotator::Tally, refit_detail::kTopNodes / 2 + 1> tallies{};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, plan.task_count, 1),
                       [&](const tbb::blocked_range<size_t>& range) {
                           for (size_t t = range.begin(); t < range.end(); ++t) {
                               const uint32_t lo = plan.task_lo[t], hi = plan.task_hi[t];
-                              for (uint32_t i = lo; i < hi; ++i) r.link(i);
                               for (uint32_t i = hi; i-- > lo;) r.rotate(i, tallies[t]);
                           }
                       });
