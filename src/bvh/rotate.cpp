@@ -68,8 +68,8 @@ struct Rotator {
 
     double area(uint32_t k) const { return nodes[k].box().area(); }
 
-    // The box and area of an interior node with children c0, c1, in refit's order of union, so
-    // that a later refit computes the same bits.
+    // The area of the union of c0's and c1's boxes, taken in refit's order as every new box is,
+    // so that a later refit computes the same bits.
     double union_area(uint32_t c0, uint32_t c1) const {
         Aabb box = nodes[c0].box();
         box.grow(nodes[c1].box());
@@ -86,7 +86,7 @@ struct Rotator {
         height[m] = 1 + std::max(height[c0], height[c1]);
     }
 
-    // Node i's children with one kid slot of theirs replaced.
+    // `parent`'s children with the one in `slot` replaced by `with`.
     std::array<uint32_t, 2> replaced(uint32_t parent, int slot, uint32_t with) const {
         std::array<uint32_t, 2> k = kids[parent];
         k[slot] = with;
