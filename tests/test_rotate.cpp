@@ -9,6 +9,7 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cstring>
+#include <ctime>
 #include <numeric>
 #include <random>
 #include <tuple>
@@ -394,19 +395,31 @@ double interior_sah(const Bvh& bvh) {
     return cost;
 }
 
+double thread_cpu_ms() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return 1e3 * double(ts.tv_sec) + 1e-6 * double(ts.tv_nsec);
+}
+
 // The least of `runs` timings of f(copy) on a fresh copy of `tree` each time, in ms, on at most
-// `threads` threads: the least is what a loaded machine disturbs least.
+// `threads` threads: the least is what a loaded machine disturbs least. Also the calling thread's
+// CPU time, all of the work on one thread, which waiting for a core does not count.
+struct Timing {
+    double wall = 1e300, cpu = 1e300;
+};
 template <class F>
-double least_ms(const Bvh& tree, int threads, int runs, F&& f) {
+Timing least_ms(const Bvh& tree, int threads, int runs, F&& f) {
     tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
-    double best = 1e300;
+    Timing best;
     for (int r = 0; r < runs; ++r) {
         Bvh copy = tree;
         const auto t0 = std::chrono::steady_clock::now();
+        const double c0 = thread_cpu_ms();
         f(copy);
-        best = std::min(
-            best, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                      .count());
+        best.cpu = std::min(best.cpu, thread_cpu_ms() - c0);
+        best.wall = std::min(best.wall, std::chrono::duration<double, std::milli>(
+                                            std::chrono::steady_clock::now() - t0)
+                                            .count());
     }
     return best;
 }
@@ -466,12 +479,15 @@ TEST_CASE("rotate: SAH cost and time of refit, refit + rotate and rebuild on an 
             // Timings of the last frame's refit tree: refit, and rotate (whose workspace is
             // warm, as it is frame after frame).
             for (int threads : {1, 2}) {
-                const double refit_ms =
+                const Timing refit_ms =
                     least_ms(refit_only, threads, 5, [&](Bvh& b) { refit(b, mesh); });
-                const double rotate_ms =
+                const Timing rotate_ms =
                     least_ms(refit_only, threads, 5, [&](Bvh& b) { rotate_tree(b, ws); });
-                WARN(threads << " thread(s), least of 5: refit " << refit_ms << " ms, rotate "
-                             << rotate_ms << " ms");
+                WARN(threads << " thread(s), least of 5: refit " << refit_ms.wall << " ms, rotate "
+                             << rotate_ms.wall << " ms");
+                if (threads == 1)
+                    WARN("  CPU time on one thread: refit " << refit_ms.cpu << " ms, rotate "
+                                                            << rotate_ms.cpu << " ms");
             }
         }
 }
