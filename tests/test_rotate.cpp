@@ -489,5 +489,19 @@ TEST_CASE("rotate: SAH cost and time of refit, refit + rotate and rebuild on an 
                     WARN("  CPU time on one thread: refit " << refit_ms.cpu << " ms, rotate "
                                                             << rotate_ms.cpu << " ms");
             }
+            // The renderer's refit (with the trace tree) of the refit and the rotated tree: a
+            // rotated tree's leaves no longer meet their triangles in increasing order.
+            for (Bvh* tree : {&refit_only, &rotated}) {
+                MeshTraceTree trace = make_trace_tree(*tree, mesh);
+                tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+                double best = 1e300;
+                for (int r = 0; r < 5; ++r) {
+                    const double c0 = thread_cpu_ms();
+                    refit_mesh_tree(*tree, trace, mesh);
+                    best = std::min(best, thread_cpu_ms() - c0);
+                }
+                WARN("  refit_mesh_tree CPU time, " << (tree == &rotated ? "rotated" : "refit")
+                                                    << " tree: " << best << " ms");
+            }
         }
 }
