@@ -38,8 +38,9 @@ struct RotateStats {
 // leaves the tree untouched where no swap would; leaves keep their primitive ranges and boxes,
 // every interior box stays the exact union of its children's, and the output is laid out as the
 // builder lays out a tree (children after parents, each node's descendants in one range from its
-// first child). The tree's depth grows past neither its input depth nor kRotateMaxLevels.
-// Deterministic: the same tree gives the same output on any thread count.
+// first child). The output is no deeper than the larger of the input's depth and kRotateMaxLevels.
+// Deterministic: the same tree gives the same output on any thread count. A call that swaps
+// trades bvh.nodes' buffer with the workspace's, so pointers into the nodes do not survive it.
 RotateStats rotate_tree(Bvh& bvh, RotateWorkspace& ws);
 
 }  // namespace dr
