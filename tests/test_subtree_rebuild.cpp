@@ -4,6 +4,7 @@
 // the thread count.
 #include <tbb/global_control.h>
 
+#include <array>
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
@@ -22,9 +23,10 @@ using drtest::same_bits;
 
 namespace {
 
-// Rest positions moved by a twist about y and a per-triangle flight, both scaled by `amount`.
-// On an unwelded mesh the triangles fly apart; on a welded one every vertex flies its own way.
-void deform(TriangleMesh& m, float amount, uint32_t seed) {
+// Rest positions moved by a twist about y, scaled by `amount`, and a per-vertex flight, scaled by
+// `amount * fly`. On an unwelded mesh the triangles fly apart; on a welded one every vertex flies
+// its own way.
+void deform(TriangleMesh& m, float amount, uint32_t seed, float fly = 1.f) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<float> u(-1.f, 1.f);
     std::vector<glm::vec3> offset(m.rest.size());
@@ -32,7 +34,8 @@ void deform(TriangleMesh& m, float amount, uint32_t seed) {
     for (size_t i = 0; i < m.rest.size(); ++i) {
         const glm::vec3 p = m.rest[i];
         const float a = amount * 2.f * p.y, c = std::cos(a), s = std::sin(a);
-        m.current[i] = glm::vec3{c * p.x - s * p.z, p.y, s * p.x + c * p.z} + amount * offset[i];
+        m.current[i] =
+            glm::vec3{c * p.x - s * p.z, p.y, s * p.x + c * p.z} + amount * fly * offset[i];
     }
 }
 
@@ -100,6 +103,28 @@ size_t inexact_boxes(const Bvh& bvh, const TriangleMesh& mesh) {
     return bad;
 }
 
+// Nodes whose subtree is not exactly the node and the range of 2L - 2 after its first child.
+size_t scattered_subtrees(const Bvh& bvh) {
+    size_t bad = 0;
+    for (uint32_t i = 0; i < bvh.nodes.size(); ++i) {
+        const Subtree s = subtree_of(bvh, i);
+        std::vector<uint32_t> seen;
+        std::vector<uint32_t> stack{i};
+        while (!stack.empty()) {
+            const uint32_t k = stack.back();
+            stack.pop_back();
+            if (k != i) seen.push_back(k);
+            if (!bvh.nodes[k].is_leaf())
+                stack.insert(stack.end(), {bvh.nodes[k].first, bvh.nodes[k].first + 1});
+        }
+        std::sort(seen.begin(), seen.end());
+        bool ok = seen.size() == s.hi - s.lo;
+        for (size_t k = 0; ok && k < seen.size(); ++k) ok = seen[k] == s.lo + k;
+        bad += !ok;
+    }
+    return bad;
+}
+
 std::vector<uint32_t> sorted(std::vector<uint32_t> v) {
     std::sort(v.begin(), v.end());
     return v;
@@ -128,6 +153,7 @@ bool check_rebuild(Bvh& bvh, uint32_t root, const TriangleMesh& mesh, const Buil
     CHECK(now.prims == sub.prims);
     CHECK(sorted(bvh.prims) == sorted(before.prims));
     CHECK(inexact_boxes(bvh, mesh) == 0);
+    CHECK(scattered_subtrees(bvh) == 0);
     return true;
 }
 
@@ -269,6 +295,7 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
             const Bvh at_rest = bvh;
             SubtreeQuality q;
             q.min_prims = 32;
+            q.top_units = 0;  // no top treelet, which would move the roots checked here
             record_subtree_quality(bvh, q);
             BuildWorkspace ws;
             uint32_t total = 0;
@@ -281,6 +308,7 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
                 const SubtreeRebuildStats stats =
                     rebuild_degraded_subtrees(bvh, boxes, growth, options, ws, q);
                 REQUIRE(stats.subtrees == q.rebuilt.size());
+                CHECK(stats.top_units == 0);
                 std::vector<Subtree> subs;
                 uint32_t prims = 0;
                 for (uint32_t root : q.rebuilt) {
@@ -310,6 +338,72 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
     }
 }
 
+namespace {
+
+// The leaves, which a top treelet rebuild moves but never changes, by their first prim slot.
+std::vector<std::pair<uint32_t, float>> leaves_with_quality(const Bvh& bvh,
+                                                            const SubtreeQuality& q) {
+    std::vector<std::pair<uint32_t, float>> out;
+    for (uint32_t i = 0; i < bvh.nodes.size(); ++i)
+        if (bvh.nodes[i].is_leaf()) out.emplace_back(bvh.nodes[i].first, q.at_build[i]);
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+std::vector<std::array<uint8_t, sizeof(Node)>> leaf_bytes(const Bvh& bvh) {
+    std::vector<std::array<uint8_t, sizeof(Node)>> out;
+    for (const Node& n : bvh.nodes)
+        if (n.is_leaf()) {
+            out.emplace_back();
+            std::memcpy(out.back().data(), &n, sizeof(Node));
+        }
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+}  // namespace
+
+TEST_CASE("a top treelet rebuild moves whole subtrees and keeps every prim slot", "[partial]") {
+    size_t done = 0;
+    for (TestMesh& tm : deforming_meshes()) {
+        for (uint32_t units : {1u, 2u, 3u, 17u, 200u, 100000u}) {
+            INFO(tm.name << ", " << units << " units");
+            tm.mesh.current = tm.mesh.rest;
+            Bvh bvh = build_bvh(tm.mesh);
+            SubtreeQuality q;
+            record_subtree_quality(bvh, q);
+            deform(tm.mesh, 0.9f, 3);
+            refit(bvh, tm.mesh);
+            const Bvh before = bvh;
+            const auto quality_before = leaves_with_quality(bvh, q);
+            BuildWorkspace ws;
+            const uint32_t got = rebuild_top_treelet(bvh, units, ws, q);
+            const uint32_t leaves = uint32_t(leaf_bytes(before).size());
+            if (got == 0) {
+                CHECK(same_bits(bvh, before));
+                CHECK(leaves_with_quality(bvh, q) == quality_before);
+                continue;
+            }
+            ++done;
+            CHECK(got == std::min(std::max(units, 2u), leaves));
+            CHECK(compute_metrics(bvh).sah_cost < compute_metrics(before).sah_cost);
+            const std::vector<Aabb> boxes = triangle_boxes(tm.mesh);
+            CHECK(validate(bvh, boxes).empty());
+            CHECK(bvh.nodes.size() == before.nodes.size());
+            CHECK(bvh.prims == before.prims);
+            CHECK(leaf_bytes(bvh) == leaf_bytes(before));
+            CHECK(leaves_with_quality(bvh, q) == quality_before);
+            CHECK(inexact_boxes(bvh, tm.mesh) == 0);
+            CHECK(scattered_subtrees(bvh) == 0);
+            CHECK(q.at_build[0] == Approx(oracle_ratio(bvh, 0)).epsilon(1e-5));
+            deform(tm.mesh, 1.4f, 8);
+            refit(bvh, tm.mesh);
+            CHECK(inexact_boxes(bvh, tm.mesh) == 0);
+        }
+    }
+    CHECK(done > 6);
+}
+
 TEST_CASE("partial rebuilds keep the SAH cost below refit alone's on a degrading mesh",
           "[partial]") {
     for (TestMesh& tm : deforming_meshes()) {
@@ -321,8 +415,10 @@ TEST_CASE("partial rebuilds keep the SAH cost below refit alone's on a degrading
         q.min_prims = 32;
         record_subtree_quality(partial, q);
         BuildWorkspace ws;
+        // A welded mesh twists, a soup's triangles fly apart: either degrades frame by frame.
+        const float fly = tm.name.starts_with("soup") ? 1.f : 0.02f;
         for (int frame = 1; frame <= 6; ++frame) {
-            deform(tm.mesh, 0.25f * float(frame), 3);
+            deform(tm.mesh, 0.25f * float(frame), 3, fly);
             refit(refit_only, tm.mesh);
             refit(partial, tm.mesh);
             rebuild_degraded_subtrees(partial, triangle_boxes(tm.mesh), 1.2, {}, ws, q);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "geom/mesh.h"
@@ -27,15 +28,18 @@ void sweep_node(const Bvh& bvh, size_t i, SubtreeQuality& q) {
     if (n.is_leaf()) {
         q.cost[i] = area * n.count;
         q.prims[i] = n.count;
+        q.leaves[i] = 1;
     } else {
         q.cost[i] = area + q.cost[n.first] + q.cost[n.first + 1];
         q.prims[i] = q.prims[n.first] + q.prims[n.first + 1];
+        q.leaves[i] = q.leaves[n.first] + q.leaves[n.first + 1];
     }
 }
 
 void sweep_all(const Bvh& bvh, SubtreeQuality& q) {
     q.cost.resize(bvh.nodes.size());
     q.prims.resize(bvh.nodes.size());
+    q.leaves.resize(bvh.nodes.size());
     for (size_t i = bvh.nodes.size(); i-- > 0;) sweep_node(bvh, i, q);
 }
 
@@ -320,16 +324,29 @@ void lay_out(Bvh& bvh, uint32_t root, uint32_t lo, SubtreeScratch& s) {
     }
 }
 
-// The rebuild of one subtree without its ancestors' boxes; returns its leaf count, 0 if it was
-// left as it was.
+// The unnormalised SAH cost of the local tree.
+double local_cost(SubtreeScratch& s) {
+    s.tree_cost.resize(s.tree.size());
+    for (size_t t = s.tree.size(); t-- > 0;) {
+        const Node& n = s.tree[t];
+        const double a = n.box().area();
+        s.tree_cost[t] =
+            n.is_leaf() ? a * n.count : a + s.tree_cost[n.first] + s.tree_cost[n.first + 1];
+    }
+    return s.tree_cost[0];
+}
+
+// The rebuild of one subtree without its ancestors' boxes, kept only if its unnormalised SAH
+// cost is below `to_beat`; returns its leaf count, 0 if it was left as it was.
 uint32_t rebuild_in_place(Bvh& bvh, uint32_t root, std::span<const Aabb> prim_boxes,
-                          const BuildOptions& options, BuildWorkspace& workspace,
-                          SubtreeScratch& s) {
+                          const BuildOptions& options, BuildWorkspace& workspace, SubtreeScratch& s,
+                          double to_beat) {
     if (root >= bvh.nodes.size()) return 0;
     const Node node = bvh.nodes[root];
     if (node.is_leaf() || node.first <= root) return 0;
     const uint32_t leaves = gather(bvh, root, s);
     if (leaves == 0 || !build_local(prim_boxes, leaves, options, workspace, s)) return 0;
+    if (!(local_cost(s) < to_beat)) return 0;
     lay_out(bvh, root, node.first, s);
     for (uint32_t i = node.first + 2 * leaves - 2; i-- > node.first;)
         recompute_box(bvh, i, prim_boxes);
@@ -369,6 +386,84 @@ void find_candidates(const Bvh& bvh, double growth, uint32_t budget, SubtreeQual
     });
 }
 
+// The cut below a top treelet: the largest nodes opened from the root down (ties to the lower
+// index) until `units` nodes lie below the opened ones, or only leaves do; into s.ids, ascending.
+// Returns the opened nodes' summed area: the old top's share of the unnormalised SAH cost.
+double choose_units(const Bvh& bvh, uint32_t units, const SubtreeQuality& q, SubtreeScratch& s) {
+    double opened = 0;
+    s.heap.assign({{double(q.prims[0]), ~0u}});
+    s.ids.clear();  // leaves reached, which cannot open
+    while (!s.heap.empty() && s.heap.size() + s.ids.size() < units) {
+        std::pop_heap(s.heap.begin(), s.heap.end());
+        const uint32_t i = ~s.heap.back().second;
+        s.heap.pop_back();
+        const Node& n = bvh.nodes[i];
+        if (n.is_leaf()) {
+            s.ids.push_back(i);
+            continue;
+        }
+        opened += n.box().area();
+        for (uint32_t c : {n.first, n.first + 1}) {
+            s.heap.emplace_back(double(q.prims[c]), ~c);
+            std::push_heap(s.heap.begin(), s.heap.end());
+        }
+    }
+    for (const auto& h : s.heap) s.ids.push_back(~h.second);
+    std::sort(s.ids.begin(), s.ids.end());
+    return opened;
+}
+
+// Copies the subtree that was at `from` (root and descendant range, from s.old_nodes) to root
+// `slot` and descendants from `desc`; its leaves keep their prim slots.
+void move_unit(Bvh& bvh, uint32_t from, uint32_t slot, uint32_t desc, SubtreeQuality& q,
+               bool with_quality) {
+    const SubtreeScratch& s = q.scratch;
+    Node root = s.old_nodes[from];
+    if (with_quality) q.at_build[slot] = s.old_quality[from];
+    if (root.is_leaf()) {
+        bvh.nodes[slot] = root;
+        return;
+    }
+    const uint32_t lo = root.first, size = 2 * q.leaves[from] - 2;
+    root.first = desc;
+    bvh.nodes[slot] = root;
+    for (uint32_t k = 0; k < size; ++k) {
+        Node n = s.old_nodes[lo + k];
+        if (!n.is_leaf()) n.first = n.first - lo + desc;
+        bvh.nodes[desc + k] = n;
+        if (with_quality) q.at_build[desc + k] = s.old_quality[lo + k];
+    }
+}
+
+// Lays the top treelet (s.local over the units s.ids) out from the root, each unit moved whole
+// to where its leaf lands; the top's own slots go into s.path.
+void lay_out_top(Bvh& bvh, SubtreeQuality& q, bool with_quality) {
+    SubtreeScratch& s = q.scratch;
+    const std::vector<Node>& top = s.local.nodes;
+    s.leaf_count.resize(top.size());
+    for (size_t t = top.size(); t-- > 0;)
+        s.leaf_count[t] = top[t].is_leaf()
+                              ? q.leaves[s.ids[s.local.prims[top[t].first]]]
+                              : s.leaf_count[top[t].first] + s.leaf_count[top[t].first + 1];
+    s.path.clear();
+    s.place.assign({0, 0, 1});
+    while (!s.place.empty()) {
+        const uint32_t desc = s.place.back(), slot = s.place[s.place.size() - 2],
+                       t = s.place[s.place.size() - 3];
+        s.place.resize(s.place.size() - 3);
+        const Node& n = top[t];
+        if (n.is_leaf()) {
+            move_unit(bvh, s.ids[s.local.prims[n.first]], slot, desc, q, with_quality);
+            continue;
+        }
+        bvh.nodes[slot].first = desc;
+        bvh.nodes[slot].count = 0;
+        s.path.push_back(slot);
+        s.place.insert(s.place.end(), {n.first, desc, desc + 2});
+        s.place.insert(s.place.end(), {n.first + 1, desc + 1, desc + 2 * s.leaf_count[n.first]});
+    }
+}
+
 }  // namespace
 
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q) {
@@ -383,7 +478,9 @@ bool rebuild_subtree(Bvh& bvh, uint32_t root, std::span<const Aabb> prim_boxes,
                      SubtreeScratch& scratch) {
     check_build_options(options);
     if (root >= bvh.nodes.size() || !find_path(bvh, root, scratch.path)) return false;
-    if (rebuild_in_place(bvh, root, prim_boxes, options, workspace, scratch) == 0) return false;
+    const double any = std::numeric_limits<double>::infinity();
+    if (rebuild_in_place(bvh, root, prim_boxes, options, workspace, scratch, any) == 0)
+        return false;
     for (size_t k = scratch.path.size(); k-- > 0;) recompute_box(bvh, scratch.path[k], prim_boxes);
     return true;
 }
@@ -401,6 +498,8 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
         return stats;
     }
     sweep_all(bvh, q);
+    const bool top_degraded =
+        q.cost[0] > growth * double(q.at_build[0]) * double(bvh.nodes[0].box().area());
     const uint32_t budget = uint32_t(q.max_share * double(bvh.prims.size()));
     find_candidates(bvh, growth, budget, q);
     q.ancestors.clear();
@@ -412,7 +511,7 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
         if (!find_path(bvh, root, q.scratch.path)) continue;
         const uint32_t lo = bvh.nodes[root].first;
         const uint32_t leaves =
-            rebuild_in_place(bvh, root, prim_boxes, options, workspace, q.scratch);
+            rebuild_in_place(bvh, root, prim_boxes, options, workspace, q.scratch, q.cost[root]);
         if (leaves == 0) continue;
         record_range(bvh, root, lo, lo + 2 * leaves - 2, q);
         spent += q.prims[root];
@@ -426,7 +525,52 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
     std::sort(q.ancestors.begin(), q.ancestors.end(), std::greater<>());
     q.ancestors.erase(std::unique(q.ancestors.begin(), q.ancestors.end()), q.ancestors.end());
     for (uint32_t a : q.ancestors) recompute_box(bvh, a, prim_boxes);
+    if (top_degraded) stats.top_units = rebuild_top_treelet(bvh, q.top_units, workspace, q);
     return stats;
+}
+
+}  // namespace dr
+
+namespace dr {
+
+uint32_t rebuild_top_treelet(Bvh& bvh, uint32_t units, BuildWorkspace& workspace,
+                             SubtreeQuality& q) {
+    if (bvh.empty() || bvh.nodes[0].is_leaf() || units == 0) return 0;
+    sweep_all(bvh, q);
+    SubtreeScratch& s = q.scratch;
+    const double old_top = choose_units(bvh, std::max(units, 2u), q, s);
+    s.boxes.resize(s.ids.size());
+    for (size_t k = 0; k < s.ids.size(); ++k) s.boxes[k] = bvh.nodes[s.ids[k]].box();
+    BuildOptions one_a_leaf;  // every leaf of the treelet one unit: exactly as many leaves
+    one_a_leaf.leaf_size = 1;
+    build_bvh(s.boxes, one_a_leaf, workspace, s.local);
+    const bool with_quality = q.at_build.size() == bvh.nodes.size();
+    s.old_nodes.assign(bvh.nodes.begin(), bvh.nodes.end());
+    if (with_quality) s.old_quality.assign(q.at_build.begin(), q.at_build.end());
+    lay_out_top(bvh, q, with_quality);
+    // Deepest first, so that every child's box is final before its parent's.
+    std::sort(s.path.begin(), s.path.end(), std::greater<>());
+    double new_top = 0;
+    for (uint32_t slot : s.path) {
+        Node& n = bvh.nodes[slot];
+        Aabb box = bvh.nodes[n.first].box();
+        box.grow(bvh.nodes[n.first + 1].box());
+        n.set_box(box);
+        new_top += box.area();
+    }
+    // The units' own costs are unchanged, so the tree's SAH cost changes by the top's alone:
+    // the SAH over units counts a unit of many primitives as one and can lose to the old top.
+    if (new_top >= old_top) {
+        bvh.nodes.assign(s.old_nodes.begin(), s.old_nodes.end());
+        if (with_quality) q.at_build.assign(s.old_quality.begin(), s.old_quality.end());
+        sweep_all(bvh, q);
+        return 0;
+    }
+    sweep_all(bvh, q);
+    if (with_quality)
+        for (uint32_t slot : s.path)
+            q.at_build[slot] = quality_ratio(q.cost[slot], bvh.nodes[slot].box().area());
+    return uint32_t(s.ids.size());
 }
 
 }  // namespace dr

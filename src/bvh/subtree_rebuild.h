@@ -27,8 +27,11 @@ struct SubtreeScratch {
     std::vector<uint32_t> order;      // positions in leaf order: tree leaves index into it
     std::vector<std::pair<double, uint32_t>> heap;
     std::vector<uint32_t> leaf_count;  // leaves below each node of `tree`
+    std::vector<double> tree_cost;     // unnormalised SAH cost below each node of `tree`
     std::vector<uint32_t> place;       // (tree node, slot, descendants) triples for the layout
     std::vector<uint32_t> path;        // the ancestors of a subtree's root
+    std::vector<Node> old_nodes;       // the tree before a top treelet rebuild moves subtrees
+    std::vector<float> old_quality;    // their quality at build, moved with them
 };
 
 // Each node's subtree quality when it was last built: the SAH cost of its subtree (interior
@@ -41,11 +44,16 @@ struct SubtreeQuality {
     uint32_t min_prims = 256;
     // At most this share of the primitives is rebuilt per call, which bounds the call's time.
     double max_share = 0.25;
+    // A degraded root gets the top of its tree rebuilt over this many subtrees as units (0:
+    // never).
+    uint32_t top_units = 1024;
 
-    std::vector<uint32_t> rebuilt;  // the roots the last call rebuilt, in the order it did
+    std::vector<uint32_t>
+        rebuilt;  // roots the last call rebuilt, as indexed before its top treelet
 
-    std::vector<double> cost;     // current unnormalised subtree cost (sum of area * weight)
-    std::vector<uint32_t> prims;  // primitives under each node
+    std::vector<double> cost;      // current unnormalised subtree cost (sum of area * weight)
+    std::vector<uint32_t> prims;   // primitives under each node
+    std::vector<uint32_t> leaves;  // leaves under each node
     std::vector<std::pair<double, uint32_t>> candidates;
     std::vector<uint32_t> ancestors;
     SubtreeScratch scratch;
@@ -54,18 +62,21 @@ struct SubtreeQuality {
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q);
 
 struct SubtreeRebuildStats {
-    uint32_t subtrees = 0;  // subtrees rebuilt
-    uint32_t prims = 0;     // primitives under them
+    uint32_t subtrees = 0;   // subtrees rebuilt
+    uint32_t prims = 0;      // primitives under them
+    uint32_t top_units = 0;  // units of the top treelet rebuilt (0: the top was left as it was)
 };
 
 // After a refit: finds the top-most subtrees (never the root) whose quality ratio grew by more
 // than the factor `growth` since their build, prefers those whose share of the tree's SAH cost
-// grew most, rebuilds at most q.max_share of the primitives with build_bvh over each subtree's
-// current primitive boxes, writes each back into exactly its own node range and refits the nodes
-// above them. prim_boxes[i] is primitive i's current box (triangle_boxes in bvh/mesh_bvh.h); the
-// node boxes come out bit for bit what a refit computes. Deterministic for any thread count. A
-// tree whose quality was not recorded (sizes differ) gets it recorded and nothing rebuilt.
-// Throws InputError for a growth factor that is not a finite number >= 1.
+// grew most, and rebuilds at most q.max_share of the primitives: each with build_bvh over its
+// primitives' current boxes, kept only where that lowers its SAH cost, written back into exactly
+// its own node range and prim slots. Then refits the nodes above them, and if the root's ratio
+// grew by more than `growth`, rebuilds the top treelet over q.top_units units (below).
+// prim_boxes[i] is primitive i's current box (triangle_boxes in bvh/mesh_bvh.h); the node boxes
+// come out bit for bit what a refit computes. Deterministic for any thread count. A tree whose
+// quality was not recorded (sizes differ) gets it recorded and nothing rebuilt. Throws
+// InputError for a growth factor that is not a finite number >= 1.
 SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> prim_boxes,
                                               double growth, const BuildOptions& options,
                                               BuildWorkspace& workspace, SubtreeQuality& q);
@@ -77,5 +88,16 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
 bool rebuild_subtree(Bvh& bvh, uint32_t root, std::span<const Aabb> prim_boxes,
                      const BuildOptions& options, BuildWorkspace& workspace,
                      SubtreeScratch& scratch);
+
+// Rebuilds the top of the tree as a tree over `units` subtrees (fewer if the tree has fewer
+// leaves): the largest nodes are opened from the root down until there are that many, the nodes
+// above them are rebuilt by SAH over the subtrees' boxes as units, and each subtree moves, whole
+// and unchanged, to where the new top's layout puts it. This is a rebuild of the root's range:
+// nodes move, but no primitive slot does, and every box stays exact. The subtrees' quality at
+// build moves with them when q.at_build is sized for the tree; the top's is recorded. Returns
+// the number of units, or 0 with the tree as it was: for a tree of one leaf, for `units` 0, or
+// when the new top would not lower the tree's SAH cost.
+uint32_t rebuild_top_treelet(Bvh& bvh, uint32_t units, BuildWorkspace& workspace,
+                             SubtreeQuality& q);
 
 }  // namespace dr
