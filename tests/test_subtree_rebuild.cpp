@@ -515,7 +515,7 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 // SAH cost of refit alone, refit then partial rebuild, and a fresh build, frame by frame, with
 // the time of the partial rebuild and of the full build.
 void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerList& motion,
-                    double growth) {
+                    double growth, uint32_t top_units) {
     const anim::RestInfo rest = anim::measure_rest(mesh.rest);
     mesh.current = mesh.rest;
     BuildWorkspace ws, fresh_ws;
@@ -523,10 +523,13 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
     rebuild_bvh(refit_only, mesh, {}, ws);
     partial = refit_only;
     SubtreeQuality q;
+    q.top_units = top_units;
     record_subtree_quality(partial, q);
-    std::printf("%s: %zu triangles, growth %.2f\n", name, mesh.triangle_count(), growth);
+    std::printf("%s: %zu triangles, growth %.2f, top units %u\n", name, mesh.triangle_count(),
+                growth, top_units);
     std::printf(
-        "frame  refit SAH  partial SAH  fresh SAH  partial ms  subtrees  prims  build ms\n");
+        "frame  refit SAH  partial SAH  fresh SAH  partial ms  subtrees  prims  top units  build "
+        "ms\n");
     for (int frame = 1; frame <= 8; ++frame) {
         anim::deform(mesh.rest, rest, motion, 0.125f * float(frame), mesh.current);
         refit(refit_only, mesh);
@@ -538,9 +541,10 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
         t0 = std::chrono::steady_clock::now();
         build_bvh(boxes, {}, fresh_ws, fresh);
         const double build_ms = ms_since(t0);
-        std::printf("%5d  %9.1f  %11.1f  %9.1f  %10.1f  %8u  %6u  %8.1f\n", frame,
+        std::printf("%5d  %9.1f  %11.1f  %9.1f  %10.1f  %8u  %6u  %9u  %8.1f\n", frame,
                     compute_metrics(refit_only).sah_cost, compute_metrics(partial).sah_cost,
-                    compute_metrics(fresh).sah_cost, partial_ms, s.subtrees, s.prims, build_ms);
+                    compute_metrics(fresh).sah_cost, partial_ms, s.subtrees, s.prims, s.top_units,
+                    build_ms);
     }
 }
 
@@ -550,16 +554,17 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
 TEST_CASE("partial rebuild figures on a subdivided armadillo", "[.partial_figures]") {
     const std::string path = std::string(DEFORMRAY_SOURCE_DIR) + "/assets/meshes/armadillo.off";
     const TriangleMesh mesh = loop_subdivide(load_mesh(path), 2, path);
-    for (double growth : {1.3, 2.0}) {
+    const std::pair<double, uint32_t> runs[] = {{1.15, 1024}, {1.3, 1024}, {2.0, 1024}, {1.3, 0}};
+    for (const auto& [growth, top_units] : runs) {
         anim::DeformerList twist;
         twist.push_back(anim::make_twist(
             {3.f / std::max(1e-3f, anim::measure_rest(mesh.rest).extent().y), 0.25f, 1}));
-        measure_motion("twist", mesh, twist, growth);
+        measure_motion("twist", mesh, twist, growth, top_units);
         const TriangleMesh loose = anim::unweld(mesh);
         anim::DeformerList explode;
         anim::ExplodeParams p;
         p.speed = 0.2f * glm::length(anim::measure_rest(mesh.rest).extent());
         explode.push_back(anim::make_explode(p, loose));
-        measure_motion("explode", loose, explode, growth);
+        measure_motion("explode", loose, explode, growth, top_units);
     }
 }

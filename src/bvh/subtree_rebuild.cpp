@@ -485,54 +485,6 @@ bool rebuild_subtree(Bvh& bvh, uint32_t root, std::span<const Aabb> prim_boxes,
     return true;
 }
 
-SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> prim_boxes,
-                                              double growth, const BuildOptions& options,
-                                              BuildWorkspace& workspace, SubtreeQuality& q) {
-    check_growth(growth);
-    check_build_options(options);
-    SubtreeRebuildStats stats;
-    q.rebuilt.clear();
-    if (bvh.empty()) return stats;
-    if (q.at_build.size() != bvh.nodes.size()) {
-        record_subtree_quality(bvh, q);
-        return stats;
-    }
-    sweep_all(bvh, q);
-    const bool top_degraded =
-        q.cost[0] > growth * double(q.at_build[0]) * double(bvh.nodes[0].box().area());
-    const uint32_t budget = uint32_t(q.max_share * double(bvh.prims.size()));
-    find_candidates(bvh, growth, budget, q);
-    q.ancestors.clear();
-    q.rebuilt.clear();
-    uint32_t spent = 0;
-    for (const auto& candidate : q.candidates) {
-        const uint32_t root = candidate.second;
-        if (spent + q.prims[root] > budget) continue;
-        if (!find_path(bvh, root, q.scratch.path)) continue;
-        const uint32_t lo = bvh.nodes[root].first;
-        const uint32_t leaves =
-            rebuild_in_place(bvh, root, prim_boxes, options, workspace, q.scratch, q.cost[root]);
-        if (leaves == 0) continue;
-        record_range(bvh, root, lo, lo + 2 * leaves - 2, q);
-        spent += q.prims[root];
-        ++stats.subtrees;
-        q.rebuilt.push_back(root);
-        stats.prims += q.prims[root];
-        q.ancestors.insert(q.ancestors.end(), q.scratch.path.begin(), q.scratch.path.end());
-    }
-    // Deepest first: children come after their parents, so a higher index is never an ancestor
-    // of a lower one.
-    std::sort(q.ancestors.begin(), q.ancestors.end(), std::greater<>());
-    q.ancestors.erase(std::unique(q.ancestors.begin(), q.ancestors.end()), q.ancestors.end());
-    for (uint32_t a : q.ancestors) recompute_box(bvh, a, prim_boxes);
-    if (top_degraded) stats.top_units = rebuild_top_treelet(bvh, q.top_units, workspace, q);
-    return stats;
-}
-
-}  // namespace dr
-
-namespace dr {
-
 uint32_t rebuild_top_treelet(Bvh& bvh, uint32_t units, BuildWorkspace& workspace,
                              SubtreeQuality& q) {
     if (bvh.empty() || bvh.nodes[0].is_leaf() || units == 0) return 0;
@@ -571,6 +523,49 @@ uint32_t rebuild_top_treelet(Bvh& bvh, uint32_t units, BuildWorkspace& workspace
         for (uint32_t slot : s.path)
             q.at_build[slot] = quality_ratio(q.cost[slot], bvh.nodes[slot].box().area());
     return uint32_t(s.ids.size());
+}
+
+SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> prim_boxes,
+                                              double growth, const BuildOptions& options,
+                                              BuildWorkspace& workspace, SubtreeQuality& q) {
+    check_growth(growth);
+    check_build_options(options);
+    SubtreeRebuildStats stats;
+    q.rebuilt.clear();
+    if (bvh.empty()) return stats;
+    if (q.at_build.size() != bvh.nodes.size()) {
+        record_subtree_quality(bvh, q);
+        return stats;
+    }
+    sweep_all(bvh, q);
+    const bool top_degraded =
+        q.cost[0] > growth * double(q.at_build[0]) * double(bvh.nodes[0].box().area());
+    const uint32_t budget = uint32_t(q.max_share * double(bvh.prims.size()));
+    find_candidates(bvh, growth, budget, q);
+    q.ancestors.clear();
+    uint32_t spent = 0;
+    for (const auto& candidate : q.candidates) {
+        const uint32_t root = candidate.second;
+        if (spent + q.prims[root] > budget) continue;
+        if (!find_path(bvh, root, q.scratch.path)) continue;
+        const uint32_t lo = bvh.nodes[root].first;
+        const uint32_t leaves =
+            rebuild_in_place(bvh, root, prim_boxes, options, workspace, q.scratch, q.cost[root]);
+        if (leaves == 0) continue;
+        record_range(bvh, root, lo, lo + 2 * leaves - 2, q);
+        spent += q.prims[root];
+        ++stats.subtrees;
+        q.rebuilt.push_back(root);
+        stats.prims += q.prims[root];
+        q.ancestors.insert(q.ancestors.end(), q.scratch.path.begin(), q.scratch.path.end());
+    }
+    // Deepest first: children come after their parents, so a higher index is never an ancestor
+    // of a lower one.
+    std::sort(q.ancestors.begin(), q.ancestors.end(), std::greater<>());
+    q.ancestors.erase(std::unique(q.ancestors.begin(), q.ancestors.end()), q.ancestors.end());
+    for (uint32_t a : q.ancestors) recompute_box(bvh, a, prim_boxes);
+    if (top_degraded) stats.top_units = rebuild_top_treelet(bvh, q.top_units, workspace, q);
+    return stats;
 }
 
 }  // namespace dr

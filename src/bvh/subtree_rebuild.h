@@ -89,7 +89,8 @@ bool rebuild_subtree(Bvh& bvh, uint32_t root, std::span<const Aabb> prim_boxes,
                      const BuildOptions& options, BuildWorkspace& workspace,
                      SubtreeScratch& scratch);
 
-// Rebuilds the top of the tree as a tree over `units` subtrees (fewer if the tree has fewer
+// For a tree laid out as the contract says (every node's descendants in one range after its first
+// child): rebuilds the top of the tree as a tree over `units` subtrees (fewer if the tree has fewer
 // leaves): the largest nodes are opened from the root down until there are that many, the nodes
 // above them are rebuilt by SAH over the subtrees' boxes as units, and each subtree moves, whole
 // and unchanged, to where the new top's layout puts it. This is a rebuild of the root's range:
