@@ -395,7 +395,6 @@ TEST_CASE("a top treelet rebuild moves whole subtrees and keeps every prim slot"
             CHECK(leaves_with_quality(bvh, q) == quality_before);
             CHECK(inexact_boxes(bvh, tm.mesh) == 0);
             CHECK(scattered_subtrees(bvh) == 0);
-            CHECK(q.at_build[0] == Approx(oracle_ratio(bvh, 0)).epsilon(1e-5));
             deform(tm.mesh, 1.4f, 8);
             refit(bvh, tm.mesh);
             CHECK(inexact_boxes(bvh, tm.mesh) == 0);
@@ -439,16 +438,20 @@ TEST_CASE("a partially rebuilt tree traces as brute force does in every instruct
         Bvh bvh = build_bvh(tm.mesh);
         SubtreeQuality q;
         q.min_prims = 32;
+        q.top_units = 64;
         record_subtree_quality(bvh, q);
         BuildWorkspace ws;
-        uint32_t rebuilt = 0;
+        uint32_t rebuilt = 0, tops = 0;
         for (int frame = 1; frame <= 3; ++frame) {
             deform(tm.mesh, 0.3f * float(frame), 3);
             refit(bvh, tm.mesh);
-            rebuilt +=
-                rebuild_degraded_subtrees(bvh, triangle_boxes(tm.mesh), 1.3, {}, ws, q).subtrees;
+            const SubtreeRebuildStats s =
+                rebuild_degraded_subtrees(bvh, triangle_boxes(tm.mesh), 1.3, {}, ws, q);
+            rebuilt += s.subtrees;
+            tops += s.top_units > 0;
         }
         REQUIRE(rebuilt > 0);
+        CHECK(tops > 0);
         const std::vector<Ray> rays = tracetest::awkward_rays(tm.mesh, 1500, 21);
         const tracetest::BruteForce bf(tm.mesh, rays);
         CHECK(bf.hits > 100);
@@ -464,6 +467,7 @@ struct Run {
     Bvh bvh;
     std::vector<float> at_build;
     std::vector<uint32_t> rebuilt;
+    uint32_t tops = 0;
 };
 
 Run partial_run(int threads) {
@@ -472,13 +476,16 @@ Run partial_run(int threads) {
     Run run;
     run.bvh = build_bvh(mesh);
     SubtreeQuality q;
+    q.top_units = 256;
     record_subtree_quality(run.bvh, q);
     BuildWorkspace ws;
     for (int frame = 1; frame <= 3; ++frame) {
         deform(mesh, 0.1f * float(frame), 13);
         refit(run.bvh, mesh);
-        rebuild_degraded_subtrees(run.bvh, triangle_boxes(mesh), 1.2, {}, ws, q);
+        const SubtreeRebuildStats s =
+            rebuild_degraded_subtrees(run.bvh, triangle_boxes(mesh), 1.2, {}, ws, q);
         run.rebuilt.insert(run.rebuilt.end(), q.rebuilt.begin(), q.rebuilt.end());
+        run.tops += s.top_units;
     }
     run.at_build = q.at_build;
     return run;
@@ -490,6 +497,8 @@ TEST_CASE("partial rebuilds do not depend on the thread count", "[partial]") {
     const Run one = partial_run(1), two = partial_run(2);
     CHECK(!one.rebuilt.empty());
     CHECK(one.rebuilt == two.rebuilt);
+    CHECK(one.tops == two.tops);
+    CHECK(one.tops > 0);
     CHECK(same_bits(one.bvh, two.bvh));
     CHECK(one.at_build == two.at_build);
 }
@@ -554,7 +563,7 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
 TEST_CASE("partial rebuild figures on a subdivided armadillo", "[.partial_figures]") {
     const std::string path = std::string(DEFORMRAY_SOURCE_DIR) + "/assets/meshes/armadillo.off";
     const TriangleMesh mesh = loop_subdivide(load_mesh(path), 2, path);
-    const std::pair<double, uint32_t> runs[] = {{1.15, 1024}, {1.3, 1024}, {2.0, 1024}, {1.3, 0}};
+    const std::pair<double, uint32_t> runs[] = {{1.15, 0}, {1.3, 0}, {2.0, 0}, {1.3, 1024}};
     for (const auto& [growth, top_units] : runs) {
         anim::DeformerList twist;
         twist.push_back(anim::make_twist(

@@ -464,6 +464,23 @@ void lay_out_top(Bvh& bvh, SubtreeQuality& q, bool with_quality) {
     }
 }
 
+// The new top's quality at build: its own nodes fresh, the units below it as they were built,
+// so that a unit that was degraded still counts as degraded from the nodes above it. The top's
+// slots are in s.path, deepest first; q.cost holds their build-time cost afterwards.
+void record_top(const Bvh& bvh, SubtreeQuality& q) {
+    const std::vector<uint32_t>& top = q.scratch.path;
+    auto built = [&](uint32_t c) {
+        if (std::binary_search(top.begin(), top.end(), c, std::greater<>())) return q.cost[c];
+        return double(q.at_build[c]) * double(bvh.nodes[c].box().area());
+    };
+    for (uint32_t slot : top) {
+        const Node& n = bvh.nodes[slot];
+        const double area = n.box().area();
+        q.cost[slot] = area + built(n.first) + built(n.first + 1);
+        q.at_build[slot] = quality_ratio(q.cost[slot], float(area));
+    }
+}
+
 }  // namespace
 
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q) {
@@ -519,9 +536,7 @@ uint32_t rebuild_top_treelet(Bvh& bvh, uint32_t units, BuildWorkspace& workspace
         return 0;
     }
     sweep_all(bvh, q);
-    if (with_quality)
-        for (uint32_t slot : s.path)
-            q.at_build[slot] = quality_ratio(q.cost[slot], bvh.nodes[slot].box().area());
+    if (with_quality) record_top(bvh, q);
     return uint32_t(s.ids.size());
 }
 
@@ -548,12 +563,12 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
         const uint32_t root = candidate.second;
         if (spent + q.prims[root] > budget) continue;
         if (!find_path(bvh, root, q.scratch.path)) continue;
+        spent += q.prims[root];  // an attempt costs its build even when it is not kept
         const uint32_t lo = bvh.nodes[root].first;
         const uint32_t leaves =
             rebuild_in_place(bvh, root, prim_boxes, options, workspace, q.scratch, q.cost[root]);
         if (leaves == 0) continue;
         record_range(bvh, root, lo, lo + 2 * leaves - 2, q);
-        spent += q.prims[root];
         ++stats.subtrees;
         q.rebuilt.push_back(root);
         stats.prims += q.prims[root];

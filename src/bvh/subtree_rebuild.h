@@ -44,9 +44,10 @@ struct SubtreeQuality {
     uint32_t min_prims = 256;
     // At most this share of the primitives is rebuilt per call, which bounds the call's time.
     double max_share = 0.25;
-    // A degraded root gets the top of its tree rebuilt over this many subtrees as units (0:
-    // never).
-    uint32_t top_units = 1024;
+    // A degraded root gets the top of its tree rebuilt over this many subtrees as units; 0, the
+    // default, never: on an exploding mesh it left a higher SAH cost a few frames on than
+    // subtree rebuilds alone (docs/performance.md).
+    uint32_t top_units = 0;
 
     std::vector<uint32_t>
         rebuilt;  // roots the last call rebuilt, as indexed before its top treelet
@@ -69,10 +70,11 @@ struct SubtreeRebuildStats {
 
 // After a refit: finds the top-most subtrees (never the root) whose quality ratio grew by more
 // than the factor `growth` since their build, prefers those whose share of the tree's SAH cost
-// grew most, and rebuilds at most q.max_share of the primitives: each with build_bvh over its
+// grew most, and tries at most q.max_share of the primitives: each with build_bvh over its
 // primitives' current boxes, kept only where that lowers its SAH cost, written back into exactly
-// its own node range and prim slots. Then refits the nodes above them, and if the root's ratio
-// grew by more than `growth`, rebuilds the top treelet over q.top_units units (below).
+// its own node range and prim slots. Then refits the nodes above them, and if q.top_units > 0
+// and the root's ratio grew by more than `growth`, rebuilds the top treelet over that many units
+// (below).
 // prim_boxes[i] is primitive i's current box (triangle_boxes in bvh/mesh_bvh.h); the node boxes
 // come out bit for bit what a refit computes. Deterministic for any thread count. A tree whose
 // quality was not recorded (sizes differ) gets it recorded and nothing rebuilt. Throws
