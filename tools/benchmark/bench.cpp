@@ -18,6 +18,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "base/stopwatch.h"
@@ -229,30 +230,37 @@ void print_row(size_t triangles, const Row& r) {
     std::fflush(stdout);  // rows of large meshes take a while: show each as it is done
 }
 
-// The median time of build_bvh alone over precomputed triangle boxes, reusing the tree's and a
-// workspace's memory (the first build, with fresh memory, left out): the builder's own cost.
-double builder_ms(const std::vector<Aabb>& boxes, BuildOptions options, SplitStrategy s,
-                  const Args& a) {
-    options.strategy = s;
-    std::vector<double> ms;
-    Bvh bvh;
-    BuildWorkspace workspace;
+// build_bvh alone over precomputed triangle boxes, reusing a tree's and a workspace's memory:
+// the builder's own cost. Builds with `options` and with SAH's alternate, so that a change in the
+// machine's load falls on both; returns the median of each, the first builds (fresh memory) left
+// out.
+std::pair<double, double> builder_ms(const std::vector<Aabb>& boxes, const BuildOptions& options,
+                                     const Args& a) {
+    BuildOptions sah = options;
+    sah.strategy = SplitStrategy::sah;
+    std::vector<double> own_ms, sah_ms;
+    Bvh own_tree, sah_tree;
+    BuildWorkspace own_ws, sah_ws;
     for (int r = 0; r <= a.runs; ++r) {
-        Stopwatch clock;
-        build_bvh(boxes, options, workspace, bvh);
-        ms.push_back(clock.ms());
+        Stopwatch own_clock;
+        build_bvh(boxes, options, own_ws, own_tree);
+        own_ms.push_back(own_clock.ms());
+        Stopwatch sah_clock;
+        build_bvh(boxes, sah, sah_ws, sah_tree);
+        sah_ms.push_back(sah_clock.ms());
     }
-    ms.erase(ms.begin());
-    return median(ms);
+    own_ms.erase(own_ms.begin());
+    sah_ms.erase(sah_ms.begin());
+    return {median(own_ms), median(sah_ms)};
 }
 
 // One line comparing `row`'s builder with SAH: the builder alone, the whole rebuild (boxes,
 // binary tree, trace tree) and the SAH cost, each with its ratio to SAH's.
 void print_comparison(const TriangleMesh& mesh, SplitStrategy s, const Row& row, const Row& sah,
                       const Args& a) {
-    const std::vector<Aabb> boxes = triangle_boxes(mesh);
-    const double own = builder_ms(boxes, a.options, s, a);
-    const double base = builder_ms(boxes, a.options, SplitStrategy::sah, a);
+    BuildOptions options = a.options;
+    options.strategy = s;
+    const auto [own, base] = builder_ms(triangle_boxes(mesh), options, a);
     std::printf(
         "%10s  %s against sah: build_bvh %.2f / %.2f ms = %.3fx, whole rebuild %.2f / %.2f ms = "
         "%.3fx, SAH cost %.2f / %.2f = %.3fx\n",
@@ -304,7 +312,11 @@ double peak_rss_bytes() {
 
 int run(const Args& a) {
     check_build_options(a.options);
-    if (!a.builder.empty()) parse_split_strategy(a.builder);
+    try {
+        if (!a.builder.empty()) parse_split_strategy(a.builder);
+    } catch (const InputError& e) {
+        throw InputError(std::string("--builder: ") + e.what());
+    }
     const std::vector<uint64_t> sizes = parse_sizes(a.sizes);
     std::unique_ptr<tbb::global_control> limit;
     if (a.threads > 0)
