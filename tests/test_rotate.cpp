@@ -9,6 +9,7 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cstring>
+#include <ctime>
 #include <numeric>
 #include <random>
 #include <tuple>
@@ -116,6 +117,22 @@ std::vector<std::tuple<uint32_t, uint32_t, std::string>> leaves_of(const Bvh& bv
     return out;
 }
 
+// The same tree laid out breadth-first: children after parents, but a subtree's nodes scattered.
+Bvh breadth_first(const Bvh& tree) {
+    Bvh out;
+    out.prims = tree.prims;
+    out.nodes.push_back(tree.nodes[0]);
+    for (size_t k = 0; k < out.nodes.size(); ++k) {
+        Node node = out.nodes[k];  // `first` still indexes `tree`
+        if (node.is_leaf()) continue;
+        out.nodes.push_back(tree.nodes[node.first]);
+        out.nodes.push_back(tree.nodes[node.first + 1]);
+        node.first = uint32_t(out.nodes.size() - 2);
+        out.nodes[k] = node;
+    }
+    return out;
+}
+
 struct NamedMesh {
     std::string name;
     TriangleMesh mesh;
@@ -151,8 +168,9 @@ void check_rotated(const Bvh& refit_tree, const Bvh& rotated, const RotateStats&
     CHECK(scattered_nodes(rotated) == 0);
     CHECK(inexact_nodes(rotated, mesh) == 0);
     const TreeMetrics before = compute_metrics(refit_tree), after = compute_metrics(rotated);
-    CHECK(stats.sah_before == before.sah_cost);
-    CHECK(stats.sah_after == after.sah_cost);
+    // The same sums in another order.
+    CHECK(stats.sah_before == Approx(before.sah_cost).epsilon(1e-9));
+    CHECK(stats.sah_after == Approx(after.sah_cost).epsilon(1e-9));
     CHECK(after.sah_cost <= before.sah_cost);
     CHECK(after.depth <= std::max(before.depth, kRotateMaxLevels));
     if (stats.rotations == 0) CHECK(same_bits(rotated, refit_tree));
@@ -255,6 +273,12 @@ TEST_CASE("rotate: the same tree gives the same output, run after run and on 1 o
         CHECK(same_bits(a, b));
         CHECK(same_bits(a, one));
         CHECK(same_bits(a, two));
+        // The swaps depend on the tree, not its layout: a breadth-first copy (which takes the
+        // serial path) comes out laid out and swapped alike.
+        Bvh scattered = breadth_first(input);
+        REQUIRE(scattered_nodes(scattered) > 0);
+        rotate_tree(scattered, ws);
+        CHECK(same_bits(a, scattered));
     }
 }
 
@@ -285,6 +309,7 @@ TEST_CASE("rotate: a fresh SAH build changes little; trees of 0, 1 and 3 nodes a
         CHECK(stats.rotations == 0);
         CHECK(same_bits(bvh, tree));
         CHECK(stats.sah_before == stats.sah_after);
+        if (!tree.empty()) CHECK(stats.sah_before == Approx(compute_metrics(tree).sah_cost));
     }
 }
 
@@ -361,39 +386,122 @@ TEST_CASE("rotate: deep trees grow no deeper than the level limit", "[rotate]") 
     }
 }
 
-TEST_CASE("rotate: SAH and time of refit, refit + rotate and rebuild on an exploding mesh",
-          "[.rotate-benchmark]") {
-    using Clock = std::chrono::steady_clock;
-    auto ms_since = [](Clock::time_point t0) {
-        return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-    };
-    const TriangleMesh loose = anim::unweld(make_icosphere(8));
-    anim::ExplodeParams p;
-    const auto explode = anim::make_explode(p, loose);
-    const anim::RestInfo info = anim::measure_rest(loose.rest);
-    TriangleMesh mesh = loose;
-    const Bvh built = build_bvh(mesh);
-    Bvh refit_only = built, rotated = built;
-    RotateWorkspace ws;
-    WARN(mesh.triangle_count() << " triangles, " << built.nodes.size() << " nodes");
-    for (int frame = 1; frame <= 20; ++frame) {
-        const float t = 0.05f * float(frame);
-        mesh.current = loose.rest;
-        explode->apply(mesh.current, info, t);
-        auto t0 = Clock::now();
-        refit(refit_only, mesh);
-        const double refit_ms = ms_since(t0);
-        t0 = Clock::now();
-        refit(rotated, mesh);
-        const double refit_rotated_ms = ms_since(t0);
-        t0 = Clock::now();
-        const RotateStats s = rotate_tree(rotated, ws);
-        const double rotate_ms = ms_since(t0);
-        const double rebuilt = compute_metrics(build_bvh(mesh)).sah_cost;
-        WARN("frame " << frame << " t " << t << ": SAH refit "
-                      << compute_metrics(refit_only).sah_cost << ", refit+rotate " << s.sah_after
-                      << " (" << s.rotations << " rotations), rebuild " << rebuilt << "; refit "
-                      << refit_ms << " ms, refit of the rotated tree " << refit_rotated_ms
-                      << " ms, rotate " << rotate_ms << " ms");
+// The SAH cost's interior part: what rotations can change (leaves keep their boxes).
+double interior_sah(const Bvh& bvh) {
+    const double root = bvh.nodes[0].box().area();
+    double cost = 0;
+    for (const Node& n : bvh.nodes)
+        if (!n.is_leaf()) cost += n.box().area() / root;
+    return cost;
+}
+
+double thread_cpu_ms() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return 1e3 * double(ts.tv_sec) + 1e-6 * double(ts.tv_nsec);
+}
+
+// The least of `runs` timings of f(copy) on a fresh copy of `tree` each time, in ms, on at most
+// `threads` threads: the least is what a loaded machine disturbs least. Also the calling thread's
+// CPU time, all of the work on one thread, which waiting for a core does not count.
+struct Timing {
+    double wall = 1e300, cpu = 1e300;
+};
+template <class F>
+Timing least_ms(const Bvh& tree, int threads, int runs, F&& f) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+    Timing best;
+    for (int r = 0; r < runs; ++r) {
+        Bvh copy = tree;
+        const auto t0 = std::chrono::steady_clock::now();
+        const double c0 = thread_cpu_ms();
+        f(copy);
+        best.cpu = std::min(best.cpu, thread_cpu_ms() - c0);
+        best.wall = std::min(best.wall, std::chrono::duration<double, std::milli>(
+                                            std::chrono::steady_clock::now() - t0)
+                                            .count());
     }
+    return best;
+}
+
+// Rigid chunks: every triangle of `loose` moves with the cell of a coarse grid its centroid lies
+// in, each cell by its own random offset (a fracture whose pieces hold many leaves).
+void fracture(TriangleMesh& loose, float spread, float cell) {
+    for (const glm::uvec3& t : loose.indices) {
+        const glm::vec3 c = (loose.rest[t.x] + loose.rest[t.y] + loose.rest[t.z]) / 3.f;
+        const glm::ivec3 q = glm::ivec3(glm::floor(c / cell));
+        std::mt19937 rng(uint32_t(q.x * 73856093) ^ uint32_t(q.y * 19349663) ^
+                         uint32_t(q.z * 83492791));
+        std::uniform_real_distribution<float> u(-spread, spread);
+        const glm::vec3 off(u(rng), u(rng), u(rng));
+        for (uint32_t v : {t.x, t.y, t.z}) loose.current[v] = loose.rest[v] + off;
+    }
+}
+
+// Not a test: figures for docs/performance.md, run by name.
+TEST_CASE("rotate: SAH cost and time of refit, refit + rotate and rebuild on an exploding mesh",
+          "[.rotate-benchmark]") {
+    const TriangleMesh loose = anim::unweld(make_icosphere(8));
+    const auto explode = anim::make_explode(anim::ExplodeParams{}, loose);
+    const anim::RestInfo info = anim::measure_rest(loose.rest);
+    for (const char* motion : {"explode", "fracture"})
+        for (int leaf : {16, 4}) {
+            BuildOptions opt;
+            opt.leaf_size = leaf;
+            TriangleMesh mesh = loose;
+            const Bvh built = build_bvh(mesh, opt);
+            Bvh refit_only = built, rotated = built, twice = built;
+            RotateWorkspace ws;
+            WARN(motion << ": " << mesh.triangle_count() << " triangles, leaf size " << leaf << ", "
+                        << built.nodes.size() << " nodes");
+            for (int frame = 1; frame <= 5; ++frame) {
+                const float t = 0.2f * float(frame);
+                mesh.current = loose.rest;
+                if (motion[0] == 'e')
+                    explode->apply(mesh.current, info, t);
+                else
+                    fracture(mesh, t, 0.25f);
+                refit(refit_only, mesh);
+                refit(rotated, mesh);
+                const RotateStats s = rotate_tree(rotated, ws);
+                refit(twice, mesh);
+                rotate_tree(twice, ws);
+                const RotateStats s2 = rotate_tree(twice, ws);
+                const Bvh rebuilt = build_bvh(mesh, opt);
+                WARN("t " << t << ": SAH (interior part) refit "
+                          << compute_metrics(refit_only).sah_cost << " ("
+                          << interior_sah(refit_only) << "), refit + rotate " << s.sah_after << " ("
+                          << interior_sah(rotated) << "), rebuild "
+                          << compute_metrics(rebuilt).sah_cost << " (" << interior_sah(rebuilt)
+                          << "); " << s.rotations << " rotations; two passes a frame "
+                          << s2.sah_after);
+            }
+            // Timings of the last frame's refit tree: refit, and rotate (whose workspace is
+            // warm, as it is frame after frame).
+            for (int threads : {1, 2}) {
+                const Timing refit_ms =
+                    least_ms(refit_only, threads, 5, [&](Bvh& b) { refit(b, mesh); });
+                const Timing rotate_ms =
+                    least_ms(refit_only, threads, 5, [&](Bvh& b) { rotate_tree(b, ws); });
+                WARN(threads << " thread(s), least of 5: refit " << refit_ms.wall << " ms, rotate "
+                             << rotate_ms.wall << " ms");
+                if (threads == 1)
+                    WARN("  CPU time on one thread: refit " << refit_ms.cpu << " ms, rotate "
+                                                            << rotate_ms.cpu << " ms");
+            }
+            // The renderer's refit (with the trace tree) of the refit and the rotated tree: a
+            // rotated tree's leaves no longer meet their triangles in increasing order.
+            for (Bvh* tree : {&refit_only, &rotated}) {
+                MeshTraceTree trace = make_trace_tree(*tree, mesh);
+                tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+                double best = 1e300;
+                for (int r = 0; r < 5; ++r) {
+                    const double c0 = thread_cpu_ms();
+                    refit_mesh_tree(*tree, trace, mesh);
+                    best = std::min(best, thread_cpu_ms() - c0);
+                }
+                WARN("  refit_mesh_tree CPU time, " << (tree == &rotated ? "rotated" : "refit")
+                                                    << " tree: " << best << " ms");
+            }
+        }
 }

@@ -4,6 +4,7 @@
 // the thread count.
 #include <tbb/global_control.h>
 
+#include <array>
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
@@ -22,9 +23,10 @@ using drtest::same_bits;
 
 namespace {
 
-// Rest positions moved by a twist about y and a per-triangle flight, both scaled by `amount`.
-// On an unwelded mesh the triangles fly apart; on a welded one every vertex flies its own way.
-void deform(TriangleMesh& m, float amount, uint32_t seed) {
+// Rest positions moved by a twist about y, scaled by `amount`, and a per-vertex flight, scaled by
+// `amount * fly`. On an unwelded mesh the triangles fly apart; on a welded one every vertex flies
+// its own way.
+void deform(TriangleMesh& m, float amount, uint32_t seed, float fly = 1.f) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<float> u(-1.f, 1.f);
     std::vector<glm::vec3> offset(m.rest.size());
@@ -32,7 +34,8 @@ void deform(TriangleMesh& m, float amount, uint32_t seed) {
     for (size_t i = 0; i < m.rest.size(); ++i) {
         const glm::vec3 p = m.rest[i];
         const float a = amount * 2.f * p.y, c = std::cos(a), s = std::sin(a);
-        m.current[i] = glm::vec3{c * p.x - s * p.z, p.y, s * p.x + c * p.z} + amount * offset[i];
+        m.current[i] =
+            glm::vec3{c * p.x - s * p.z, p.y, s * p.x + c * p.z} + amount * fly * offset[i];
     }
 }
 
@@ -100,6 +103,28 @@ size_t inexact_boxes(const Bvh& bvh, const TriangleMesh& mesh) {
     return bad;
 }
 
+// Nodes whose subtree is not exactly the node and the range of 2L - 2 after its first child.
+size_t scattered_subtrees(const Bvh& bvh) {
+    size_t bad = 0;
+    for (uint32_t i = 0; i < bvh.nodes.size(); ++i) {
+        const Subtree s = subtree_of(bvh, i);
+        std::vector<uint32_t> seen;
+        std::vector<uint32_t> stack{i};
+        while (!stack.empty()) {
+            const uint32_t k = stack.back();
+            stack.pop_back();
+            if (k != i) seen.push_back(k);
+            if (!bvh.nodes[k].is_leaf())
+                stack.insert(stack.end(), {bvh.nodes[k].first, bvh.nodes[k].first + 1});
+        }
+        std::sort(seen.begin(), seen.end());
+        bool ok = seen.size() == s.hi - s.lo;
+        for (size_t k = 0; ok && k < seen.size(); ++k) ok = seen[k] == s.lo + k;
+        bad += !ok;
+    }
+    return bad;
+}
+
 std::vector<uint32_t> sorted(std::vector<uint32_t> v) {
     std::sort(v.begin(), v.end());
     return v;
@@ -128,6 +153,7 @@ bool check_rebuild(Bvh& bvh, uint32_t root, const TriangleMesh& mesh, const Buil
     CHECK(now.prims == sub.prims);
     CHECK(sorted(bvh.prims) == sorted(before.prims));
     CHECK(inexact_boxes(bvh, mesh) == 0);
+    CHECK(scattered_subtrees(bvh) == 0);
     return true;
 }
 
@@ -269,6 +295,7 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
             const Bvh at_rest = bvh;
             SubtreeQuality q;
             q.min_prims = 32;
+            q.top_units = 0;  // no top treelet, which would move the roots checked here
             record_subtree_quality(bvh, q);
             BuildWorkspace ws;
             uint32_t total = 0;
@@ -281,6 +308,7 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
                 const SubtreeRebuildStats stats =
                     rebuild_degraded_subtrees(bvh, boxes, growth, options, ws, q);
                 REQUIRE(stats.subtrees == q.rebuilt.size());
+                CHECK(stats.top_units == 0);
                 std::vector<Subtree> subs;
                 uint32_t prims = 0;
                 for (uint32_t root : q.rebuilt) {
@@ -310,6 +338,71 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
     }
 }
 
+namespace {
+
+// The leaves, which a top treelet rebuild moves but never changes, by their first prim slot.
+std::vector<std::pair<uint32_t, float>> leaves_with_quality(const Bvh& bvh,
+                                                            const SubtreeQuality& q) {
+    std::vector<std::pair<uint32_t, float>> out;
+    for (uint32_t i = 0; i < bvh.nodes.size(); ++i)
+        if (bvh.nodes[i].is_leaf()) out.emplace_back(bvh.nodes[i].first, q.at_build[i]);
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+std::vector<std::array<uint8_t, sizeof(Node)>> leaf_bytes(const Bvh& bvh) {
+    std::vector<std::array<uint8_t, sizeof(Node)>> out;
+    for (const Node& n : bvh.nodes)
+        if (n.is_leaf()) {
+            out.emplace_back();
+            std::memcpy(out.back().data(), &n, sizeof(Node));
+        }
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+}  // namespace
+
+TEST_CASE("a top treelet rebuild moves whole subtrees and keeps every prim slot", "[partial]") {
+    size_t done = 0;
+    for (TestMesh& tm : deforming_meshes()) {
+        for (uint32_t units : {1u, 2u, 3u, 17u, 200u, 100000u}) {
+            INFO(tm.name << ", " << units << " units");
+            tm.mesh.current = tm.mesh.rest;
+            Bvh bvh = build_bvh(tm.mesh);
+            SubtreeQuality q;
+            record_subtree_quality(bvh, q);
+            deform(tm.mesh, 0.9f, 3);
+            refit(bvh, tm.mesh);
+            const Bvh before = bvh;
+            const auto quality_before = leaves_with_quality(bvh, q);
+            BuildWorkspace ws;
+            const uint32_t got = rebuild_top_treelet(bvh, units, ws, q);
+            const uint32_t leaves = uint32_t(leaf_bytes(before).size());
+            if (got == 0) {
+                CHECK(same_bits(bvh, before));
+                CHECK(leaves_with_quality(bvh, q) == quality_before);
+                continue;
+            }
+            ++done;
+            CHECK(got == std::min(std::max(units, 2u), leaves));
+            CHECK(compute_metrics(bvh).sah_cost < compute_metrics(before).sah_cost);
+            const std::vector<Aabb> boxes = triangle_boxes(tm.mesh);
+            CHECK(validate(bvh, boxes).empty());
+            CHECK(bvh.nodes.size() == before.nodes.size());
+            CHECK(bvh.prims == before.prims);
+            CHECK(leaf_bytes(bvh) == leaf_bytes(before));
+            CHECK(leaves_with_quality(bvh, q) == quality_before);
+            CHECK(inexact_boxes(bvh, tm.mesh) == 0);
+            CHECK(scattered_subtrees(bvh) == 0);
+            deform(tm.mesh, 1.4f, 8);
+            refit(bvh, tm.mesh);
+            CHECK(inexact_boxes(bvh, tm.mesh) == 0);
+        }
+    }
+    CHECK(done > 6);
+}
+
 TEST_CASE("partial rebuilds keep the SAH cost below refit alone's on a degrading mesh",
           "[partial]") {
     for (TestMesh& tm : deforming_meshes()) {
@@ -321,8 +414,10 @@ TEST_CASE("partial rebuilds keep the SAH cost below refit alone's on a degrading
         q.min_prims = 32;
         record_subtree_quality(partial, q);
         BuildWorkspace ws;
+        // A welded mesh twists, a soup's triangles fly apart: either degrades frame by frame.
+        const float fly = tm.name.starts_with("soup") ? 1.f : 0.02f;
         for (int frame = 1; frame <= 6; ++frame) {
-            deform(tm.mesh, 0.25f * float(frame), 3);
+            deform(tm.mesh, 0.25f * float(frame), 3, fly);
             refit(refit_only, tm.mesh);
             refit(partial, tm.mesh);
             rebuild_degraded_subtrees(partial, triangle_boxes(tm.mesh), 1.2, {}, ws, q);
@@ -343,16 +438,20 @@ TEST_CASE("a partially rebuilt tree traces as brute force does in every instruct
         Bvh bvh = build_bvh(tm.mesh);
         SubtreeQuality q;
         q.min_prims = 32;
+        q.top_units = 64;
         record_subtree_quality(bvh, q);
         BuildWorkspace ws;
-        uint32_t rebuilt = 0;
+        uint32_t rebuilt = 0, tops = 0;
         for (int frame = 1; frame <= 3; ++frame) {
             deform(tm.mesh, 0.3f * float(frame), 3);
             refit(bvh, tm.mesh);
-            rebuilt +=
-                rebuild_degraded_subtrees(bvh, triangle_boxes(tm.mesh), 1.3, {}, ws, q).subtrees;
+            const SubtreeRebuildStats s =
+                rebuild_degraded_subtrees(bvh, triangle_boxes(tm.mesh), 1.3, {}, ws, q);
+            rebuilt += s.subtrees;
+            tops += s.top_units > 0;
         }
         REQUIRE(rebuilt > 0);
+        CHECK(tops > 0);
         const std::vector<Ray> rays = tracetest::awkward_rays(tm.mesh, 1500, 21);
         const tracetest::BruteForce bf(tm.mesh, rays);
         CHECK(bf.hits > 100);
@@ -368,6 +467,7 @@ struct Run {
     Bvh bvh;
     std::vector<float> at_build;
     std::vector<uint32_t> rebuilt;
+    uint32_t tops = 0;
 };
 
 Run partial_run(int threads) {
@@ -376,13 +476,16 @@ Run partial_run(int threads) {
     Run run;
     run.bvh = build_bvh(mesh);
     SubtreeQuality q;
+    q.top_units = 256;
     record_subtree_quality(run.bvh, q);
     BuildWorkspace ws;
     for (int frame = 1; frame <= 3; ++frame) {
         deform(mesh, 0.1f * float(frame), 13);
         refit(run.bvh, mesh);
-        rebuild_degraded_subtrees(run.bvh, triangle_boxes(mesh), 1.2, {}, ws, q);
+        const SubtreeRebuildStats s =
+            rebuild_degraded_subtrees(run.bvh, triangle_boxes(mesh), 1.2, {}, ws, q);
         run.rebuilt.insert(run.rebuilt.end(), q.rebuilt.begin(), q.rebuilt.end());
+        run.tops += s.top_units;
     }
     run.at_build = q.at_build;
     return run;
@@ -394,6 +497,8 @@ TEST_CASE("partial rebuilds do not depend on the thread count", "[partial]") {
     const Run one = partial_run(1), two = partial_run(2);
     CHECK(!one.rebuilt.empty());
     CHECK(one.rebuilt == two.rebuilt);
+    CHECK(one.tops == two.tops);
+    CHECK(one.tops > 0);
     CHECK(same_bits(one.bvh, two.bvh));
     CHECK(one.at_build == two.at_build);
 }
@@ -419,7 +524,7 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 // SAH cost of refit alone, refit then partial rebuild, and a fresh build, frame by frame, with
 // the time of the partial rebuild and of the full build.
 void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerList& motion,
-                    double growth) {
+                    double growth, uint32_t top_units) {
     const anim::RestInfo rest = anim::measure_rest(mesh.rest);
     mesh.current = mesh.rest;
     BuildWorkspace ws, fresh_ws;
@@ -427,10 +532,13 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
     rebuild_bvh(refit_only, mesh, {}, ws);
     partial = refit_only;
     SubtreeQuality q;
+    q.top_units = top_units;
     record_subtree_quality(partial, q);
-    std::printf("%s: %zu triangles, growth %.2f\n", name, mesh.triangle_count(), growth);
+    std::printf("%s: %zu triangles, growth %.2f, top units %u\n", name, mesh.triangle_count(),
+                growth, top_units);
     std::printf(
-        "frame  refit SAH  partial SAH  fresh SAH  partial ms  subtrees  prims  build ms\n");
+        "frame  refit SAH  partial SAH  fresh SAH  partial ms  subtrees  prims  top units  build "
+        "ms\n");
     for (int frame = 1; frame <= 8; ++frame) {
         anim::deform(mesh.rest, rest, motion, 0.125f * float(frame), mesh.current);
         refit(refit_only, mesh);
@@ -442,9 +550,10 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
         t0 = std::chrono::steady_clock::now();
         build_bvh(boxes, {}, fresh_ws, fresh);
         const double build_ms = ms_since(t0);
-        std::printf("%5d  %9.1f  %11.1f  %9.1f  %10.1f  %8u  %6u  %8.1f\n", frame,
+        std::printf("%5d  %9.1f  %11.1f  %9.1f  %10.1f  %8u  %6u  %9u  %8.1f\n", frame,
                     compute_metrics(refit_only).sah_cost, compute_metrics(partial).sah_cost,
-                    compute_metrics(fresh).sah_cost, partial_ms, s.subtrees, s.prims, build_ms);
+                    compute_metrics(fresh).sah_cost, partial_ms, s.subtrees, s.prims, s.top_units,
+                    build_ms);
     }
 }
 
@@ -454,16 +563,17 @@ void measure_motion(const char* name, TriangleMesh mesh, const anim::DeformerLis
 TEST_CASE("partial rebuild figures on a subdivided armadillo", "[.partial_figures]") {
     const std::string path = std::string(DEFORMRAY_SOURCE_DIR) + "/assets/meshes/armadillo.off";
     const TriangleMesh mesh = loop_subdivide(load_mesh(path), 2, path);
-    for (double growth : {1.3, 2.0}) {
+    const std::pair<double, uint32_t> runs[] = {{1.15, 0}, {1.3, 0}, {2.0, 0}, {1.3, 1024}};
+    for (const auto& [growth, top_units] : runs) {
         anim::DeformerList twist;
         twist.push_back(anim::make_twist(
             {3.f / std::max(1e-3f, anim::measure_rest(mesh.rest).extent().y), 0.25f, 1}));
-        measure_motion("twist", mesh, twist, growth);
+        measure_motion("twist", mesh, twist, growth, top_units);
         const TriangleMesh loose = anim::unweld(mesh);
         anim::DeformerList explode;
         anim::ExplodeParams p;
         p.speed = 0.2f * glm::length(anim::measure_rest(mesh.rest).extent());
         explode.push_back(anim::make_explode(p, loose));
-        measure_motion("explode", loose, explode, growth);
+        measure_motion("explode", loose, explode, growth, top_units);
     }
 }
