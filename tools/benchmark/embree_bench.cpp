@@ -714,12 +714,14 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
 }  // namespace
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
-    app.add_option("--workload", a.workload,
-                   "w1 | explode | twist | all (comma-separated list allowed)")
+    app.add_option(
+           "--workload", a.workload,
+           "w1 | explode | twist | explode-1m | twist-1m | all (comma-separated list allowed)")
         ->capture_default_str();
     app.add_option("--mesh", a.mesh, "source mesh of the workloads")->capture_default_str();
     app.add_option("--subdiv", a.subdiv,
-                   "Loop subdivision steps (-1: the workload's own, w1 2, explode 1, twist 1)")
+                   "Loop subdivision steps (-1: the workload's own, w1 2, explode 1, twist 1, "
+                   "explode-1m and twist-1m those nearest a million triangles)")
         ->check(CLI::Range(-1, 4))
         ->capture_default_str();
     app.add_option("--runs", a.runs, "runs of every sequence; each figure is their median")
@@ -767,7 +769,8 @@ int run_embree_bench(const EmbreeArgs& a) {
                  workload_names().end())
             names.push_back(item);
         else
-            throw InputError("--workload: '" + item + "': expected w1, explode, twist or all");
+            throw InputError("--workload: '" + item +
+                             "': expected w1, explode, twist, explode-1m, twist-1m or all");
     }
     if (names.empty()) throw InputError("--workload: empty list");
     parse_every(a.every);

@@ -25,11 +25,26 @@ float hash01(uint64_t x) {
     return float(x >> 40) * 0x1p-24f;
 }
 
-TriangleMesh load_subdivided(const std::string& path, int steps) {
+// The Loop steps (each multiplies the triangles by four) that bring `triangles` nearest a
+// million, nearest as a ratio, so that overshooting and falling short weigh alike.
+int steps_near_million(size_t triangles) {
+    const auto distance = [triangles](int steps) {
+        return std::abs(std::log(double(triangles) * std::pow(4.0, steps) / 1e6));
+    };
+    int best = 0;
+    for (int s = 1; s <= 4; ++s)
+        if (distance(s) < distance(best)) best = s;
+    return best;
+}
+
+TriangleMesh load_base(const std::string& path) {
     if (!std::filesystem::exists(path))
         throw InputError(path + ": no such mesh file (tools/get-meshes.sh fetches the meshes)");
-    const TriangleMesh base = load_mesh(path);
-    return loop_subdivide(base, steps, path);
+    return load_mesh(path);
+}
+
+TriangleMesh load_subdivided(const std::string& path, int steps) {
+    return loop_subdivide(load_base(path), steps, path);
 }
 
 std::string describe_mesh(const std::string& path, int steps) {
@@ -105,35 +120,41 @@ void make_twist(Workload& w) {
 }  // namespace
 
 const std::vector<std::string>& workload_names() {
-    static const std::vector<std::string> names{"w1", "explode", "twist"};
+    static const std::vector<std::string> names{"w1", "explode", "twist", "explode-1m", "twist-1m"};
     return names;
 }
 
+// The -1m workloads move like explode and twist on a mesh subdivided to about a million
+// triangles, where a rebuild costs much and refit's degradation matters most.
 Workload make_workload(const std::string& name, const std::string& mesh_path, int subdiv) {
     Workload w;
     w.name = name;
+    const bool big = name == "explode-1m" || name == "twist-1m";
+    int steps = subdiv;
+    if (steps < 0 && big) steps = steps_near_million(load_base(mesh_path).triangle_count());
     if (name == "w1") {
-        const int steps = subdiv < 0 ? 2 : subdiv;
+        if (steps < 0) steps = 2;
         w.mesh = load_subdivided(mesh_path, steps);
         w.description = describe_mesh(mesh_path, steps) + "; y += 0.1 diag sin(6 x' + 2 pi f/F)";
         finish(w);
         make_w1(w);
-    } else if (name == "explode") {
-        const int steps = subdiv < 0 ? 1 : subdiv;
+    } else if (name == "explode" || name == "explode-1m") {
+        if (steps < 0) steps = 1;
         w.mesh = anim::unweld(load_subdivided(mesh_path, steps));
         w.description = describe_mesh(mesh_path, steps) +
                         ", unwelded; triangles fly along their normals, up to 0.075 diag";
         finish(w);
         make_explode(w);
-    } else if (name == "twist") {
-        const int steps = subdiv < 0 ? 1 : subdiv;
+    } else if (name == "twist" || name == "twist-1m") {
+        if (steps < 0) steps = 1;
         w.mesh = load_subdivided(mesh_path, steps);
         w.description =
             describe_mesh(mesh_path, steps) + "; twist about y, up to pi over the height";
         finish(w);
         make_twist(w);
     } else {
-        throw InputError("--workload: '" + name + "': expected w1, explode or twist");
+        throw InputError("--workload: '" + name +
+                         "': expected w1, explode, twist, explode-1m or twist-1m");
     }
     return w;
 }

@@ -10,7 +10,7 @@
 namespace dr::bench {
 
 struct Workload {
-    std::string name;         // w1 | explode | twist
+    std::string name;         // w1 | explode | twist | explode-1m | twist-1m
     std::string description;  // one line: source mesh, subdivision, motion
     TriangleMesh mesh;        // current has one extra, unused vertex (see make_workload)
     Aabb rest_box;            // bounds of the rest pose
@@ -24,7 +24,8 @@ struct Workload {
 const std::vector<std::string>& workload_names();
 
 // `subdiv` < 0 picks the workload's default number of Loop steps (w1: 2, exactly as specified;
-// explode and twist: 1).
+// explode and twist: 1; explode-1m and twist-1m: those that bring the mesh nearest a million
+// triangles).
 // mesh.current gets vertex_count() + 1 entries: Embree reads vertex buffers 16 bytes at a time,
 // so a buffer shared with it needs 4 readable bytes past the last vertex; no triangle uses the
 // extra vertex. Throws InputError naming the workload or the mesh file.
