@@ -1,8 +1,11 @@
 // `deformray sweep` from outside: the table, the JSON and CSV files agree with each other and with
-// what each policy must do; a damaged tree is caught as a mismatch (exit 3); -o writes every
-// policy's frames, pixel-identical across policies; --repeat; bad policies and frame ranges.
+// what each policy must do; the ideal row is recomputed from the refit and rebuild rows; a damaged
+// tree is caught as a mismatch (exit 3); -o writes every policy's frames, pixel-identical across
+// policies; --repeat; bad policies and frame ranges.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cctype>
+#include <cmath>
 #include <cstdlib>
 #include <map>
 #include <sstream>
@@ -199,6 +202,8 @@ Json parse_json_file(const std::string& path) {
 struct TableRow {
     std::string policy;
     unsigned rebuilds = 0;
+    double build_s = 0, refit_s = 0, render_s = 0, total_s = 0;
+    std::string ratio;  // the /ideal column: a number or "-"
     bool best = false;
 };
 
@@ -219,7 +224,8 @@ std::vector<TableRow> parse_table(const std::string& out, std::string* trailer =
         }
         std::istringstream fields(line);
         TableRow r;
-        fields >> r.policy >> r.rebuilds;
+        fields >> r.policy >> r.rebuilds >> r.build_s >> r.refit_s >> r.render_s >> r.total_s >>
+            r.ratio;
         if (!fields) throw std::runtime_error("bad table row: " + line);
         r.best = line.find("<- best") != std::string::npos;
         rows.push_back(r);
@@ -294,7 +300,10 @@ TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agre
     std::string trailer;
     std::vector<TableRow> rows;
     REQUIRE_NOTHROW(rows = parse_table(r.out, &trailer));
-    REQUIRE(rows.size() == policies.size());
+    REQUIRE(rows.size() == policies.size() + 1);  // and the ideal, last and never best
+    CHECK(rows.back().policy == "ideal");
+    CHECK_FALSE(rows.back().best);
+    rows.pop_back();
     int best_rows = 0, best_index = -1;
     for (size_t i = 0; i < rows.size(); ++i) {
         CHECK(rows[i].policy == policies[i]);
@@ -331,7 +340,8 @@ TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agre
     CHECK(doc.at("repeat").n == 1);
     const Json& list = doc.at("policies");
     REQUIRE(list.type == Json::Type::array);
-    REQUIRE(list.items.size() == policies.size());
+    REQUIRE(list.items.size() == policies.size() + 1);
+    CHECK(list.items.back().at("policy").s == "ideal");
     std::vector<std::vector<std::string>> hashes(policies.size());
     int json_best = 0;
     for (size_t p = 0; p < policies.size(); ++p) {
@@ -370,7 +380,8 @@ TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agre
 
     // The CSV files: one row per policy, one per policy and frame.
     const auto table = read_csv(csv);
-    REQUIRE(table.size() == 1 + policies.size());
+    REQUIRE(table.size() == 1 + policies.size() + 1);
+    CHECK(table.back()[0] == "ideal");
     const int c_policy = column(table[0], "policy"), c_rebuilds = column(table[0], "rebuilds"),
               c_best = column(table[0], "best");
     int csv_best = 0;
@@ -386,7 +397,7 @@ TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agre
     const std::string frames_csv = d.file("sweep.frames.csv");
     REQUIRE(fs::exists(frames_csv));
     const auto per_frame = read_csv(frames_csv);
-    REQUIRE(per_frame.size() == 1 + policies.size() * frames);
+    REQUIRE(per_frame.size() == 1 + (policies.size() + 1) * frames);
     const int c_p = column(per_frame[0], "policy"), c_f = column(per_frame[0], "frame"),
               c_h = column(per_frame[0], "image_hash");
     for (size_t p = 0; p < policies.size(); ++p)
@@ -543,4 +554,149 @@ TEST_CASE("sweep: the JSON file stays valid for a sequence path with a quote or 
     INFO("json:\n" << read_text(json));
     REQUIRE_NOTHROW(doc = parse_json_file(json));
     CHECK(doc.at("sequence").s == seq);
+}
+
+namespace {
+
+const Json& entry(const Json& doc, const std::string& policy) {
+    for (const Json& p : doc.at("policies").items)
+        if (p.at("policy").s == policy) return p;
+    throw std::runtime_error("no policy " + policy);
+}
+
+// Per-frame figures as printed have four decimals (ms), totals six (s): half a unit each.
+constexpr double kFrameRound = 0.5e-4, kTotalRound = 0.5e-6;
+
+// The ideal's definition, recomputed from the refit and rebuild rows of the JSON: the cheaper
+// first build, then refit's refit times, and rebuild's render times of every frame, in ms.
+double ideal_ms_from_rows(const Json& doc) {
+    const auto& refit = entry(doc, "refit").at("frames").items;
+    const auto& rebuild = entry(doc, "rebuild").at("frames").items;
+    double ms = std::min(refit[0].at("build_ms").n, rebuild[0].at("build_ms").n);
+    for (size_t i = 1; i < refit.size(); ++i) ms += refit[i].at("refit_ms").n;
+    for (const Json& row : rebuild) ms += row.at("render_ms").n;
+    return ms;
+}
+
+// The ratio q printed for total t over ideal i lies within what their rounding allows.
+void check_ratio(double q, double t, double i) {
+    const double lo = (t - kTotalRound) / (i + kTotalRound) - kTotalRound;
+    const double hi = (t + kTotalRound) / (i - kTotalRound) + kTotalRound;
+    CHECK(q >= lo);
+    CHECK(q <= hi);
+}
+
+}  // namespace
+
+TEST_CASE("sweep: the ideal row is the defined sum of the refit and rebuild frames", "[sweep]") {
+    const int repeat = GENERATE(1, 3);
+    INFO("--repeat " << repeat);
+    TempDir d;
+    const int frames = 6;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), frames, "refit"));
+    const std::string json = d.file("s.json"), csv = d.file("s.csv");
+    const std::vector<std::string> policies = {"every:2", "rebuild", "auto", "refit"};
+    const CliResult r =
+        sweep(d, seq,
+              "--policies every:2,rebuild,auto,refit --clock cpu -q --repeat " +
+                  std::to_string(repeat) + " --json " + sq(json) + " --csv " + sq(csv));
+    INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+    REQUIRE(r.code == 0);
+    Json doc;
+    REQUIRE_NOTHROW(doc = parse_json_file(json));
+    const Json& ideal = entry(doc, "ideal");
+    CHECK(doc.at("policies").items.back().at("policy").s == "ideal");
+    CHECK_FALSE(ideal.at("best").b);
+    CHECK(ideal.at("ratio_to_ideal").n == 1);
+
+    // Its total, recomputed from the policies' per-frame rows and from its own.
+    const auto& rows = ideal.at("frames").items;
+    REQUIRE(rows.size() == size_t(frames));
+    double own_ms = 0;
+    for (const Json& row : rows) {
+        CHECK(row.at("image_hash").type == Json::Type::null);  // it renders nothing
+        own_ms += row.at("build_ms").n + row.at("refit_ms").n + row.at("render_ms").n;
+    }
+    const double total_ms = ideal.at("total_s").n * 1e3;
+    const double tol_ms = 3 * frames * kFrameRound + kTotalRound * 1e3;
+    CHECK(std::abs(total_ms - ideal_ms_from_rows(doc)) <= tol_ms);
+    CHECK(std::abs(total_ms - own_ms) <= tol_ms);
+
+    // Every policy's ratio is its total over the ideal's, in the JSON, the CSV and the table.
+    std::vector<TableRow> table;
+    REQUIRE_NOTHROW(table = parse_table(r.out));
+    REQUIRE(table.size() == policies.size() + 1);
+    CHECK(table.back().policy == "ideal");
+    CHECK(table.back().ratio == "1.000");
+    const auto csv_rows = read_csv(csv);
+    REQUIRE(csv_rows.size() == policies.size() + 2);
+    const int c_ratio = column(csv_rows[0], "ratio_to_ideal"), c_best = column(csv_rows[0], "best");
+    CHECK(csv_rows.back()[0] == "ideal");
+    CHECK(csv_rows.back()[c_best] == "0");
+    CHECK(std::stod(csv_rows.back()[c_ratio]) == 1);
+    for (size_t p = 0; p < policies.size(); ++p) {
+        INFO(policies[p]);
+        const Json& e = entry(doc, policies[p]);
+        const double q = e.at("ratio_to_ideal").n;
+        check_ratio(q, e.at("total_s").n, ideal.at("total_s").n);
+        CHECK(std::abs(std::stod(csv_rows[p + 1][c_ratio]) - q) <= 1e-12);
+        CHECK(table[p].policy == policies[p]);
+        CHECK(std::abs(std::stod(table[p].ratio) - q) <= 0.5e-3 + 1e-9);
+    }
+
+    // The per-frame CSV has the ideal's rows too, with no image hash.
+    const auto per_frame = read_csv(d.file("s.frames.csv"));
+    REQUIRE(per_frame.size() == 1 + (policies.size() + 1) * frames);
+    const int c_h = column(per_frame[0], "image_hash");
+    for (int f = 0; f < frames; ++f) {
+        const auto& row = per_frame[1 + policies.size() * frames + f];
+        CHECK(row[0] == "ideal");
+        CHECK(row[1] == std::to_string(f));
+        CHECK(row[c_h].empty());
+    }
+
+    // True by construction, not by measurement: the ideal's build is the cheaper first build,
+    // at most either policy's builds (a median over runs of sums, each at least its first
+    // frame's). With one run, its render is rebuild's render and its refit at most refit's.
+    // Its total against either policy's is a measurement, so it is not asserted.
+    const Json& refit = entry(doc, "refit");
+    const Json& rebuild = entry(doc, "rebuild");
+    const double build_s = ideal.at("build_s").n;
+    CHECK(build_s <= refit.at("build_s").n + 2 * kTotalRound);
+    CHECK(build_s <= rebuild.at("build_s").n + 2 * kTotalRound);
+    if (repeat == 1) {
+        CHECK(std::abs(ideal.at("render_s").n - rebuild.at("render_s").n) <= 2 * kTotalRound);
+        CHECK(ideal.at("refit_s").n <= refit.at("refit_s").n + 2 * kTotalRound);
+    }
+}
+
+TEST_CASE("sweep: without refit or rebuild in the list there is no ideal row, and a line says why",
+          "[sweep]") {
+    const std::string list = GENERATE(std::string("refit,every:2"), std::string("auto,rebuild"));
+    INFO("--policies " << list);
+    TempDir d;
+    const std::string seq = d.write("anim.toml", animated_sequence(seq_output(), 4, "refit"));
+    const std::string json = d.file("s.json"), csv = d.file("s.csv");
+    const CliResult r =
+        sweep(d, seq, "--policies " + list + " -q --json " + sq(json) + " --csv " + sq(csv));
+    INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+    REQUIRE(r.code == 0);
+    CHECK(r.err.empty());
+    // Only the policies asked for are run: no others are added for the bound.
+    std::vector<TableRow> rows;
+    REQUIRE_NOTHROW(rows = parse_table(r.out));
+    REQUIRE(rows.size() == 2);
+    CHECK(rows[0].policy + "," + rows[1].policy == list);
+    for (const TableRow& row : rows) CHECK(row.ratio == "-");
+    CHECK_THAT(r.out, Catch::Contains("no ideal row") && Catch::Contains("refit and rebuild"));
+    Json doc;
+    REQUIRE_NOTHROW(doc = parse_json_file(json));
+    REQUIRE(doc.at("policies").items.size() == 2);
+    for (const Json& p : doc.at("policies").items)
+        CHECK(p.at("ratio_to_ideal").type == Json::Type::null);
+    const auto table = read_csv(csv);
+    REQUIRE(table.size() == 3);
+    const int c_ratio = column(table[0], "ratio_to_ideal");
+    for (size_t i = 1; i < table.size(); ++i) CHECK(table[i][c_ratio].empty());
+    CHECK(read_csv(d.file("s.frames.csv")).size() == 1 + 2 * 4);
 }

@@ -236,7 +236,7 @@ def sweeps():
         f = line.split()
         if len(f) >= 8 and not line.startswith("("):
             policies[f[0]] = (int(f[1]), float(f[5]))
-    best = min((p for p in policies if p != "auto"), key=lambda p: policies[p][1])
+    best = min((p for p in policies if p not in ("auto", "ideal")), key=lambda p: policies[p][1])
     (auto_rebuilds, auto_s), best_s = policies["auto"], policies[best][1]
     explode_line = (f"auto {auto_s:.3f} s with {auto_rebuilds} rebuilds, the best fixed policy "
                     f"({best}) {best_s:.3f} s: {auto_s / best_s:.3f}x")

@@ -12,13 +12,14 @@ printf "%-16s %-14s %10s %10s %8s\n" sequence best "best s" "auto s" "auto/best"
 for seq in sequences/*.toml; do
   name=$(basename "$seq" .toml)
   frames=0:$((${SWEEP_FRAMES:-48} - 1))
-  [ "$name" = large ] && [ "${SWEEP_FRAMES:-48}" -gt 24 ] && frames=0:23
+  case $name in large | *-1m) [ "${SWEEP_FRAMES:-48}" -gt 24 ] && frames=0:23 ;; esac
   build/deformray sweep "$seq" --policies "$policies" --frames "$frames" -q \
     --json "$out/$name.json" "$@" > "$out/$name.txt"
-  # Columns: policy rebuilds build refit render total ...; the fixed policies are all but auto.
+  # Columns: policy rebuilds build refit render total ...; the fixed policies are all but auto
+  # and the ideal row, a bound rather than a policy.
   awk -v name="$name" '
     $1 == "auto" { auto = $6 }
-    $1 != "auto" && $1 != "policy" && $1 !~ /^\(/ && (best == "" || $6 < best) { best = $6; which = $1 }
+    $1 != "auto" && $1 != "ideal" && $1 != "policy" && $1 !~ /^\(/ && (best == "" || $6 < best) { best = $6; which = $1 }
     END { printf "%-16s %-14s %10.3f %10.3f %8.3f\n", name, which, best, auto, auto / best }
   ' "$out/$name.txt"
 done
