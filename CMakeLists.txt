@@ -97,6 +97,7 @@ target_link_libraries(deformray_trace PUBLIC deformray_geom TBB::tbb)
 
 add_library(deformray_core
   src/bvh/build.cpp
+  src/bvh/build_temporal.cpp
   src/bvh/metrics.cpp
   src/bvh/mesh_bvh.cpp
   src/io/mesh_io.cpp
@@ -118,6 +119,7 @@ add_library(deformray_core
   src/policy/policy.cpp
   src/scene/scene.cpp
   src/scene/frame_update.cpp
+  src/scene/frames_ahead.cpp
   src/scene/trace.cpp
   src/render/render.cpp
 )

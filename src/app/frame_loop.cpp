@@ -55,6 +55,8 @@ LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vec
     LoopTotals totals;
     Stopwatch wall;
     std::vector<float> cost;
+    FramesAhead ahead(s.first_frame, s.last_frame(),
+                      [&s](int64_t frame) { return s.time_of(int(frame)); });
     for (size_t i = 0; i < frames.size(); ++i) {
         if (options.stop_requested && options.stop_requested()) {
             totals.stopped = true;
@@ -63,7 +65,7 @@ LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vec
         const int frame = frames[i];
         Stopwatch frame_clock;
         const TreeFrameStats tree =
-            update_scene(seq.scene, frame, s.time_of(frame), policy, s.build);
+            update_scene(seq.scene, frame, s.time_of(frame), policy, s.build, &ahead);
         if (options.after_update) options.after_update(seq.scene);
         RenderCounters counters;
         const RenderSettings rs{s.width, s.height, s.samples, uint32_t(frame)};

@@ -1,6 +1,9 @@
 #include "policy/maintained_tree.h"
 
+#include <algorithm>
+
 #include "base/stopwatch.h"
+#include "bvh/build_temporal.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/refit.h"
 
@@ -18,6 +21,15 @@ bool changed_since_build(const TreeMetrics& now, const TreeMetrics& at_build) {
 
 }  // namespace
 
+std::vector<int64_t> window_samples(int64_t start, int64_t end, uint32_t samples) {
+    std::vector<int64_t> out;
+    const int64_t span = end - start;
+    const int64_t n = std::min<int64_t>(std::max<uint32_t>(samples, 1), span + 1);
+    for (int64_t j = 0; j < n; ++j)
+        out.push_back(n == 1 ? start : start + (j * span + (n - 1) / 2) / (n - 1));
+    return out;
+}
+
 // Metrics are taken after the refit because volume:G and sah:G judge the refit tree.
 template <class Refit, class Rebuild>
 TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool force,
@@ -26,10 +38,13 @@ TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool f
     Stopwatch clock;
     auto build = [&] {
         rebuild_tree();
-        step.metrics = metrics_at_build_;
+        // A temporal tree may have been built on its window's first frame and refit to this one.
+        step.metrics = built_frame_ == frame ? metrics_at_build_ : compute_metrics(bvh_);
         step.built = true;
     };
-    if (force || !built() || frame < built_frame_ || policy.rebuild_before_refit(history(frame))) {
+    const bool window_over = window_end_ >= 0 && frame > window_end_;
+    if (force || !built() || frame < built_frame_ || window_over ||
+        policy.rebuild_before_refit(history(frame))) {
         build();
     } else {
         refit_tree();
@@ -48,10 +63,16 @@ TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool f
 
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool force,
                                 const TriangleMesh& mesh, const BuildOptions& build,
-                                BuildWorkspace& workspace) {
+                                BuildWorkspace& workspace, const FutureBoxes* future) {
+    const uint32_t k = future ? policy.temporal_window() : 0;
     return step(
         frame, policy, force, [&] { refit(mesh); },
-        [&] { rebuild(frame, mesh, build, workspace); });
+        [&] {
+            if (k)
+                rebuild_temporal(frame, k, *future, mesh, build, workspace);
+            else
+                rebuild(frame, mesh, build, workspace);
+        });
 }
 
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy,
@@ -68,6 +89,7 @@ void MaintainedTree::after_build(int64_t frame, double build_ms) {
 
 void MaintainedTree::rebuild(int64_t frame, const TriangleMesh& mesh, const BuildOptions& build,
                              BuildWorkspace& workspace) {
+    window_end_ = -1;
     Stopwatch clock;
     rebuild_bvh(bvh_, mesh, build, workspace);
     remake_trace_tree(trace_, bvh_, mesh);
@@ -76,9 +98,32 @@ void MaintainedTree::rebuild(int64_t frame, const TriangleMesh& mesh, const Buil
 
 void MaintainedTree::rebuild(int64_t frame, std::span<const Aabb> boxes,
                              const BuildOptions& build) {
+    window_end_ = -1;
     Stopwatch clock;
     bvh_ = build_bvh(boxes, build);
     after_build(frame, clock.ms());
+}
+
+void MaintainedTree::rebuild_temporal(int64_t frame, uint32_t k, const FutureBoxes& future,
+                                      const TriangleMesh& mesh, const BuildOptions& build,
+                                      BuildWorkspace& workspace) {
+    Stopwatch clock;
+    const int64_t window = future.first_frame + (frame - future.first_frame) / k * k;
+    const int64_t end = std::min(window + k - 1, std::max(future.last_frame, frame));
+    const uint32_t samples = std::min(k, kTemporalSamples);
+    std::span<const std::span<const Aabb>> boxes;
+    int64_t start = built() ? frame : window;
+    if (start != frame) boxes = future.boxes(window_samples(start, end, samples));
+    if (boxes.empty()) {
+        start = frame;
+        boxes = future.boxes(window_samples(start, end, samples));
+    }
+    if (boxes.empty()) return rebuild(frame, mesh, build, workspace);
+    build_temporal_bvh(boxes, build, workspace, bvh_);
+    remake_trace_tree(trace_, bvh_, mesh);
+    after_build(start, clock.ms());
+    if (start != frame) refit(mesh);
+    window_end_ = end;
 }
 
 void MaintainedTree::refit(const TriangleMesh& mesh) {

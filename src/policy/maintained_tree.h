@@ -5,7 +5,9 @@
 // metrics and frame at its last build, and the auto policy's measured costs. `update` asks the
 // policy, through `history`, whether to refit or rebuild, and does it.
 #include <cstdint>
+#include <functional>
 #include <span>
+#include <vector>
 
 #include "bvh/build.h"
 #include "bvh/bvh.h"
@@ -23,12 +25,29 @@ struct TreeStep {
     TreeMetrics metrics;  // the tree's, after this step
 };
 
+// What a tree built for the frames ahead (the temporal:K rule) needs from the frame loop.
+struct FutureBoxes {
+    int64_t first_frame = 0;  // windows start at first_frame + m * K
+    int64_t last_frame = 0;   // and end there at the latest
+    // The primitives' boxes at `frames`, in order; fewer when a topology change cuts them short.
+    std::function<std::span<const std::span<const Aabb>>(std::span<const int64_t> frames)> boxes;
+};
+
+// Sampled frames per window, the build frame included, when the rule does not say.
+constexpr uint32_t kTemporalSamples = 4;
+
+// The frames a temporal tree samples: `samples` frames spread evenly over [start, end], both
+// included (fewer when the window is shorter), start first.
+std::vector<int64_t> window_samples(int64_t start, int64_t end, uint32_t samples);
+
 class MaintainedTree {
   public:
     // A mesh tree over `mesh`'s triangles, with its trace tree. `force` rebuilds whatever the
     // policy says: the mesh's topology changed, so the tree cannot be refit to it.
+    // With `future` and a temporal:K policy, builds are temporal (rebuild_temporal).
     TreeStep update(int64_t frame, const RebuildPolicy& policy, bool force,
-                    const TriangleMesh& mesh, const BuildOptions& build, BuildWorkspace& workspace);
+                    const TriangleMesh& mesh, const BuildOptions& build, BuildWorkspace& workspace,
+                    const FutureBoxes* future = nullptr);
     // The top tree over `boxes` (one per instance, by instance id); it has no trace tree.
     TreeStep update(int64_t frame, const RebuildPolicy& policy, std::span<const Aabb> boxes,
                     const BuildOptions& build);
@@ -37,6 +56,14 @@ class MaintainedTree {
     void rebuild(int64_t frame, const TriangleMesh& mesh, const BuildOptions& build,
                  BuildWorkspace& workspace);
     void rebuild(int64_t frame, std::span<const Aabb> boxes, const BuildOptions& build);
+    // A tree built for the frames ahead: over min(k, kTemporalSamples) frames of the window of
+    // k frames holding `frame`, clamped to the last frame, and refit to `mesh`. A tree built
+    // before is rebuilt from `frame` on; a first build starts at its window's first frame, so a
+    // process that starts inside a window builds the tree one that started before it built.
+    // Without any sample of the mesh's topology it is an ordinary build.
+    void rebuild_temporal(int64_t frame, uint32_t k, const FutureBoxes& future,
+                          const TriangleMesh& mesh, const BuildOptions& build,
+                          BuildWorkspace& workspace);
     // The same tree's boxes (and trace tree) made to bound the primitives where they are now.
     void refit(const TriangleMesh& mesh);
     void refit(std::span<const Aabb> boxes);
@@ -70,6 +97,7 @@ class MaintainedTree {
     MeshTraceTree trace_;  // derived from bvh_ after every build and refit: what rays walk
     TreeMetrics metrics_at_build_;
     int64_t built_frame_ = -1;
+    int64_t window_end_ = -1;  // a temporal tree's last frame; -1 for any other tree
     TreeCost cost_;
 };
 

@@ -35,13 +35,21 @@ PolicyRule parse_rule(const std::string& rule) {
                              "': expected a whole number of frames, at least 1 (every:N)");
         return {K::every, n};
     }
+    if (name == "temporal") {
+        const double k =
+            parse_number(rule, arg, 0, "a whole number of frames, at least 1 (temporal:K)");
+        if (k != std::floor(k) || k > 1e9)
+            throw InputError("policy '" + rule +
+                             "': expected a whole number of frames, at least 1 (temporal:K)");
+        return {K::temporal, k};
+    }
     if (name == "volume")
         return {K::volume, parse_number(rule, arg, 1, "a number greater than 1 (volume:G)")};
     if (name == "sah")
         return {K::sah, parse_number(rule, arg, 1, "a number greater than 1 (sah:G)")};
-    throw InputError(
-        "policy '" + rule +
-        "': unknown; expected refit, rebuild, every:N, volume:G, sah:G or auto, joined by '+'");
+    throw InputError("policy '" + rule +
+                     "': unknown; expected refit, rebuild, every:N, volume:G, sah:G, auto or "
+                     "temporal:K, joined by '+'");
 }
 
 }  // namespace
@@ -66,6 +74,7 @@ bool RebuildPolicy::rebuild_before_refit(const TreeHistory& h) const {
     for (const PolicyRule& r : rules_) {
         if (r.kind == PolicyRule::Kind::rebuild) return true;
         if (r.kind == PolicyRule::Kind::every && h.frames_since_build >= r.param) return true;
+        if (r.kind == PolicyRule::Kind::temporal && h.frames_since_build >= r.param) return true;
         if (r.kind == PolicyRule::Kind::cost && h.cost.lost_ms > h.cost.build_ms) return true;
     }
     return false;
@@ -83,6 +92,12 @@ bool RebuildPolicy::measures_tree() const {
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::volume || r.kind == PolicyRule::Kind::sah) return true;
     return false;
+}
+
+uint32_t RebuildPolicy::temporal_window() const {
+    for (const PolicyRule& r : rules_)
+        if (r.kind == PolicyRule::Kind::temporal) return uint32_t(r.param);
+    return 0;
 }
 
 void TreeCost::on_render(double render_ms, double tree_work, double frame_work) {

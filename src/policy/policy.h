@@ -9,9 +9,9 @@
 namespace dr {
 
 struct PolicyRule {
-    enum class Kind { refit, rebuild, every, volume, sah, cost };
+    enum class Kind { refit, rebuild, every, volume, sah, cost, temporal };
     Kind kind;
-    double param = 0;  // N for every, G for volume and sah
+    double param = 0;  // N for every, G for volume and sah, K for temporal
 };
 
 // The measured costs that `auto` weighs, kept per tree: the cost model. A tree's lost time is
@@ -49,7 +49,10 @@ class RebuildPolicy {
   public:
     // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G`, `auto` and '+'-joined
     // combinations. `auto` rebuilds before a frame once the render time lost since the last build
-    // exceeds that build's measured time.
+    // exceeds that build's measured time. `temporal:K` builds a mesh's tree at the start of each
+    // window of K frames (windows start at the sequence's first frame + m * K) for the frames of
+    // its window ahead (bvh/build_temporal.h) and refits it within the window; a tree that cannot
+    // see the frames ahead (the top tree, a mesh that does not move) is rebuilt every K frames.
     // Throws InputError, e.g. "volume:abc: expected a number greater than 1".
     static RebuildPolicy parse(const std::string& spelling);
 
@@ -61,6 +64,8 @@ class RebuildPolicy {
     // True when some rule needs the tree's metrics after refit.
     bool measures_tree() const;
     const std::vector<PolicyRule>& rules() const { return rules_; }
+    // K of the first temporal:K rule, 0 without one.
+    uint32_t temporal_window() const;
 
   private:
     std::string spelling_;

@@ -51,6 +51,18 @@ bool move_mesh(MeshObject& obj, int64_t frame, float t, TreeFrameStats& stats) {
     return new_topology;
 }
 
+// The frames ahead of a moving mesh, for a temporal policy; null for a mesh that does not move,
+// which is built once, as under any policy.
+const FutureBoxes* future_of(const MeshObject& obj, int64_t frame, FramesAhead* ahead,
+                             FutureBoxes& future) {
+    if (!ahead || !obj.animated()) return nullptr;
+    future = {ahead->first_frame(), ahead->last_frame(),
+              [&obj, frame, ahead](std::span<const int64_t> frames) {
+                  return ahead->boxes(obj, frame, frames);
+              }};
+    return &future;
+}
+
 }  // namespace
 
 void record_render_cost(Scene& scene, double render_ms, const FrameWork& frame) {
@@ -79,14 +91,16 @@ Aabb instance_world_box(const Scene& scene, uint32_t instance) {
 }
 
 TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
-                            const BuildOptions& build) {
+                            const BuildOptions& build, FramesAhead* ahead) {
     TreeFrameStats stats;
+    FutureBoxes future;
     double sah_at_build = 0, volume_at_build = 0;
     for (MeshObject& obj : scene.meshes) {
         if (!obj.animated() && obj.tree.built()) continue;
         const bool new_topology = move_mesh(obj, frame, t, stats);
         const TreeStep step =
-            obj.tree.update(frame, policy, new_topology, obj.mesh, build, scene.build_workspace);
+            obj.tree.update(frame, policy, new_topology, obj.mesh, build, scene.build_workspace,
+                            future_of(obj, frame, ahead, future));
         count(stats, step);
         if (!obj.animated()) continue;
         stats.sah_cost += step.metrics.sah_cost;

@@ -6,6 +6,7 @@
 #include <span>
 #include "bvh/build.h"
 #include "policy/policy.h"
+#include "scene/frames_ahead.h"
 #include "scene/scene.h"
 
 namespace dr {
@@ -19,8 +20,10 @@ struct TreeFrameStats {
     double sah_cost = 0, volume = 0, sah_ratio = 1, volume_ratio = 1;
 };
 
+// `ahead` lets a temporal:K policy build trees for the frames ahead; without it, such a policy
+// rebuilds every K frames.
 TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
-                            const BuildOptions& build);
+                            const BuildOptions& build, FramesAhead* ahead = nullptr);
 
 // A rendered frame's counted traversal work: its rays, their box and triangle tests in all, and
 // those inside each mesh's trace tree, by mesh id (the rest are the top tree's).

@@ -1,0 +1,309 @@
+// Trees built for the frames ahead (bvh/build_temporal.h): the contract against the build frame,
+// the SAH of an ordinary build with one sample, determinism, a lower summed SAH than a tree built
+// on the first frame when the motion is known, exact refit, brute-force hits in every
+// instruction set, and the temporal:K policy's frames against refit and rebuild, in one process
+// and across --chunk splits.
+#include <tbb/global_control.h>
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <random>
+
+#include "bvh/build_temporal.h"
+#include "bvh/mesh_bvh.h"
+#include "bvh/metrics.h"
+#include "io/sequence.h"
+#include "policy/maintained_tree.h"
+#include "render_support.h"
+#include "scene/frame_update.h"
+#include "scene/frames_ahead.h"
+#include "test_support.h"
+#include "trace_support.h"
+
+using namespace dr;
+using namespace drtest;
+
+namespace {
+
+// Positions of a mesh at each of `times`, by `move(rest, t)`, as triangle boxes.
+template <class Move>
+std::vector<std::vector<Aabb>> boxes_over(TriangleMesh mesh, std::span<const float> times,
+                                          Move&& move) {
+    std::vector<std::vector<Aabb>> out;
+    for (float t : times) {
+        for (size_t i = 0; i < mesh.rest.size(); ++i) mesh.current[i] = move(mesh.rest[i], t);
+        out.push_back(triangle_boxes(mesh));
+    }
+    return out;
+}
+
+std::vector<std::span<const Aabb>> spans_of(const std::vector<std::vector<Aabb>>& frames) {
+    return {frames.begin(), frames.end()};
+}
+
+Bvh temporal(const std::vector<std::vector<Aabb>>& frames, const BuildOptions& o = {}) {
+    BuildWorkspace ws;
+    Bvh out;
+    const std::vector<std::span<const Aabb>> spans = spans_of(frames);
+    build_temporal_bvh(spans, o, ws, out);
+    return out;
+}
+
+// One cloud of small triangles in which every other triangle moves +x and the rest -x: two
+// clusters that start mixed and end apart, as two clusters passing through each other do halfway.
+glm::vec3 split_apart(const glm::vec3& p, float t, size_t vertex) {
+    const float dir = (vertex / 3) % 2 ? 1.f : -1.f;
+    return p + glm::vec3(2.f * dir * t, 0, 0);
+}
+
+double summed_sah(const Bvh& bvh, const std::vector<std::vector<Aabb>>& frames) {
+    double sum = 0;
+    for (const std::vector<Aabb>& f : frames) sum += sah_cost_refit_to(bvh, f);
+    return sum;
+}
+
+std::string seq_output_unused() {
+    return "pattern = \"unused/f.####.png\"\nwidth = 48\nheight = 36\nsamples = 1";
+}
+
+const std::vector<float> kTimes = {0.f, 1.f / 3.f, 2.f / 3.f, 1.f};
+
+}  // namespace
+
+TEST_CASE("temporal tree: valid against the build frame, leaves within the leaf size",
+          "[temporal]") {
+    const TriangleMesh mesh = make_icosphere(4);
+    for (int leaf : {1, 4, 16}) {
+        BuildOptions o;
+        o.leaf_size = leaf;
+        const auto frames = boxes_over(mesh, kTimes, [](glm::vec3 p, float t) {
+            const float a = 2.f * t * p.y;
+            return glm::vec3(p.x * std::cos(a) - p.z * std::sin(a), p.y * (1 + t),
+                             p.x * std::sin(a) + p.z * std::cos(a));
+        });
+        const Bvh bvh = temporal(frames, o);
+        INFO("leaf size " << leaf);
+        CHECK(validate(bvh, frames[0]).empty());
+        CHECK(compute_metrics(bvh).max_leaf_size <= uint32_t(leaf));
+        // Refit to any sample, the tree is still valid there.
+        Bvh copy = bvh;
+        refit_with_leaf_bounds(copy, [&](std::span<const uint32_t> ids, size_t) {
+            Aabb b;
+            for (uint32_t i : ids) b.grow(frames[3][i]);
+            return b;
+        });
+        CHECK(validate(copy, frames[3]).empty());
+    }
+}
+
+TEST_CASE("temporal tree: one sample costs what an ordinary SAH build costs", "[temporal]") {
+    for (const tracetest::Case& c : tracetest::traverse_meshes()) {
+        INFO(c.name);
+        const std::vector<std::vector<Aabb>> one = {triangle_boxes(c.mesh)};
+        const double t_cost = compute_metrics(temporal(one)).sah_cost;
+        const double sah_cost = compute_metrics(build_bvh(one[0])).sah_cost;
+        CHECK(t_cost <= 1.05 * sah_cost);
+        CHECK(t_cost >= sah_cost / 1.05);
+    }
+}
+
+TEST_CASE("temporal tree: the same tree with one thread or two", "[temporal]") {
+    const TriangleMesh mesh = make_triangle_soup(60000, 0.02f, 5);
+    const auto frames = boxes_over(mesh, kTimes, [](glm::vec3 p, float t) {
+        return p + t * glm::vec3(std::sin(5 * p.y), p.x * p.x, 0.5f * p.z);
+    });
+    Bvh one, two;
+    {
+        tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+        one = temporal(frames);
+    }
+    {
+        tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+        two = temporal(frames);
+    }
+    CHECK(same_bits(one, two));
+    CHECK(validate(two, frames[0]).empty());
+    // The workspace, reused, gives the same tree again.
+    BuildWorkspace ws;
+    Bvh again;
+    const std::vector<std::span<const Aabb>> spans = spans_of(frames);
+    build_temporal_bvh(spans, {}, ws, again);
+    build_temporal_bvh(spans, {}, ws, again);
+    CHECK(same_bits(one, again));
+}
+
+TEST_CASE("temporal tree: clusters moving apart cost less over the window", "[temporal]") {
+    // make_triangle_soup gives every triangle its own three vertices, in triangle order.
+    TriangleMesh moving = make_triangle_soup(6000, 0.02f, 11);
+    std::vector<std::vector<Aabb>> frames;
+    for (float t : kTimes) {
+        for (size_t v = 0; v < moving.rest.size(); ++v)
+            moving.current[v] = split_apart(moving.rest[v], t, v);
+        frames.push_back(triangle_boxes(moving));
+    }
+    const double plain = summed_sah(build_bvh(frames[0]), frames);
+    const double ahead = summed_sah(temporal(frames), frames);
+    INFO("summed SAH: first-frame SAH tree " << plain << ", temporal tree " << ahead);
+    CHECK(ahead < plain);
+    // With the build frame alone it is no better than the first frame's SAH tree.
+    const std::vector<std::vector<Aabb>> only_first = {frames[0]};
+    CHECK(summed_sah(temporal(only_first), frames) > ahead);
+}
+
+TEST_CASE("temporal tree: refit equals a recomputation from scratch, bit for bit", "[temporal]") {
+    TriangleMesh mesh = make_torus(1.f, 0.3f, 64, 32);
+    auto twist = [](glm::vec3 p, float t) {
+        const float a = 3.f * t * p.x;
+        return glm::vec3(p.x, p.y * std::cos(a) - p.z * std::sin(a),
+                         p.y * std::sin(a) + p.z * std::cos(a));
+    };
+    const auto frames = boxes_over(mesh, kTimes, twist);
+    Bvh bvh = temporal(frames);
+    for (float t : {0.5f, 1.5f}) {
+        for (size_t i = 0; i < mesh.rest.size(); ++i) mesh.current[i] = twist(mesh.rest[i], t);
+        refit(bvh, mesh);
+        size_t wrong = 0;
+        for (uint32_t n = 0; n < bvh.nodes.size(); ++n)
+            wrong += !same_bits(bvh.nodes[n].box(), subtree_box(bvh, mesh, n));
+        INFO("t = " << t);
+        CHECK(wrong == 0);
+        CHECK(validate(bvh, triangle_boxes(mesh)).empty());
+    }
+}
+
+TEST_CASE("temporal tree: closest and any hits equal brute force in every instruction set",
+          "[temporal]") {
+    for (tracetest::Case& c : tracetest::traverse_meshes()) {
+        INFO(c.name);
+        TriangleMesh& mesh = c.mesh;
+        const auto frames = boxes_over(mesh, kTimes, [](glm::vec3 p, float t) {
+            return p + t * glm::vec3(0.3f * std::sin(4 * p.y), 0.2f * p.x, 0);
+        });
+        BuildOptions o;
+        o.leaf_size = 4;
+        Bvh bvh = temporal(frames, o);
+        // Traced at a frame it was not built on: refit to the last sample.
+        for (size_t i = 0; i < mesh.rest.size(); ++i)
+            mesh.current[i] = mesh.rest[i] + glm::vec3(0.3f * std::sin(4 * mesh.rest[i].y),
+                                                       0.2f * mesh.rest[i].x, 0);
+        refit(bvh, mesh);
+        const std::vector<Ray> rays = tracetest::awkward_rays(mesh, 1500, 3);
+        const tracetest::BruteForce brute(mesh, rays);
+        CHECK(tracetest::compare_with_brute_force(bvh, mesh, rays, brute.closest, brute.any) == 0);
+        const MeshTraceTree tree = make_trace_tree(bvh, mesh);
+        CHECK(tracetest::compare_with_brute_force(tree, rays, brute.closest, brute.any) == 0);
+    }
+}
+
+TEST_CASE("temporal tree: bad samples are input errors", "[temporal]") {
+    BuildWorkspace ws;
+    Bvh out;
+    CHECK_THROWS_AS(build_temporal_bvh({}, {}, ws, out), InputError);
+    const std::vector<Aabb> a(3, Aabb{glm::vec3(0), glm::vec3(1)}), b(2, a[0]);
+    const std::vector<std::span<const Aabb>> unequal = {a, b};
+    CHECK_THROWS_AS(build_temporal_bvh(unequal, {}, ws, out), InputError);
+    const std::vector<std::span<const Aabb>> many(kMaxTemporalSamples + 1, a);
+    CHECK_THROWS_AS(build_temporal_bvh(many, {}, ws, out), InputError);
+}
+
+TEST_CASE("temporal:K parses and names its window", "[temporal]") {
+    CHECK(RebuildPolicy::parse("temporal:8").temporal_window() == 8);
+    CHECK(RebuildPolicy::parse("refit+temporal:3").temporal_window() == 3);
+    CHECK(RebuildPolicy::parse("every:4").temporal_window() == 0);
+    for (const char* bad : {"temporal", "temporal:", "temporal:0", "temporal:2.5", "temporal:x"})
+        CHECK_THROWS_WITH(RebuildPolicy::parse(bad), Catch::Contains("temporal:K"));
+    CHECK(window_samples(8, 15, 4) == std::vector<int64_t>{8, 10, 13, 15});
+    CHECK(window_samples(8, 9, 4) == std::vector<int64_t>{8, 9});
+    CHECK(window_samples(8, 8, 4) == std::vector<int64_t>{8});
+}
+
+namespace {
+
+// Runs frames [from, to] of `seq` under `policy` as the frame loop does; returns each animated
+// mesh's tree after every frame.
+std::vector<std::vector<Bvh>> run_trees(Sequence& seq, const std::string& policy, int from,
+                                        int to) {
+    const SequenceSettings& s = seq.settings;
+    FramesAhead ahead(s.first_frame, s.last_frame(), [&s](int64_t f) { return s.time_of(int(f)); });
+    const RebuildPolicy p = RebuildPolicy::parse(policy);
+    std::vector<std::vector<Bvh>> out;
+    for (int f = from; f <= to; ++f) {
+        update_scene(seq.scene, f, s.time_of(f), p, s.build, &ahead);
+        std::vector<Bvh> trees;
+        for (const MeshObject& m : seq.scene.meshes)
+            if (m.animated()) trees.push_back(m.tree.bvh());
+        out.push_back(trees);
+    }
+    return out;
+}
+
+}  // namespace
+
+TEST_CASE("temporal:K builds once per window, the same trees when started inside a window",
+          "[temporal]") {
+    TempDir d;
+    const std::string path = d.write("anim.toml", animated_sequence(seq_output_unused(), 12));
+    Sequence whole = load_sequence(path);
+    const SequenceSettings& s = whole.settings;
+    FramesAhead ahead(s.first_frame, s.last_frame(), [&s](int64_t f) { return s.time_of(int(f)); });
+    const RebuildPolicy p = RebuildPolicy::parse("temporal:4");
+    std::vector<std::vector<Bvh>> trees;
+    for (int f = 0; f < 12; ++f) {
+        const TreeFrameStats st = update_scene(whole.scene, f, s.time_of(f), p, s.build, &ahead);
+        INFO("frame " << f);
+        // Blob and ring are built at each window's first frame (the ground only at frame 0;
+        // the top tree rebuilds with the window too).
+        if (f % 4 == 0)
+            CHECK(st.rebuilds == (f == 0 ? 4u : 3u));
+        else
+            CHECK(st.rebuilds == 0);
+        std::vector<Bvh> t;
+        for (const MeshObject& m : whole.scene.meshes)
+            if (m.animated()) {
+                t.push_back(m.tree.bvh());
+                CHECK(validate(m.tree.bvh(), triangle_boxes(m.mesh)).empty());
+                CHECK(m.tree.built_frame() == f / 4 * 4);
+            }
+        trees.push_back(t);
+    }
+    for (int start : {5, 7, 9}) {
+        INFO("started at frame " << start);
+        Sequence part = load_sequence(path);
+        const auto later = run_trees(part, "temporal:4", start, 11);
+        for (size_t k = 0; k < later.size(); ++k)
+            for (size_t m = 0; m < later[k].size(); ++m)
+                CHECK(same_bits(later[k][m], trees[size_t(start) + k][m]));
+    }
+}
+
+TEST_CASE("temporal:4 renders the frames of refit and rebuild, also across --chunk", "[temporal]") {
+    TempDir d;
+    const std::string seq = d.write(
+        "anim.toml", animated_sequence("pattern = \"out/f.####.png\"\nwidth = 48\nheight = 36\n"
+                                       "samples = 1",
+                                       9));
+    std::vector<std::string> dirs;
+    for (const char* policy : {"refit", "rebuild", "temporal:4"}) {
+        const CliResult r = run_deformray(
+            d, "render " + sq(seq) + " -q --policy " + policy + " -o " +
+                   sq((d.path() / ("whole_" + std::string(policy))).string() + "/f.####.png"));
+        INFO(r.err);
+        REQUIRE(r.code == 0);
+    }
+    for (int k = 0; k < 3; ++k) {
+        const CliResult r = run_deformray(
+            d, "render " + sq(seq) + " -q --policy temporal:4 --chunk " + std::to_string(k) +
+                   "/3 -o " + sq((d.path() / "chunks").string() + "/f.####.png"));
+        INFO(r.err);
+        REQUIRE(r.code == 0);
+    }
+    for (int f = 0; f < 9; ++f) {
+        const std::string name = frame_name("f", f, ".png");
+        INFO(name);
+        const Pixels ref = read_pixels((d.path() / "whole_refit" / name).string());
+        REQUIRE(ref.ok);
+        CHECK(same_pixels(read_pixels((d.path() / "whole_rebuild" / name).string()), ref));
+        CHECK(same_pixels(read_pixels((d.path() / "whole_temporal:4" / name).string()), ref));
+        CHECK(same_pixels(read_pixels((d.path() / "chunks" / name).string()), ref));
+    }
+}
