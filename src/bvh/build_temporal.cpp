@@ -78,19 +78,17 @@ struct SampleBins {
         counts.assign(size_t(3 * b), 0);
     }
     Aabb* at(int axis, int bin) { return boxes.data() + size_t((axis * bins + bin) * samples); }
-    void add(const PrimRef* r, const PrimRef* end, const Aabb* keys, const BinIndex& index,
-             std::span<const std::span<const Aabb>> frames) {
-        for (; r != end; ++r) {
-            const glm::vec3 c = keys[r->id].min;
+    // refs [r, end) with their motion records (Motion) from `motion` on.
+    void add(const PrimRef* r, const PrimRef* end, const Aabb* motion, const BinIndex& index) {
+        for (; r != end; ++r, motion += samples) {
+            const glm::vec3 c = motion[0].min;
             const int k[3] = {index(c, 0), index(c, 1), index(c, 2)};
             for (int a = 0; a < 3; ++a) {
                 ++counts[size_t(a * bins + k[a])];
                 at(a, k[a])[0].grow(box_of(*r));
             }
-            for (int s = 1; s < samples; ++s) {
-                const Aabb& b = frames[size_t(s)][r->id];
-                for (int a = 0; a < 3; ++a) at(a, k[a])[s].grow(b);
-            }
+            for (int s = 1; s < samples; ++s)
+                for (int a = 0; a < 3; ++a) at(a, k[a])[s].grow(motion[s]);
         }
     }
     void merge(const SampleBins& o) {
@@ -188,14 +186,14 @@ class TemporalBuilder {
         resize_on_huge_pages(ws.used, ws.slots.size());
         resize_on_huge_pages(ws.remap, ws.slots.size());
         std::fill(ws.used.begin(), ws.used.end(), uint8_t(0));
-        resize_on_huge_pages(ws.boxes, n);
+        resize_on_huge_pages(ws.boxes, n * stride_);
         refs_ = ws.refs.data();
-        keys_ = ws.boxes.data();
+        motion_ = ws.boxes.data();
         tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kSerialBelow),
                           [&](const tbb::blocked_range<uint32_t>& r) {
                               for (uint32_t i = r.begin(); i < r.end(); ++i) {
                                   refs_[i] = {boxes[i].min, i, boxes[i].max, 0};
-                                  ws.boxes[i].min = binning_key(i);
+                                  gather_motion(i, i);
                               }
                           });
         root_ = bounds(0, n);
@@ -207,11 +205,20 @@ class TemporalBuilder {
     }
 
   private:
-    glm::vec3 key(const PrimRef& r) const { return keys_[r.id].min; }
+    // The motion record of the primitive at position i: its binning key in [0].min, then its
+    // boxes on samples 1.. . Records move with their refs, so that binning reads memory in order
+    // instead of looking every sample up by id.
+    Aabb* motion(uint32_t i) const { return motion_ + size_t(i) * stride_; }
+    glm::vec3 key(uint32_t i) const { return motion(i)[0].min; }
+    void gather_motion(uint32_t i, uint32_t id) const {
+        Aabb* m = motion(i);
+        m[0].min = binning_key(id);
+        for (size_t s = 1; s < stride_; ++s) m[s] = frames_[s][id];
+    }
 
     Range bounds(uint32_t begin, uint32_t end) const {
         auto serial = [&](uint32_t b, uint32_t e, Range acc) {
-            for (uint32_t i = b; i < e; ++i) acc.add(refs_[i], key(refs_[i]));
+            for (uint32_t i = b; i < e; ++i) acc.add(refs_[i], key(i));
             return acc;
         };
         if (end - begin < kSerialBelow) return serial(begin, end, Range{});
@@ -289,7 +296,7 @@ class TemporalBuilder {
         const int samples = int(frames_.size());
         if (scratch) {
             scratch->reset(opt_.sah_bins, samples);
-            scratch->add(refs_ + begin, refs_ + end, keys_, index, frames_);
+            scratch->add(refs_ + begin, refs_ + end, motion(begin), index);
             return best_split(*scratch, centroids, weight_);
         }
         ParallelBins body(*this, index);
@@ -307,7 +314,7 @@ class TemporalBuilder {
         }
         ParallelBins(ParallelBins& o, tbb::split) : ParallelBins(o.b, o.index) {}
         void operator()(const tbb::blocked_range<uint32_t>& r) {
-            bins->add(b.refs_ + r.begin(), b.refs_ + r.end(), b.keys_, index, b.frames_);
+            bins->add(b.refs_ + r.begin(), b.refs_ + r.end(), b.motion(r.begin()), index);
         }
         void join(const ParallelBins& o) { bins->merge(*o.bins); }
     };
@@ -316,22 +323,22 @@ class TemporalBuilder {
     template <class GoesLeft>
     uint32_t partition(uint32_t begin, uint32_t end, Range& left, Range& right,
                        GoesLeft&& goes_left) {
-        PrimRef* l = refs_ + begin;
-        PrimRef* r = refs_ + end;
+        uint32_t l = begin, r = end;
         Range lo, hi;
         while (l < r) {
-            const glm::vec3 k = key(*l);
+            const glm::vec3 k = key(l);
             if (goes_left(k)) {
-                lo.add(*l++, k);
+                lo.add(refs_[l++], k);
             } else {
                 --r;
-                hi.add(*l, k);
-                std::swap(*l, *r);
+                hi.add(refs_[l], k);
+                std::swap(refs_[l], refs_[r]);
+                std::swap_ranges(motion(l), motion(l) + stride_, motion(r));
             }
         }
         left = lo;
         right = hi;
-        return uint32_t(l - refs_);
+        return l;
     }
 
     // The object median along `axis`, ties broken by id, so that equal centroids still split.
@@ -339,9 +346,11 @@ class TemporalBuilder {
         const uint32_t mid = begin + (end - begin) / 2;
         std::nth_element(refs_ + begin, refs_ + mid, refs_ + end,
                          [&](const PrimRef& a, const PrimRef& b) {
-                             const float ca = key(a)[axis], cb = key(b)[axis];
+                             const float ca = binning_key(a.id)[axis];
+                             const float cb = binning_key(b.id)[axis];
                              return ca < cb || (ca == cb && a.id < b.id);
                          });
+        for (uint32_t i = begin; i < end; ++i) gather_motion(i, refs_[i].id);
         return mid;
     }
 
@@ -393,8 +402,9 @@ class TemporalBuilder {
     TemporalOptions topt_;
     BuildWorkspace& ws_;
     std::vector<double> weight_;
+    size_t stride_ = frames_.size();  // boxes per motion record
     PrimRef* refs_ = nullptr;
-    const Aabb* keys_ = nullptr;  // by primitive id: its binning key in min
+    Aabb* motion_ = nullptr;
     Range root_;
 };
 

@@ -30,9 +30,9 @@ struct TemporalOptions {
 // the node boxes. Every sample has the same primitive count. A plane's cost is the sum over
 // samples of (A_left,s * n_left + A_right,s * n_right), weighted as `temporal` says.
 // `options.strategy` is ignored (always binned); bins and leaf size apply as for build_bvh. The
-// workspace's `boxes` hold the binning keys, so no sample may live there. Deterministic for any
-// thread count. Throws InputError for bad options, no samples, too many samples or samples of
-// unequal sizes.
+// workspace's `boxes` hold copies of the samples in build order, so no sample may live there.
+// Deterministic for any thread count. Throws InputError for bad options, no samples, too many
+// samples or samples of unequal sizes.
 void build_temporal_bvh(std::span<const std::span<const Aabb>> frames, const BuildOptions& options,
                         BuildWorkspace& workspace, Bvh& out, const TemporalOptions& temporal = {});
 
