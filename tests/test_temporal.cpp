@@ -307,3 +307,65 @@ TEST_CASE("temporal:4 renders the frames of refit and rebuild, also across --chu
         CHECK(same_pixels(read_pixels((d.path() / "chunks" / name).string()), ref));
     }
 }
+
+namespace {
+
+// A rippling sheet read as a mesh sequence; from frame 3 on it has finer faces.
+TriangleMesh rippled_sheet(int frame) {
+    TriangleMesh m = frame < 3 ? make_plane(1, 1, 6, 6) : make_plane(1, 1, 8, 8);
+    for (glm::vec3& p : m.rest) p.z = 0.1f * float(frame) * std::sin(3.f * p.x + float(frame));
+    m.current = m.rest;
+    return m;
+}
+
+Scene sheet_scene() {
+    Scene s;
+    MeshObject obj;
+    obj.name = "sheet";
+    obj.mesh = rippled_sheet(0);
+    obj.frame_source = rippled_sheet;
+    prepare_mesh_object(obj);
+    s.meshes.push_back(std::move(obj));
+    Instance inst;
+    set_transform(inst, glm::mat4(1));
+    s.instances.push_back(inst);
+    return s;
+}
+
+}  // namespace
+
+TEST_CASE("frames ahead: a mesh sequence's boxes are its frames', up to a topology change",
+          "[temporal]") {
+    auto time_of = [](int64_t f) { return float(f) / 24.f; };
+    // The oracle: each frame's boxes after the frame update moved the mesh there.
+    std::vector<std::vector<Aabb>> expect;
+    Scene moved = sheet_scene();
+    for (int f = 0; f < 6; ++f) {
+        update_scene(moved, f, time_of(f), RebuildPolicy::parse("refit"), {});
+        expect.push_back(triangle_boxes(moved.meshes[0].mesh));
+    }
+    Scene s = sheet_scene();
+    update_scene(s, 0, 0.f, RebuildPolicy::parse("refit"), {});
+    FramesAhead ahead(0, 5, time_of);
+    const std::vector<int64_t> frames = {0, 1, 2, 3, 4};
+    const auto got = ahead.boxes(s.meshes[0], 0, frames);
+    REQUIRE(got.size() == 3);  // frames 3 and 4 have other faces
+    for (size_t k = 0; k < got.size(); ++k) {
+        INFO("frame " << k);
+        REQUIRE(got[k].size() == expect[k].size());
+        size_t differ = 0;
+        for (size_t i = 0; i < got[k].size(); ++i) differ += !same_bits(got[k][i], expect[k][i]);
+        CHECK(differ == 0);
+    }
+    // Under temporal:4 every frame's tree is valid for its frame, through the topology change.
+    Scene t = sheet_scene();
+    FramesAhead ahead_t(0, 5, time_of);
+    for (int f = 0; f < 6; ++f) {
+        const TreeFrameStats st =
+            update_scene(t, f, time_of(f), RebuildPolicy::parse("temporal:4"), {}, &ahead_t);
+        INFO("frame " << f);
+        CHECK(st.topology_changes == (f == 3 ? 1u : 0u));
+        CHECK(validate(t.meshes[0].tree.bvh(), expect[size_t(f)]).empty());
+        CHECK(t.meshes[0].tree.built_frame() == (f < 3 ? 0 : f < 4 ? 3 : 4));
+    }
+}
