@@ -369,3 +369,43 @@ TEST_CASE("frames ahead: a mesh sequence's boxes are its frames', up to a topolo
         CHECK(t.meshes[0].tree.built_frame() == (f < 3 ? 0 : f < 4 ? 3 : 4));
     }
 }
+
+TEST_CASE("temporal:K windows start at the sequence's first frame", "[temporal]") {
+    TempDir d;
+    std::string text = animated_sequence(seq_output_unused(), 7);
+    const std::string plain = "frames = { count = 7, fps = 12 }";
+    REQUIRE(text.find(plain) == 0);
+    text.replace(0, plain.size(), "frames = { start = 5, count = 7, fps = 12 }");
+    Sequence seq = load_sequence(d.write("late.toml", text));
+    const SequenceSettings& s = seq.settings;
+    FramesAhead ahead(s.first_frame, s.last_frame(), [&s](int64_t f) { return s.time_of(int(f)); });
+    const RebuildPolicy p = RebuildPolicy::parse("temporal:4");
+    for (int f = 5; f <= 11; ++f) {
+        update_scene(seq.scene, f, s.time_of(f), p, s.build, &ahead);
+        INFO("frame " << f);
+        for (const MeshObject& m : seq.scene.meshes) {
+            if (!m.animated()) continue;
+            CHECK(m.tree.built_frame() == (f < 9 ? 5 : 9));
+            CHECK(validate(m.tree.bvh(), triangle_boxes(m.mesh)).empty());
+        }
+    }
+}
+
+TEST_CASE("temporal:K samples its window's frames, clamped to the last frame", "[temporal]") {
+    TriangleMesh mesh = make_torus(1.f, 0.3f, 24, 12);
+    const std::vector<Aabb> boxes = triangle_boxes(mesh);
+    std::vector<std::vector<int64_t>> asked;
+    std::vector<std::span<const Aabb>> samples;
+    FutureBoxes future{5, 11, [&](std::span<const int64_t> frames) {
+                           asked.emplace_back(frames.begin(), frames.end());
+                           samples.assign(frames.size(), boxes);
+                           return std::span<const std::span<const Aabb>>(samples);
+                       }};
+    MaintainedTree tree;
+    BuildWorkspace ws;
+    const RebuildPolicy p = RebuildPolicy::parse("temporal:4");
+    for (int64_t f = 5; f <= 11; ++f) tree.update(f, p, false, mesh, {}, ws, &future);
+    const std::vector<std::vector<int64_t>> expect = {{5, 6, 7, 8}, {9, 10, 11}};
+    CHECK(asked == expect);
+    CHECK(validate(tree.bvh(), boxes).empty());
+}
