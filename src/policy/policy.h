@@ -15,9 +15,9 @@
 namespace dr {
 
 struct PolicyRule {
-    enum class Kind { refit, rebuild, every, volume, sah, cost, rotate, partial };
+    enum class Kind { refit, rebuild, every, volume, sah, cost, rotate, partial, temporal };
     Kind kind;
-    double param = 0;  // N for every, G for volume, sah and partial
+    double param = 0;  // N for every, G for volume, sah and partial, K for temporal
 };
 
 // The measured costs that `auto` weighs, kept per tree: the cost model. A tree's lost time is
@@ -81,11 +81,15 @@ constexpr double kAutoPartialGrowth = 1.5;
 
 class RebuildPolicy {
   public:
-    // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G`, `auto`, `rotate`, `partial:G`
-    // and '+'-joined combinations, optionally ending in `@midpoint`, `@sah` or `@lbvh`. `auto`
-    // rebuilds before a frame once the render time lost since the last build exceeds that
-    // build's measured time. `rotate` restructures the refit tree by rotations; `partial:G`
-    // rebuilds the subtrees whose cost grew by more than G since they were built.
+    // Parses `refit`, `rebuild`, `every:N`, `volume:G`, `sah:G`, `auto`, `rotate`, `partial:G`,
+    // `temporal:K` and '+'-joined combinations, optionally ending in `@midpoint`, `@sah` or
+    // `@lbvh`. `auto` rebuilds before a frame once the render time lost since the last build
+    // exceeds that build's measured time. `rotate` restructures the refit tree by rotations;
+    // `partial:G` rebuilds the subtrees whose cost grew by more than G since they were built.
+    // `temporal:K` builds a mesh's tree at the start of each window of K frames (windows start
+    // at the sequence's first frame + m * K) for the frames of its window ahead
+    // (bvh/build_temporal.h) and refits it within the window; a tree that cannot see the frames
+    // ahead (the top tree, a mesh that does not move) is rebuilt every K frames.
     // Throws InputError, e.g. "volume:abc: expected a number greater than 1".
     static RebuildPolicy parse(const std::string& spelling);
 
@@ -107,6 +111,8 @@ class RebuildPolicy {
     SplitStrategy rebuild_builder(const TreeHistory& h, SplitStrategy sequence_builder) const;
     const std::optional<SplitStrategy>& builder() const { return builder_; }
     const std::vector<PolicyRule>& rules() const { return rules_; }
+    // K of the first temporal:K rule, 0 without one.
+    uint32_t temporal_window() const;
 
   private:
     bool has(PolicyRule::Kind kind) const;
