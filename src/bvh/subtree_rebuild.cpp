@@ -1,5 +1,8 @@
 #include "bvh/subtree_rebuild.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -481,6 +484,43 @@ void record_top(const Bvh& bvh, SubtreeQuality& q) {
     }
 }
 
+// The candidates tried this call, best first while they fit the budget (an attempt costs its
+// build even when it is not kept), into q.chosen; their ancestors into q.ancestors.
+void choose_within_budget(const Bvh& bvh, uint32_t budget, SubtreeQuality& q) {
+    q.chosen.clear();
+    q.ancestors.clear();
+    uint32_t spent = 0;
+    for (const auto& candidate : q.candidates) {
+        const uint32_t root = candidate.second;
+        if (spent + q.prims[root] > budget || !find_path(bvh, root, q.scratch.path)) continue;
+        spent += q.prims[root];
+        q.chosen.push_back(root);
+        q.ancestors.insert(q.ancestors.end(), q.scratch.path.begin(), q.scratch.path.end());
+    }
+}
+
+// Rebuilds the chosen subtrees, several at once: they are disjoint (none is inside another), so
+// each writes only its own nodes, prim slots and quality entries, and what each computes does
+// not depend on the others or on which thread's workspace it uses.
+void rebuild_chosen(Bvh& bvh, std::span<const Aabb> prim_boxes, const BuildOptions& options,
+                    BuildWorkspace& workspace, SubtreeQuality& q) {
+    q.chosen_leaves.assign(q.chosen.size(), 0);
+    auto one = [&](size_t k, BuildWorkspace& ws, SubtreeScratch& s) {
+        const uint32_t root = q.chosen[k], lo = bvh.nodes[root].first;
+        const uint32_t leaves =
+            rebuild_in_place(bvh, root, prim_boxes, options, ws, s, q.cost[root]);
+        if (leaves > 0) record_range(bvh, root, lo, lo + 2 * leaves - 2, q);
+        q.chosen_leaves[k] = leaves;
+    };
+    if (q.chosen.size() == 1) return one(0, workspace, q.scratch);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, q.chosen.size(), 1),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          SubtreeWorker& w = q.workers.local();
+                          for (size_t k = r.begin(); k < r.end(); ++k)
+                              one(k, w.workspace, w.scratch);
+                      });
+}
+
 }  // namespace
 
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q) {
@@ -557,22 +597,13 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
         q.cost[0] > growth * double(q.at_build[0]) * double(bvh.nodes[0].box().area());
     const uint32_t budget = uint32_t(q.max_share * double(bvh.prims.size()));
     find_candidates(bvh, growth, budget, q);
-    q.ancestors.clear();
-    uint32_t spent = 0;
-    for (const auto& candidate : q.candidates) {
-        const uint32_t root = candidate.second;
-        if (spent + q.prims[root] > budget) continue;
-        if (!find_path(bvh, root, q.scratch.path)) continue;
-        spent += q.prims[root];  // an attempt costs its build even when it is not kept
-        const uint32_t lo = bvh.nodes[root].first;
-        const uint32_t leaves =
-            rebuild_in_place(bvh, root, prim_boxes, options, workspace, q.scratch, q.cost[root]);
-        if (leaves == 0) continue;
-        record_range(bvh, root, lo, lo + 2 * leaves - 2, q);
+    choose_within_budget(bvh, budget, q);
+    rebuild_chosen(bvh, prim_boxes, options, workspace, q);
+    for (size_t k = 0; k < q.chosen.size(); ++k) {
+        if (q.chosen_leaves[k] == 0) continue;
         ++stats.subtrees;
-        q.rebuilt.push_back(root);
-        stats.prims += q.prims[root];
-        q.ancestors.insert(q.ancestors.end(), q.scratch.path.begin(), q.scratch.path.end());
+        stats.prims += q.prims[q.chosen[k]];
+        q.rebuilt.push_back(q.chosen[k]);
     }
     // Deepest first: children come after their parents, so a higher index is never an ancestor
     // of a lower one.

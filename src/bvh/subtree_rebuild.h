@@ -5,6 +5,8 @@
 // nodes[r].first (the contract's contiguous descendants); its rebuild has exactly L leaves, fills
 // exactly that range and reuses exactly the primitive slots its old leaves held, so no node or
 // primitive slot outside the subtree moves, and the derived trees' shapes elsewhere stay valid.
+#include <tbb/enumerable_thread_specific.h>
+
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -34,6 +36,12 @@ struct SubtreeScratch {
     std::vector<float> old_quality;    // their quality at build, moved with them
 };
 
+// What one thread needs to rebuild subtrees while others rebuild theirs.
+struct SubtreeWorker {
+    BuildWorkspace workspace;
+    SubtreeScratch scratch;
+};
+
 // Each node's subtree quality when it was last built: the SAH cost of its subtree (interior
 // nodes 1, leaves their count, each times its area) relative to its own box area. Recorded after
 // every full build, updated for each rebuilt subtree. The other vectors are per-call state kept
@@ -57,7 +65,10 @@ struct SubtreeQuality {
     std::vector<uint32_t> leaves;  // leaves under each node
     std::vector<std::pair<double, uint32_t>> candidates;
     std::vector<uint32_t> ancestors;
+    std::vector<uint32_t> chosen;         // the subtrees tried this call
+    std::vector<uint32_t> chosen_leaves;  // each one's leaf count if rebuilt, else 0
     SubtreeScratch scratch;
+    tbb::enumerable_thread_specific<SubtreeWorker> workers;
 };
 
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q);
