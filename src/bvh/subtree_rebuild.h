@@ -4,7 +4,8 @@
 // range. A subtree rooted at r with L leaves owns r and the 2L - 2 nodes starting at
 // nodes[r].first (the contract's contiguous descendants); its rebuild has exactly L leaves, fills
 // exactly that range and reuses exactly the primitive slots its old leaves held, so no node or
-// primitive slot outside the subtree moves, and the derived trees' shapes elsewhere stay valid.
+// primitive slot outside the subtree moves. The tree's shape changes, so a trace tree derived
+// from it is remade after a call that rebuilt anything, as after a full build.
 #include <tbb/enumerable_thread_specific.h>
 
 #include <cstdint>
@@ -44,8 +45,9 @@ struct SubtreeWorker {
 
 // Each node's subtree quality when it was last built: the SAH cost of its subtree (interior
 // nodes 1, leaves their count, each times its area) relative to its own box area. Recorded after
-// every full build, updated for each rebuilt subtree. The other vectors are per-call state kept
-// here so that a tree maintained every frame allocates nothing after its first call.
+// every full build, updated for each rebuilt subtree. The rest is per-call state kept here (and
+// per thread, in `workers`) so that a tree maintained every frame allocates nothing after its
+// first calls.
 struct SubtreeQuality {
     std::vector<float> at_build;
     // Subtrees with fewer primitives are never rebuilt alone: their rebuild gains little.
@@ -57,8 +59,8 @@ struct SubtreeQuality {
     // subtree rebuilds alone (docs/performance.md).
     uint32_t top_units = 0;
 
-    std::vector<uint32_t>
-        rebuilt;  // roots the last call rebuilt, as indexed before its top treelet
+    // The roots the last call rebuilt, as indexed before its top treelet (if any) moved them.
+    std::vector<uint32_t> rebuilt;
 
     std::vector<double> cost;      // current unnormalised subtree cost (sum of area * weight)
     std::vector<uint32_t> prims;   // primitives under each node
