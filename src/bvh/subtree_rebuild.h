@@ -4,7 +4,10 @@
 // range. A subtree rooted at r with L leaves owns r and the 2L - 2 nodes starting at
 // nodes[r].first (the contract's contiguous descendants); its rebuild has exactly L leaves, fills
 // exactly that range and reuses exactly the primitive slots its old leaves held, so no node or
-// primitive slot outside the subtree moves, and the derived trees' shapes elsewhere stay valid.
+// primitive slot outside the subtree moves. The tree's shape changes, so a trace tree derived
+// from it is remade after a call that rebuilt anything, as after a full build.
+#include <tbb/enumerable_thread_specific.h>
+
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -34,10 +37,17 @@ struct SubtreeScratch {
     std::vector<float> old_quality;    // their quality at build, moved with them
 };
 
+// What one thread needs to rebuild subtrees while others rebuild theirs.
+struct SubtreeWorker {
+    BuildWorkspace workspace;
+    SubtreeScratch scratch;
+};
+
 // Each node's subtree quality when it was last built: the SAH cost of its subtree (interior
 // nodes 1, leaves their count, each times its area) relative to its own box area. Recorded after
-// every full build, updated for each rebuilt subtree. The other vectors are per-call state kept
-// here so that a tree maintained every frame allocates nothing after its first call.
+// every full build, updated for each rebuilt subtree. The rest is per-call state kept here (and
+// per thread, in `workers`) so that a tree maintained every frame allocates nothing after its
+// first calls.
 struct SubtreeQuality {
     std::vector<float> at_build;
     // Subtrees with fewer primitives are never rebuilt alone: their rebuild gains little.
@@ -49,15 +59,18 @@ struct SubtreeQuality {
     // subtree rebuilds alone (docs/performance.md).
     uint32_t top_units = 0;
 
-    std::vector<uint32_t>
-        rebuilt;  // roots the last call rebuilt, as indexed before its top treelet
+    // The roots the last call rebuilt, as indexed before its top treelet (if any) moved them.
+    std::vector<uint32_t> rebuilt;
 
     std::vector<double> cost;      // current unnormalised subtree cost (sum of area * weight)
     std::vector<uint32_t> prims;   // primitives under each node
     std::vector<uint32_t> leaves;  // leaves under each node
     std::vector<std::pair<double, uint32_t>> candidates;
     std::vector<uint32_t> ancestors;
+    std::vector<uint32_t> chosen;         // the subtrees tried this call
+    std::vector<uint32_t> chosen_leaves;  // each one's leaf count if rebuilt, else 0
     SubtreeScratch scratch;
+    tbb::enumerable_thread_specific<SubtreeWorker> workers;
 };
 
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q);
