@@ -513,9 +513,11 @@ void rebuild_chosen(Bvh& bvh, std::span<const Aabb> prim_boxes, const BuildOptio
         q.chosen_leaves[k] = leaves;
     };
     if (q.chosen.size() == 1) return one(0, workspace, q.scratch);
+    if (!q.workers.each)
+        q.workers.each = std::make_unique<tbb::enumerable_thread_specific<SubtreeWorker>>();
     tbb::parallel_for(tbb::blocked_range<size_t>(0, q.chosen.size(), 1),
                       [&](const tbb::blocked_range<size_t>& r) {
-                          SubtreeWorker& w = q.workers.local();
+                          SubtreeWorker& w = q.workers.each->local();
                           for (size_t k = r.begin(); k < r.end(); ++k)
                               one(k, w.workspace, w.scratch);
                       });

@@ -9,6 +9,7 @@
 #include <tbb/enumerable_thread_specific.h>
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -43,6 +44,18 @@ struct SubtreeWorker {
     SubtreeScratch scratch;
 };
 
+// One workspace per thread, made on first use. Behind a pointer because a thread-specific
+// container's move may throw, and the trees' owners (vectors of meshes) must move without
+// throwing; a copy starts without any, since they hold nothing but reusable memory.
+struct SubtreeWorkers {
+    std::unique_ptr<tbb::enumerable_thread_specific<SubtreeWorker>> each;
+    SubtreeWorkers() = default;
+    SubtreeWorkers(const SubtreeWorkers&) {}
+    SubtreeWorkers& operator=(const SubtreeWorkers&) { return *this; }
+    SubtreeWorkers(SubtreeWorkers&&) noexcept = default;
+    SubtreeWorkers& operator=(SubtreeWorkers&&) noexcept = default;
+};
+
 // Each node's subtree quality when it was last built: the SAH cost of its subtree (interior
 // nodes 1, leaves their count, each times its area) relative to its own box area. Recorded after
 // every full build, updated for each rebuilt subtree. The rest is per-call state kept here (and
@@ -70,7 +83,7 @@ struct SubtreeQuality {
     std::vector<uint32_t> chosen;         // the subtrees tried this call
     std::vector<uint32_t> chosen_leaves;  // each one's leaf count if rebuilt, else 0
     SubtreeScratch scratch;
-    tbb::enumerable_thread_specific<SubtreeWorker> workers;
+    SubtreeWorkers workers;
 };
 
 void record_subtree_quality(const Bvh& bvh, SubtreeQuality& q);
