@@ -221,8 +221,8 @@ def scaling():
 def sweeps():
     rows = []
     for line in read("sweeps.txt").splitlines()[1:]:
-        name, best, best_s, auto_s, ratio = line.split()
-        rows.append([name, best, best_s, auto_s, ratio])
+        name, best, best_s, auto_s, ideal_s, ratio, to_ideal = line.split()
+        rows.append([name, best, best_s, auto_s, ratio, ideal_s, to_ideal])
     worst = max(rows, key=lambda r: float(r[4]))
     within = (float(worst[4]) - 1) * 100
     headline = (f"auto's total is within {within:.0f}% of the best fixed policy's on every "
@@ -241,7 +241,8 @@ def sweeps():
     explode_line = (f"auto {auto_s:.3f} s with {auto_rebuilds} rebuilds, the best fixed policy "
                     f"({best}) {best_s:.3f} s: {auto_s / best_s:.3f}x")
     return {
-        "sweeps": table(["sequence", "best fixed policy", "its total s", "auto s", "auto / best"], rows),
+        "sweeps": table(["sequence", "best fixed policy", "its total s", "auto s", "auto / best",
+                         "ideal s", "auto / ideal"], rows),
         "sweeps-headline": headline,
         "sweep-explode": "```\n" + explode_txt + "\n```",
         "sweep-explode-line": explode_line,

@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # Sweeps every shipped sequence over the fixed policies and auto, and prints how auto's total time
-# compares with the best fixed policy's (the goal: within 10%). Arguments go to every sweep, e.g.
+# compares with the best fixed policy's (the goal: within 5%) and with the ideal bound, rebuild
+# quality at refit cost (the goal: within 10%). Arguments go to every sweep, e.g.
 #   tools/sweep-all.sh --resolution 160x120 --repeat 3
 # SWEEP_FRAMES (default 48) sets how many frames from 0 each sweep renders.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-policies=refit,rebuild,every:5,every:20,volume:1.5,sah:1.3,auto
+policies=refit,rebuild,every:5,every:20,volume:1.5,sah:1.3,rotate,partial:1.5,every:2@lbvh,temporal:8,auto
 out=${SWEEP_OUT:-out/sweeps}
 mkdir -p "$out"
-printf "%-16s %-14s %10s %10s %8s\n" sequence best "best s" "auto s" "auto/best"
+printf "%-16s %-14s %10s %10s %10s %10s %11s\n" sequence best "best s" "auto s" "ideal s" \
+  "auto/best" "auto/ideal"
 for seq in sequences/*.toml; do
   name=$(basename "$seq" .toml)
   frames=0:$((${SWEEP_FRAMES:-48} - 1))
@@ -19,7 +21,8 @@ for seq in sequences/*.toml; do
   # and the ideal row, a bound rather than a policy.
   awk -v name="$name" '
     $1 == "auto" { auto = $6 }
+    $1 == "ideal" { ideal = $6 }
     $1 != "auto" && $1 != "ideal" && $1 != "policy" && $1 !~ /^\(/ && (best == "" || $6 < best) { best = $6; which = $1 }
-    END { printf "%-16s %-14s %10.3f %10.3f %8.3f\n", name, which, best, auto, auto / best }
+    END { printf "%-16s %-14s %10.3f %10.3f %10.3f %10.3f %11.3f\n", name, which, best, auto, ideal, auto / best, auto / ideal }
   ' "$out/$name.txt"
 done
