@@ -157,7 +157,7 @@ TEST_CASE("TreeCost: baseline after a build, lost time from extra work, reset on
 TEST_CASE("auto chooses the builder whose measured cost per frame is lower", "[policy][auto]") {
     const RebuildPolicy a = RebuildPolicy::parse("auto");
     TreeHistory h;
-    h.learned.sah_ms = 160;
+    h.learned.sah.on_build(160);
     SECTION("nothing measured of the degradation yet: the sequence's builder") {
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
     }
@@ -165,15 +165,23 @@ TEST_CASE("auto chooses the builder whose measured cost per frame is lower", "[p
         h.learned.degradation = 10;
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
         // sqrt(2 a B): sah 56.6 ms per frame; fast at 40 ms: 28.3 plus its extra render time.
-        h.learned.fast_ms = 40;
-        h.learned.sah_work = 10;
-        h.learned.fast_work = 11;
+        h.learned.fast.on_build(90);  // a first build, slowed by its memory's first touch
+        h.learned.fast.on_build(40);
+        REQUIRE(h.learned.fast.trusted());
+        CHECK(h.learned.fast.ms == 40);
+        h.learned.sah.work = 10;
+        h.learned.fast.work = 11;
         h.learned.share_ms = 200;  // 10% more work of 200 ms: 20 ms, still cheaper
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
         h.learned.share_ms = 300;  // 30 ms: dearer
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
-        h.learned.share_ms = 0;
-        h.learned.fast_ms = 170;  // a fast build that is not faster
+    }
+    SECTION("one slow fast build is not trusted; two are") {
+        h.learned.degradation = 10;
+        h.learned.fast.on_build(170);
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
+        h.learned.fast.on_build(175);  // a fast build that is not faster
+        CHECK(h.learned.fast.ms == 170);
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
     }
     SECTION("only auto chooses, and only over a SAH sequence builder") {
@@ -191,12 +199,19 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     const RebuildPolicy a = RebuildPolicy::parse("auto");
     TreeHistory h;
     h.cost.degraded = true;
-    CHECK(a.rotates(h));  // never measured since the build: tried
+    CHECK(a.rotates(h));  // never measured: tried
     CHECK(a.partial_growth(h) == kAutoPartialGrowth);
     h.learned.rotate.on_use(2, 1);  // cost 2 ms, saved 1 ms a frame
     h.learned.partial.on_use(1, 3);
     CHECK_FALSE(a.rotates(h));
     CHECK(a.partial_growth(h) == kAutoPartialGrowth);
+    // Retried once enough builds have passed since it was measured.
+    for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
+        ++h.learned.rotate.builds_since;
+        CHECK_FALSE(a.rotates(h));
+    }
+    ++h.learned.rotate.builds_since;
+    CHECK(a.rotates(h));
     h.learned.rotate.on_use(2, 2.5);
     CHECK(a.rotates(h));
     h.cost.degraded = false;  // a tree as built needs no repair

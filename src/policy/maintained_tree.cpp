@@ -149,14 +149,14 @@ void MaintainedTree::learn_from_kept_tree(int64_t frame) {
     if (!built()) return;
     const double kept = double(frame - built_frame_);
     if (kept > 0 && cost_.lost_ms > 0) learned_.degradation = 2 * cost_.lost_ms / (kept * kept);
-    (built_with_ == SplitStrategy::lbvh ? learned_.fast_work : learned_.sah_work) =
-        cost_.baseline_work;
+    (built_with_ == SplitStrategy::lbvh ? learned_.fast : learned_.sah).work = cost_.baseline_work;
 }
 
 void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy builder) {
     cost_.on_build(build_ms);
-    (builder == SplitStrategy::lbvh ? learned_.fast_ms : learned_.sah_ms) = build_ms;
-    learned_.rotate.measured = learned_.partial.measured = false;
+    (builder == SplitStrategy::lbvh ? learned_.fast : learned_.sah).on_build(build_ms);
+    ++learned_.rotate.builds_since;
+    ++learned_.partial.builds_since;
     built_with_ = builder;
     metrics_at_build_ = compute_metrics(bvh_);
     record_subtree_quality(bvh_, subtree_quality_);

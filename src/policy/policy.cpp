@@ -130,20 +130,24 @@ double RebuildPolicy::partial_growth(const TreeHistory& h) const {
 // With the threshold rule (rebuild once the loss exceeds the build time B), a tree whose loss
 // grows as a T^2 / 2 is kept T = sqrt(2 B / a) frames and costs (B + B) / T = sqrt(2 a B) per
 // frame. The fast tree also renders slower than a SAH tree every frame, by its extra work's
-// share of the tree's render time. A fast build never measured is assumed to take a quarter of
-// the SAH build and to render as well, so that auto tries it where it might pay; from then on
-// its own figures decide.
+// share of the tree's render time. Until two fast builds are measured, a fast build is assumed
+// to take at most a quarter of the SAH build and to render as well, so that auto tries it where
+// it might pay; from then on its own figures decide.
 SplitStrategy RebuildPolicy::rebuild_builder(const TreeHistory& h,
                                              SplitStrategy sequence_builder) const {
     if (builder_) return *builder_;
     const AutoRecord& r = h.learned;
-    if (!has(PolicyRule::Kind::cost) || sequence_builder != SplitStrategy::sah || r.sah_ms < 0 ||
+    if (!has(PolicyRule::Kind::cost) || sequence_builder != SplitStrategy::sah || r.sah.ms < 0 ||
         r.degradation <= 0)
         return sequence_builder;
-    const double fast_ms = r.fast_ms >= 0 ? r.fast_ms : r.sah_ms / 4;
-    const double extra =
-        r.fast_work > 0 && r.sah_work > 0 ? std::max(0.0, r.fast_work / r.sah_work - 1) : 0;
-    const double sah_cost = std::sqrt(2 * r.degradation * r.sah_ms);
+    const double guess = r.sah.ms / 4;
+    const double fast_ms = r.fast.trusted()    ? r.fast.ms
+                           : r.fast.builds > 0 ? std::min(r.fast.ms, guess)
+                                               : guess;
+    const double extra = r.fast.trusted() && r.fast.work > 0 && r.sah.work > 0
+                             ? std::max(0.0, r.fast.work / r.sah.work - 1)
+                             : 0;
+    const double sah_cost = std::sqrt(2 * r.degradation * r.sah.ms);
     const double fast_cost = std::sqrt(2 * r.degradation * fast_ms) + extra * r.share_ms;
     return fast_cost < sah_cost ? SplitStrategy::lbvh : sequence_builder;
 }

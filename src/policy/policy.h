@@ -5,6 +5,7 @@
 // against its value right after the last build. Repair rules (rotate, partial) act on every
 // refit frame, before those measurements. A final `@builder` names the builder of the policy's
 // full rebuilds, in place of the sequence's.
+#include <algorithm>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -47,19 +48,32 @@ struct TreeCost {
 // the render time it saves per frame, predicted from the drop in SAH cost it made on the tree's
 // share of the frame.
 struct RepairRecord {
+    // A repair that did not pay is tried again only after this many builds: a tree's motion
+    // changes over an animation, but each trial costs a repair's time.
+    static constexpr uint32_t kRetryBuilds = 4;
     double ms = 0, saving_ms = 0;
-    bool measured = false;  // since the tree's last build
-    // Tried once after every build, then kept while it saves more than it costs.
-    bool pays() const { return !measured || saving_ms > ms; }
-    void on_use(double used_ms, double saved_ms) { *this = {used_ms, saved_ms, true}; }
+    bool measured = false;
+    uint32_t builds_since = 0;  // builds since it was last measured
+    // Tried when never measured, kept while it saves more than it costs, retried after
+    // kRetryBuilds builds.
+    bool pays() const { return !measured || saving_ms > ms || builds_since >= kRetryBuilds; }
+    void on_use(double used_ms, double saved_ms) { *this = {used_ms, saved_ms, true, 0}; }
+};
+
+// A builder's measured build time for one tree. The first build with a builder also faults in its
+// memory, so a single measurement overstates what the next builds cost: the least of the builds
+// so far counts, and two builds make it trusted.
+struct BuildRecord {
+    double ms = -1;    // the least build time so far; negative: never built this way
+    double work = -1;  // tests per ray inside the tree on the frame after its last such build
+    uint32_t builds = 0;
+    void on_build(double build_ms) { ms = builds++ == 0 ? build_ms : std::min(ms, build_ms); }
+    bool trusted() const { return builds >= 2; }
 };
 
 // What auto learns of one tree across its builds, to choose how to rebuild and repair it.
 struct AutoRecord {
-    // The last build's time and the tests per ray on the frame after it, by builder: the
-    // sequence's (a SAH build) and the fast one (lbvh). Negative: not measured yet.
-    double sah_ms = -1, fast_ms = -1;
-    double sah_work = -1, fast_work = -1;
+    BuildRecord sah, fast;  // the sequence's builder (a SAH build) and the fast one (lbvh)
     // How fast the tree degrades: a kept tree loses about degradation * T^2 / 2 ms of render
     // time over T frames (its loss grows linearly per frame), measured on the last kept tree.
     double degradation = 0;
