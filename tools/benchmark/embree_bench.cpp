@@ -22,6 +22,7 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <span>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -31,6 +32,8 @@
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
+#include "policy/maintained_tree.h"
+#include "policy/policy.h"
 #include "trace/trace.h"
 #include "workload.h"
 
@@ -149,6 +152,45 @@ PassTimes trace_frame(const Engine& engine, const Camera& cam, const Shadow& sha
 
 // ---- the engines -------------------------------------------------------------------------------
 
+// A packet of the row's pixels (trace/trace.h), as the renderer traces them; without `packets`,
+// one by one.
+void closest_row(const MeshTraceTree& tree, bool packets, const glm::vec3& o, const glm::vec3* dirs,
+                 int n, PixelHit* out, TraceCounters& tc) {
+    Ray rays[kRaysPerPacket];
+    Hit hits[kRaysPerPacket];
+    glm::vec3 normals[kRaysPerPacket];
+    for (int i = 0; i < n; ++i) {
+        rays[i].origin = o;
+        rays[i].dir = dirs[i];
+    }
+    if (packets)
+        trace_closest_packet(tree, rays, n, hits, tc, normals);
+    else
+        for (int i = 0; i < n; ++i) hits[i] = trace_closest(tree, rays[i], tc, normals + i);
+    for (int i = 0; i < n; ++i)
+        out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim, normals[i]} : PixelHit{};
+}
+
+// Packets of a row's shadow rays, as the renderer traces a span's; one cache per thread, as the
+// renderer keeps one per light and span of pixels (render.cpp): each thread's rays are rows of
+// pixels. Embree's rtcOccluded1 has no counterpart to either; --no-packets and
+// --no-occluder-cache measure without them.
+void occluded_row(const MeshTraceTree& tree, bool packets, bool occluder_cache,
+                  const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
+                  TraceCounters& tc) {
+    thread_local OccluderCache cache;
+    OccluderCache* c = occluder_cache ? &cache : nullptr;
+    Ray rays[kRaysPerPacket];
+    for (int i = 0; i < n; ++i) {
+        rays[i].origin = origins[i];
+        rays[i].dir = d;
+    }
+    if (packets)
+        trace_any_packet(tree, rays, n, blocked, tc, c);
+    else
+        for (int i = 0; i < n; ++i) blocked[i] = trace_any(tree, rays[i], tc, c);
+}
+
 class DeformrayEngine {
   public:
     DeformrayEngine(const TriangleMesh& mesh, const BuildOptions& options, bool occluder_cache,
@@ -171,41 +213,13 @@ class DeformrayEngine {
 
     std::vector<double> trace_tree_ms;  // every build's, all runs
 
-    // A packet of the row's pixels (trace/trace.h), as the renderer traces them; --no-packets
-    // traces them one by one.
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
-        Ray rays[kRaysPerPacket];
-        Hit hits[kRaysPerPacket];
-        glm::vec3 normals[kRaysPerPacket];
-        for (int i = 0; i < n; ++i) {
-            rays[i].origin = o;
-            rays[i].dir = dirs[i];
-        }
-        if (packets_)
-            trace_closest_packet(trace_, rays, n, hits, tc, normals);
-        else
-            for (int i = 0; i < n; ++i) hits[i] = trace_closest(trace_, rays[i], tc, normals + i);
-        for (int i = 0; i < n; ++i)
-            out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim, normals[i]} : PixelHit{};
+        closest_row(trace_, packets_, o, dirs, n, out, tc);
     }
-    // Packets of a row's shadow rays, as the renderer traces a span's; one cache per thread, as
-    // the renderer keeps one per light and span of pixels (render.cpp): each thread's rays are
-    // rows of pixels. Embree's rtcOccluded1 has no counterpart to either; --no-packets and
-    // --no-occluder-cache measure without them.
     void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
                   TraceCounters& tc) const {
-        thread_local OccluderCache cache;
-        OccluderCache* c = occluder_cache_ ? &cache : nullptr;
-        Ray rays[kRaysPerPacket];
-        for (int i = 0; i < n; ++i) {
-            rays[i].origin = origins[i];
-            rays[i].dir = d;
-        }
-        if (packets_)
-            trace_any_packet(trace_, rays, n, blocked, tc, c);
-        else
-            for (int i = 0; i < n; ++i) blocked[i] = trace_any(trace_, rays[i], tc, c);
+        occluded_row(trace_, packets_, occluder_cache_, origins, d, n, blocked, tc);
     }
 
   private:
@@ -216,6 +230,75 @@ class DeformrayEngine {
     Bvh bvh_;
     BuildWorkspace workspace_;  // kept across rebuilds, as the renderer's scene keeps its own
     MeshTraceTree trace_;
+};
+
+// deformray's tree kept by a MaintainedTree, as the renderer keeps a moving mesh's, under any
+// rebuild policy. A temporal policy sees the frames ahead (the workload's pose is a pure function
+// of the frame): their poses are computed on a copy of the mesh, and that posing is left out of
+// the update's time, as every sequence leaves out posing the frame itself.
+class PolicyEngine {
+  public:
+    PolicyEngine(const Workload& w, int frames, const BuildOptions& options, bool occluder_cache,
+                 bool packets)
+        : workload_(w),
+          ahead_mesh_(w.mesh),
+          frames_(frames),
+          options_(options),
+          occluder_cache_(occluder_cache),
+          packets_(packets) {
+        future_.first_frame = 0;
+        future_.last_frame = frames - 1;
+        future_.boxes = [this](std::span<const int64_t> f) { return boxes_ahead(f); };
+    }
+    void reset() { tree_ = MaintainedTree{}; }
+    // The tree brought to `frame` (the mesh posed there) under `policy`: the maintenance's time,
+    // without posing the frames ahead.
+    TreeStep update(int64_t frame, const RebuildPolicy& policy) {
+        posing_ms_ = 0;
+        TreeStep step = tree_.update(frame, policy, false, workload_.mesh, options_, workspace_,
+                                     policy.temporal_window() ? &future_ : nullptr);
+        step.ms = std::max(0.0, step.ms - posing_ms_);
+        return step;
+    }
+    void on_render(double render_ms, double work_per_ray) {
+        tree_.on_render(render_ms, work_per_ray, work_per_ray);
+    }
+
+    void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
+                 TraceCounters& tc) const {
+        closest_row(tree_.trace(), packets_, o, dirs, n, out, tc);
+    }
+    void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
+                  TraceCounters& tc) const {
+        occluded_row(tree_.trace(), packets_, occluder_cache_, origins, d, n, blocked, tc);
+    }
+
+  private:
+    std::span<const std::span<const Aabb>> boxes_ahead(std::span<const int64_t> frames) {
+        ahead_boxes_.resize(std::max(ahead_boxes_.size(), frames.size()));
+        ahead_spans_.clear();
+        for (size_t i = 0; i < frames.size(); ++i) {
+            Stopwatch clock;
+            workload_.deform(ahead_mesh_, int(frames[i]), frames_);
+            posing_ms_ += clock.ms();
+            fill_triangle_boxes(ahead_mesh_, ahead_boxes_[i]);
+            ahead_spans_.emplace_back(ahead_boxes_[i]);
+        }
+        return ahead_spans_;
+    }
+
+    const Workload& workload_;
+    TriangleMesh ahead_mesh_;  // posed at the frames ahead
+    int frames_;
+    BuildOptions options_;
+    bool occluder_cache_;
+    bool packets_;
+    MaintainedTree tree_;
+    BuildWorkspace workspace_;
+    FutureBoxes future_;
+    std::vector<std::vector<Aabb>> ahead_boxes_;
+    std::vector<std::span<const Aabb>> ahead_spans_;
+    double posing_ms_ = 0;
 };
 
 // Embree device errors arrive through a callback; they are kept and thrown after the call.
@@ -460,6 +543,36 @@ void run_sequence(Engine& engine, int every, const Setup& s, bool record, Policy
     out.frame_ms.push_back(total_ms / double(frames.size()));
 }
 
+// All runs of deformray's tree under one rebuild policy of the renderer's.
+struct MaintainedResult {
+    RebuildPolicy policy;
+    std::vector<double> frame_ms;  // per run: the sequence's mean frame time
+    uint32_t builds = 0;           // full builds in the last run
+};
+
+// One run, frame 0 to F-1, timed as run_sequence times a frame. After each frame the tree learns
+// its render time and its work per ray (primary and shadow rays; the mesh's tree does all of a
+// frame's work), which only auto weighs.
+void run_policy_sequence(PolicyEngine& engine, const Setup& s, MaintainedResult& out) {
+    Frame frame;
+    double total_ms = 0;
+    out.builds = 0;
+    engine.reset();
+    for (int f = 0; f < s.frames; ++f) {
+        s.workload.pose(f, s.frames);
+        const TreeStep step = engine.update(f, out.policy);
+        out.builds += step.built;
+        const PassTimes pt = trace_frame(engine, s.camera, s.shadow, frame);
+        const double rays = double(frame.hits.size()) + double(pt.shadow_rays);
+        const TraceCounters& p = pt.primary_work;
+        const TraceCounters& sh = pt.shadow_work;
+        const double work = double(p.box_tests + p.tri_tests + sh.box_tests + sh.tri_tests);
+        engine.on_render(pt.primary_ms + pt.shadow_ms, rays > 0 ? work / rays : 0);
+        total_ms += step.ms + pt.primary_ms + pt.shadow_ms;
+    }
+    out.frame_ms.push_back(total_ms / double(s.frames));
+}
+
 // ---- correctness -------------------------------------------------------------------------------
 
 struct Agreement {
@@ -553,6 +666,28 @@ std::vector<int> parse_every(const std::string& list) {
     return out;
 }
 
+// deformray's tree under the renderer's policies, each against Embree's best policy of the same
+// run; the fastest is marked.
+void print_policy_table(const std::vector<MaintainedResult>& kept, const PolicyResult& em_best,
+                        int frames, int runs) {
+    if (kept.empty()) return;
+    const double em_ms = median(em_best.frame_ms);
+    std::printf(
+        "  deformray's maintained tree (policy/maintained_tree.h), frame ms = tree maintenance + "
+        "trace, mean over %d frames, median of %d runs; ratio to Embree's best (%s, %.2f ms):\n",
+        frames, runs, em_best.policy.c_str(), em_ms);
+    std::printf("    %-22s %10s %7s %9s\n", "policy", "frame ms", "builds", "ratio");
+    size_t best = 0;
+    for (size_t i = 1; i < kept.size(); ++i)
+        if (median(kept[i].frame_ms) < median(kept[best].frame_ms)) best = i;
+    for (size_t i = 0; i < kept.size(); ++i) {
+        const double ms = median(kept[i].frame_ms);
+        std::printf("    %-22s %10.2f %7u %8.3fx%s\n", kept[i].policy.spelling().c_str(), ms,
+                    kept[i].builds, em_ms > 0 ? ms / em_ms : 0.0,
+                    i == best ? "  <- deformray's best" : "");
+    }
+}
+
 int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& name) {
     Stopwatch setup_clock;
     Workload w = make_workload(name, a.mesh, a.subdiv);
@@ -586,6 +721,10 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     DeformrayEngine dr_engine(w.mesh, a.options, a.occluder_cache, a.packets);
     EmbreeEngine em_rebuild(device, w.mesh, false), em_refit(device, w.mesh, true);
 
+    PolicyEngine maintained(w, a.frames, a.options, a.occluder_cache, a.packets);
+    std::vector<MaintainedResult> kept;
+    for (const RebuildPolicy& p : parse_policy_list(a.policies)) kept.push_back({p, {}, 0});
+
     std::vector<PolicyResult> dr_results(dr_policies.size()), em_results(2);
     for (size_t p = 0; p < dr_policies.size(); ++p)
         dr_results[p].policy = policy_name(dr_policies[p]);
@@ -600,6 +739,8 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
             if (run == a.runs - 1) dr_results[p].last_tree = compute_metrics(dr_engine.tree());
         }
         dr_engine.reset();
+        for (MaintainedResult& k : kept) run_policy_sequence(maintained, s, k);
+        maintained.reset();
         run_sequence(em_refit, 0, s, record, em_results[0]);
         run_sequence(em_rebuild, 1, s, record, em_results[1]);
         em_refit.reset();  // free the scenes between runs: at most one Embree tree alive at a time
@@ -707,6 +848,7 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     for (const Target& t : targets)
         std::printf(" %s %.2fx %s;", t.name.c_str(), t.ratio, t.met() ? "met" : "NOT met");
     std::printf("\n");
+    print_policy_table(kept, em_results[best_em], a.frames, a.runs);
     std::fflush(stdout);
     return 0;
 }
@@ -737,6 +879,10 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
         ->check(CLI::Range(1, 16384))
         ->capture_default_str();
     app.add_option("--every", a.every, "deformray's every:N policies, comma-separated")
+        ->capture_default_str();
+    app.add_option("--policies", a.policies,
+                   "deformray's maintained-tree policies, comma-separated (see --policy of the "
+                   "renderer)")
         ->capture_default_str();
     app.add_option("--rebuild-frames", a.rebuild_frames,
                    "evenly spaced frames (0 to F-1) that rebuild-every-frame is timed on and the "
@@ -774,6 +920,7 @@ int run_embree_bench(const EmbreeArgs& a) {
     }
     if (names.empty()) throw InputError("--workload: empty list");
     parse_every(a.every);
+    parse_policy_list(a.policies);
 
     std::unique_ptr<tbb::global_control> limit;
     if (a.threads > 0)

@@ -20,6 +20,9 @@ struct EmbreeArgs {
     int frames = 20;
     int resolution = 512;
     std::string every = "5,10";  // the every:N policies deformray also runs
+    // The renderer's policies that deformray's maintained tree runs (policy/policy.h).
+    std::string policies =
+        "refit,every:5,rotate,partial:1.5,every:1@lbvh,every:3@lbvh,temporal:8,auto";
     int rebuild_frames = 5;      // frames rebuild-every-frame is timed on (0: all)
     int trace_repeats = 3;       // passes over the last frame per run (throughput figures)
     BuildOptions options;        // deformray's builder (SAH by default)
