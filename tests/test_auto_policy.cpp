@@ -169,11 +169,9 @@ TEST_CASE("auto chooses the builder whose measured cost per frame is lower", "[p
         h.learned.fast.on_build(40);
         REQUIRE(h.learned.fast.trusted());
         CHECK(h.learned.fast.ms == 40);
-        h.learned.sah.work = 10;
-        h.learned.fast.work = 11;
-        h.learned.share_ms = 200;  // 10% more work of 200 ms: 20 ms, still cheaper
+        h.learned.share_ms = 400;  // 6% more work of 400 ms: 24 ms, still cheaper
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
-        h.learned.share_ms = 300;  // 30 ms: dearer
+        h.learned.share_ms = 500;  // 30 ms: dearer
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
     }
     SECTION("one slow fast build is not trusted; two are") {
@@ -183,6 +181,17 @@ TEST_CASE("auto chooses the builder whose measured cost per frame is lower", "[p
         h.learned.fast.on_build(175);  // a fast build that is not faster
         CHECK(h.learned.fast.ms == 170);
         CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
+    }
+    SECTION("the degradation so far: the current tree's loss over its frames") {
+        h.frames_since_build = 4;
+        h.cost.lost_ms = 80;  // a = 2 * 80 / 16 = 10, as above
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::lbvh);
+        // auto then rebuilds once the loss exceeds the fast build's expected time.
+        CHECK(a.expected_build_ms(h) == 40);
+        h.cost.lost_ms = 39;
+        CHECK_FALSE(a.rebuild_before_refit(h));
+        h.cost.lost_ms = 41;
+        CHECK(a.rebuild_before_refit(h));
     }
     SECTION("only auto chooses, and only over a SAH sequence builder") {
         h.learned.degradation = 10;
@@ -205,12 +214,15 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     h.learned.partial.on_use(1, 3);
     CHECK_FALSE(a.rotates(h));
     CHECK(a.partial_growth(h) == kAutoPartialGrowth);
-    // Retried once enough builds have passed since it was measured.
+    // Retried once enough builds have passed since it was measured, if it could pay at all.
     for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
         ++h.learned.rotate.builds_since;
         CHECK_FALSE(a.rotates(h));
     }
     ++h.learned.rotate.builds_since;
+    h.learned.share_ms = 1.5;  // less than the 2 ms it costs: it cannot pay
+    CHECK_FALSE(a.rotates(h));
+    h.learned.share_ms = 30;
     CHECK(a.rotates(h));
     h.learned.rotate.on_use(2, 2.5);
     CHECK(a.rotates(h));
@@ -296,17 +308,19 @@ TEST_CASE("auto rebuilds an exploding mesh and leaves a mesh without deformers a
     for (int f = first; f <= last; ++f) {
         INFO("frame " << f);
         const TreeCost before = bomb.tree.cost();
-        INFO("before: build " << before.build_ms << " ms, lost " << before.lost_ms
-                              << " ms, baseline work " << before.baseline_work);
+        const double next_build_ms = policy.expected_build_ms(bomb.tree.history(f));
+        INFO("before: build " << before.build_ms << " ms, next build " << next_build_ms
+                              << " ms, lost " << before.lost_ms << " ms, baseline work "
+                              << before.baseline_work);
         const FrameResult r = step(seq, policy, f);
         if (f == first) {
             CHECK(bomb.tree.built_frame() == first);
             first_work = r.work_per_ray;
         } else {
             // The rule as the tree saw it before this frame: rebuilt exactly when the time lost
-            // since the last build exceeded that build's time.
+            // since the last build exceeded the expected time of the build auto would make.
             const bool rebuilt = bomb.tree.built_frame() == f;
-            CHECK(rebuilt == (before.lost_ms > before.build_ms));
+            CHECK(rebuilt == (before.lost_ms > next_build_ms));
             if (rebuilt) {
                 ++later_builds;
                 CHECK(r.trees.rebuilds > 0);

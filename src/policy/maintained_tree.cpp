@@ -44,6 +44,7 @@ TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool f
                               Rebuild&& rebuild_tree) {
     TreeStep step;
     Stopwatch clock;
+    sequence_builder_ = build.strategy;
     auto full_build = [&] {
         learn_from_kept_tree(frame);
         BuildOptions options = build;
@@ -144,12 +145,11 @@ void MaintainedTree::follow_rotations(std::vector<float>& per_node) {
 }
 
 // Before a tree is replaced: how fast it degraded (its loss over the frames it was kept, as
-// a T^2 / 2), and what its builder's tree cost to render on the frame after its build.
+// a T^2 / 2).
 void MaintainedTree::learn_from_kept_tree(int64_t frame) {
     if (!built()) return;
     const double kept = double(frame - built_frame_);
     if (kept > 0 && cost_.lost_ms > 0) learned_.degradation = 2 * cost_.lost_ms / (kept * kept);
-    (built_with_ == SplitStrategy::lbvh ? learned_.fast : learned_.sah).work = cost_.baseline_work;
 }
 
 void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy builder) {
@@ -226,6 +226,7 @@ TreeHistory MaintainedTree::history(int64_t frame) const {
     h.frames_since_build = uint32_t(frame - built_frame_);
     h.cost = cost_;
     h.learned = learned_;
+    h.sequence_builder = sequence_builder_;
     return h;
 }
 

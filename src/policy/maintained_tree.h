@@ -112,6 +112,7 @@ class MaintainedTree {
     TreeCost cost_;
     AutoRecord learned_;  // kept across builds
     SplitStrategy built_with_ = SplitStrategy::sah;
+    SplitStrategy sequence_builder_ = SplitStrategy::sah;  // the last update's
     // The repairs' own memory, kept between frames so that they allocate nothing once warm.
     RotateWorkspace rotate_workspace_;
     SubtreeQuality subtree_quality_;    // each subtree's cost as built, for partial:G

@@ -88,7 +88,7 @@ bool RebuildPolicy::rebuild_before_refit(const TreeHistory& h) const {
         if (r.kind == PolicyRule::Kind::rebuild) return true;
         if (r.kind == PolicyRule::Kind::every && h.frames_since_build >= r.param) return true;
         if (r.kind == PolicyRule::Kind::temporal && h.frames_since_build >= r.param) return true;
-        if (r.kind == PolicyRule::Kind::cost && h.cost.lost_ms > h.cost.build_ms) return true;
+        if (r.kind == PolicyRule::Kind::cost && h.cost.lost_ms > expected_build_ms(h)) return true;
     }
     return false;
 }
@@ -112,8 +112,8 @@ bool RebuildPolicy::measures_tree() const {
 }
 
 bool RebuildPolicy::rotates(const TreeHistory& h) const {
-    return has(PolicyRule::Kind::rotate) ||
-           (has(PolicyRule::Kind::cost) && h.cost.degraded && h.learned.rotate.pays());
+    return has(PolicyRule::Kind::rotate) || (has(PolicyRule::Kind::cost) && h.cost.degraded &&
+                                             h.learned.rotate.pays(h.learned.share_ms));
 }
 
 // Several partial rules: the smallest growth wins, since it rebuilds whatever the others would.
@@ -122,34 +122,58 @@ double RebuildPolicy::partial_growth(const TreeHistory& h) const {
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::partial && (growth == 0 || r.param < growth))
             growth = r.param;
-    if (growth == 0 && has(PolicyRule::Kind::cost) && h.cost.degraded && h.learned.partial.pays())
+    if (growth == 0 && has(PolicyRule::Kind::cost) && h.cost.degraded &&
+        h.learned.partial.pays(h.learned.share_ms))
         growth = kAutoPartialGrowth;
     return growth;
 }
 
+namespace {
+
+// A fast tree's extra traversal work over a SAH tree of the same frame: lbvh's SAH cost is
+// about 1.10x, and its primary rays trace 4-8% slower on a million triangles
+// (docs/performance.md). Trees of one builder at other frames cannot measure it: their work
+// changes with the animation.
+constexpr double kFastTreeExtraWork = 0.06;
+
+// How fast the tree degrades (its loss grows as a T^2 / 2 over T frames): from its own loss
+// so far, else from the last kept tree's.
+double degradation(const TreeHistory& h) {
+    const double t = h.frames_since_build;
+    return h.cost.lost_ms > 0 && t > 0 ? 2 * h.cost.lost_ms / (t * t) : h.learned.degradation;
+}
+
+// A fast build untrusted yet is assumed to take at most a quarter of the sequence builder's.
+double fast_build_ms(const AutoRecord& r) {
+    const double guess = r.sah.ms / 4;
+    if (r.fast.trusted() || r.sah.ms < 0) return r.fast.ms;
+    return r.fast.builds > 0 ? std::min(r.fast.ms, guess) : guess;
+}
+
+}  // namespace
+
 // With the threshold rule (rebuild once the loss exceeds the build time B), a tree whose loss
 // grows as a T^2 / 2 is kept T = sqrt(2 B / a) frames and costs (B + B) / T = sqrt(2 a B) per
-// frame. The fast tree also renders slower than a SAH tree every frame, by its extra work's
-// share of the tree's render time. Until two fast builds are measured, a fast build is assumed
-// to take at most a quarter of the SAH build and to render as well, so that auto tries it where
-// it might pay; from then on its own figures decide.
+// frame. The fast tree also renders slower than a SAH tree every frame, by its extra work's share
+// of the tree's render time.
 SplitStrategy RebuildPolicy::rebuild_builder(const TreeHistory& h,
                                              SplitStrategy sequence_builder) const {
     if (builder_) return *builder_;
     const AutoRecord& r = h.learned;
+    const double a = degradation(h);
     if (!has(PolicyRule::Kind::cost) || sequence_builder != SplitStrategy::sah || r.sah.ms < 0 ||
-        r.degradation <= 0)
+        a <= 0)
         return sequence_builder;
-    const double guess = r.sah.ms / 4;
-    const double fast_ms = r.fast.trusted()    ? r.fast.ms
-                           : r.fast.builds > 0 ? std::min(r.fast.ms, guess)
-                                               : guess;
-    const double extra = r.fast.trusted() && r.fast.work > 0 && r.sah.work > 0
-                             ? std::max(0.0, r.fast.work / r.sah.work - 1)
-                             : 0;
-    const double sah_cost = std::sqrt(2 * r.degradation * r.sah.ms);
-    const double fast_cost = std::sqrt(2 * r.degradation * fast_ms) + extra * r.share_ms;
+    const double sah_cost = std::sqrt(2 * a * r.sah.ms);
+    const double fast_cost = std::sqrt(2 * a * fast_build_ms(r)) + kFastTreeExtraWork * r.share_ms;
     return fast_cost < sah_cost ? SplitStrategy::lbvh : sequence_builder;
+}
+
+double RebuildPolicy::expected_build_ms(const TreeHistory& h) const {
+    const AutoRecord& r = h.learned;
+    const bool fast = rebuild_builder(h, h.sequence_builder) == SplitStrategy::lbvh;
+    const double ms = fast ? fast_build_ms(r) : r.sah.ms;
+    return ms >= 0 ? ms : h.cost.build_ms;
 }
 
 uint32_t RebuildPolicy::temporal_window() const {

@@ -55,8 +55,11 @@ struct RepairRecord {
     bool measured = false;
     uint32_t builds_since = 0;  // builds since it was last measured
     // Tried when never measured, kept while it saves more than it costs, retried after
-    // kRetryBuilds builds.
-    bool pays() const { return !measured || saving_ms > ms || builds_since >= kRetryBuilds; }
+    // kRetryBuilds builds if it could pay at all: if it costs less than the whole of the tree's
+    // render time, `share_ms`.
+    bool pays(double share_ms) const {
+        return !measured || saving_ms > ms || (builds_since >= kRetryBuilds && ms < share_ms);
+    }
     void on_use(double used_ms, double saved_ms) { *this = {used_ms, saved_ms, true, 0}; }
 };
 
@@ -64,8 +67,7 @@ struct RepairRecord {
 // memory, so a single measurement overstates what the next builds cost: the least of the builds
 // so far counts, and two builds make it trusted.
 struct BuildRecord {
-    double ms = -1;    // the least build time so far; negative: never built this way
-    double work = -1;  // tests per ray inside the tree on the frame after its last such build
+    double ms = -1;  // the least build time so far; negative: never built this way
     uint32_t builds = 0;
     void on_build(double build_ms) { ms = builds++ == 0 ? build_ms : std::min(ms, build_ms); }
     bool trusted() const { return builds >= 2; }
@@ -88,6 +90,7 @@ struct TreeHistory {
     double sah_ratio = 1;             // SAH cost now / at the last build
     TreeCost cost;                    // for auto
     AutoRecord learned;               // for auto
+    SplitStrategy sequence_builder = SplitStrategy::sah;  // what builds when no rule says
 };
 
 // The subtree growth past which auto's partial repair rebuilds a subtree.
@@ -123,6 +126,10 @@ class RebuildPolicy {
     // (build time amortised over the interval the degradation allows, plus the fast tree's
     // extra render time); else the sequence's.
     SplitStrategy rebuild_builder(const TreeHistory& h, SplitStrategy sequence_builder) const;
+    // What the rebuild that rebuild_builder picks is expected to take: auto rebuilds once the
+    // lost time exceeds it. Its builder's least measured time (a fast build untrusted yet: at
+    // most a quarter of the SAH build's); before anything is learned, the last build's time.
+    double expected_build_ms(const TreeHistory& h) const;
     const std::optional<SplitStrategy>& builder() const { return builder_; }
     const std::vector<PolicyRule>& rules() const { return rules_; }
     // K of the first temporal:K rule, 0 without one.
