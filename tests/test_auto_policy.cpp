@@ -208,12 +208,14 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     const RebuildPolicy a = RebuildPolicy::parse("auto");
     TreeHistory h;
     h.cost.degraded = true;
-    CHECK(a.rotates(h));  // never measured: tried
-    CHECK(a.partial_growth(h) == kAutoPartialGrowth);
-    h.learned.rotate.on_use(2, 1);  // cost 2 ms, saved 1 ms a frame
-    h.learned.partial.on_use(1, 3);
+    h.cost.build_ms = 10;
+    h.cost.lost_ms = 4;  // less than half the build: not worth a repair yet
     CHECK_FALSE(a.rotates(h));
-    CHECK(a.partial_growth(h) == kAutoPartialGrowth);
+    h.cost.lost_ms = 6;
+    CHECK(a.rotates(h));              // never measured: tried
+    CHECK(a.partial_growth(h) == 0);  // subtree rebuilds are not auto's
+    h.learned.rotate.on_use(2, 1);    // cost 2 ms, saved 1 ms a frame
+    CHECK_FALSE(a.rotates(h));
     // Retried once enough builds have passed since it was measured, if it could pay at all.
     for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
         ++h.learned.rotate.builds_since;
@@ -228,7 +230,6 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     CHECK(a.rotates(h));
     h.cost.degraded = false;  // a tree as built needs no repair
     CHECK_FALSE(a.rotates(h));
-    CHECK(a.partial_growth(h) == 0);
     CHECK_FALSE(RebuildPolicy::parse("every:4").rotates(TreeHistory{}));
 }
 

@@ -118,14 +118,10 @@ bool MaintainedTree::repair(int64_t frame, const RebuildPolicy& policy,
         if (reshaped) follow_rotations(subtree_quality_.at_build);
     }
     if (const double growth = policy.partial_growth(h); growth > 0) {
-        Stopwatch clock;
-        const double before = compute_metrics(bvh_).sah_cost;
         BuildOptions options = build;
         if (policy.builder()) options.strategy = *policy.builder();
         const SubtreeRebuildStats s = rebuild_degraded_subtrees(bvh_, prim_boxes, growth, options,
                                                                 workspace, subtree_quality_);
-        const double after = s.subtrees > 0 ? compute_metrics(bvh_).sah_cost : before;
-        learned_.partial.on_use(clock.ms(), predicted_saving(learned_.share_ms, before, after));
         step.subtrees_rebuilt = s.subtrees;
         step.subtree_prims = s.prims;
         reshaped = reshaped || s.subtrees > 0;
@@ -156,7 +152,6 @@ void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy b
     cost_.on_build(build_ms);
     (builder == SplitStrategy::lbvh ? learned_.fast : learned_.sah).on_build(build_ms);
     ++learned_.rotate.builds_since;
-    ++learned_.partial.builds_since;
     built_with_ = builder;
     metrics_at_build_ = compute_metrics(bvh_);
     record_subtree_quality(bvh_, subtree_quality_);

@@ -111,20 +111,24 @@ bool RebuildPolicy::measures_tree() const {
     return has(PolicyRule::Kind::volume) || has(PolicyRule::Kind::sah);
 }
 
+// Auto repairs a tree only once it is halfway to its rebuild (its loss past half the expected
+// build time): a tree that holds gains little from a repair, and the first trial of one also
+// faults in its memory.
+bool RebuildPolicy::auto_repairs(const TreeHistory& h, const RepairRecord& repair) const {
+    return has(PolicyRule::Kind::cost) && h.cost.degraded &&
+           2 * h.cost.lost_ms > expected_build_ms(h) && repair.pays(h.learned.share_ms);
+}
+
 bool RebuildPolicy::rotates(const TreeHistory& h) const {
-    return has(PolicyRule::Kind::rotate) || (has(PolicyRule::Kind::cost) && h.cost.degraded &&
-                                             h.learned.rotate.pays(h.learned.share_ms));
+    return has(PolicyRule::Kind::rotate) || auto_repairs(h, h.learned.rotate);
 }
 
 // Several partial rules: the smallest growth wins, since it rebuilds whatever the others would.
-double RebuildPolicy::partial_growth(const TreeHistory& h) const {
+double RebuildPolicy::partial_growth(const TreeHistory&) const {
     double growth = 0;
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::partial && (growth == 0 || r.param < growth))
             growth = r.param;
-    if (growth == 0 && has(PolicyRule::Kind::cost) && h.cost.degraded &&
-        h.learned.partial.pays(h.learned.share_ms))
-        growth = kAutoPartialGrowth;
     return growth;
 }
 

@@ -80,7 +80,10 @@ struct AutoRecord {
     // time over T frames (its loss grows linearly per frame), measured on the last kept tree.
     double degradation = 0;
     double share_ms = 0;  // the last frame's render time spent inside this tree
-    RepairRecord rotate, partial;
+    // Subtree rebuilds are not among auto's choices: on the trees measured, their first call
+    // costs about as much as a full build and then saved less than it cost
+    // (docs/performance.md).
+    RepairRecord rotate;
 };
 
 // What a rule sees about one tree on one frame: a view of it that MaintainedTree::history makes.
@@ -92,9 +95,6 @@ struct TreeHistory {
     AutoRecord learned;               // for auto
     SplitStrategy sequence_builder = SplitStrategy::sah;  // what builds when no rule says
 };
-
-// The subtree growth past which auto's partial repair rebuilds a subtree.
-constexpr double kAutoPartialGrowth = 1.5;
 
 class RebuildPolicy {
   public:
@@ -118,7 +118,8 @@ class RebuildPolicy {
     // True when some rule needs the tree's metrics after refit.
     bool measures_tree() const;
     // The repairs of a refit tree this frame: rotations, and the growth factor past which
-    // subtrees are rebuilt (0: none). Under auto, each while its last use paid (RepairRecord).
+    // subtrees are rebuilt (0: none). Under auto, rotations while their last use paid
+    // (RepairRecord).
     bool rotates(const TreeHistory& h) const;
     double partial_growth(const TreeHistory& h) const;
     // The builder of a full rebuild: the one named after '@'; under auto with a SAH sequence
@@ -137,6 +138,7 @@ class RebuildPolicy {
 
   private:
     bool has(PolicyRule::Kind kind) const;
+    bool auto_repairs(const TreeHistory& h, const RepairRecord& repair) const;
 
     std::string spelling_;
     std::vector<PolicyRule> rules_;
