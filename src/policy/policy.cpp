@@ -20,6 +20,15 @@ double parse_number(const std::string& rule, const std::string& text, double abo
     return v;
 }
 
+// A whole number of frames, at least 1, for the rule spelled `form` (every:N, temporal:K).
+double parse_frames(const std::string& rule, const std::string& text, const std::string& form) {
+    const std::string expected = "a whole number of frames, at least 1 (" + form + ")";
+    const double n = parse_number(rule, text, 0, expected.c_str());
+    if (n != std::floor(n) || n > 1e9)
+        throw InputError("policy '" + rule + "': expected " + expected);
+    return n;
+}
+
 PolicyRule parse_rule(const std::string& rule) {
     using K = PolicyRule::Kind;
     if (rule == "refit") return {K::refit};
@@ -28,22 +37,8 @@ PolicyRule parse_rule(const std::string& rule) {
     const size_t colon = rule.find(':');
     const std::string name = rule.substr(0, colon);
     const std::string arg = colon == std::string::npos ? "" : rule.substr(colon + 1);
-    if (name == "every") {
-        const double n =
-            parse_number(rule, arg, 0, "a whole number of frames, at least 1 (every:N)");
-        if (n != std::floor(n) || n > 1e9)
-            throw InputError("policy '" + rule +
-                             "': expected a whole number of frames, at least 1 (every:N)");
-        return {K::every, n};
-    }
-    if (name == "temporal") {
-        const double k =
-            parse_number(rule, arg, 0, "a whole number of frames, at least 1 (temporal:K)");
-        if (k != std::floor(k) || k > 1e9)
-            throw InputError("policy '" + rule +
-                             "': expected a whole number of frames, at least 1 (temporal:K)");
-        return {K::temporal, k};
-    }
+    if (name == "every") return {K::every, parse_frames(rule, arg, "every:N")};
+    if (name == "temporal") return {K::temporal, parse_frames(rule, arg, "temporal:K")};
     if (name == "volume")
         return {K::volume, parse_number(rule, arg, 1, "a number greater than 1 (volume:G)")};
     if (name == "sah")
