@@ -212,9 +212,8 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     h.cost.lost_ms = 4;  // less than half the build: not worth a repair yet
     CHECK_FALSE(a.rotates(h));
     h.cost.lost_ms = 6;
-    CHECK(a.rotates(h));              // never measured: tried
-    CHECK(a.partial_growth(h) == 0);  // subtree rebuilds are not auto's
-    h.learned.rotate.on_use(2, 1);    // cost 2 ms, saved 1 ms a frame
+    CHECK(a.rotates(h));            // never measured: tried
+    h.learned.rotate.on_use(2, 1);  // cost 2 ms, saved 1 ms a frame
     CHECK_FALSE(a.rotates(h));
     // Retried once enough builds have passed since it was measured, if it could pay at all.
     for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
@@ -231,6 +230,79 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     h.cost.degraded = false;  // a tree as built needs no repair
     CHECK_FALSE(a.rotates(h));
     CHECK_FALSE(RebuildPolicy::parse("every:4").rotates(TreeHistory{}));
+}
+
+TEST_CASE("auto rebuilds subtrees of a degraded tree while that saves more than it costs",
+          "[policy][auto]") {
+    const RebuildPolicy a = RebuildPolicy::parse("auto");
+    TreeHistory h;
+    h.cost.degraded = true;
+    h.cost.build_ms = 10;
+    h.cost.lost_ms = 4;
+    CHECK(a.partial_growth(h) == 0);
+    h.cost.lost_ms = 6;
+    CHECK(a.partial_growth(h) == 1.5);  // never measured: tried, on a smaller share
+    CHECK(a.partial_share(h) < SubtreeQuality{}.max_share);
+    h.learned.partial.on_use(3, 1);
+    CHECK(a.partial_growth(h) == 0);
+    h.learned.partial.on_use(3, 4);
+    CHECK(a.partial_growth(h) == 1.5);
+    // A partial rule keeps its own growth and the whole share, whatever auto measured.
+    const RebuildPolicy p = RebuildPolicy::parse("auto+partial:2");
+    h.learned.partial.on_use(3, 1);
+    CHECK(p.partial_growth(h) == 2);
+    CHECK(p.partial_share(h) == SubtreeQuality{}.max_share);
+    CHECK(RebuildPolicy::parse("every:4").partial_growth(h) == 0);
+}
+
+TEST_CASE("auto builds for the frames ahead when that costs least per frame", "[policy][auto]") {
+    const RebuildPolicy a = RebuildPolicy::parse("auto");
+    TreeHistory h;
+    h.sees_ahead = true;
+    h.learned.sah.on_build(100);
+    h.learned.sah.on_build(100);
+    h.learned.fast.on_build(100);  // no faster: the SAH build's sqrt(2 a B) = 44.7 ms a frame
+    h.learned.fast.on_build(100);
+    h.learned.degradation = 10;
+    SECTION("the priors: 3.2 builds for a tree that degrades at 0.4 of the rate, which loses") {
+        CHECK(a.auto_rebuild(h).kind == AutoRebuild::Kind::sequence);
+        CHECK(a.rebuild_window(h) == 0);
+    }
+    SECTION("a measured temporal tree that holds: built for the interval it allows") {
+        h.learned.temporal.on_build(200);
+        h.learned.temporal.on_build(200);
+        h.learned.temporal_degradation = 1;  // kept sqrt(2 * 200 / 1) = 20 frames, 20 ms a frame
+        const AutoRebuild r = a.auto_rebuild(h);
+        CHECK(r.kind == AutoRebuild::Kind::temporal);
+        CHECK(r.window == 20);
+        CHECK(a.rebuild_window(h) == 20);
+        CHECK(a.expected_build_ms(h) == 200);
+        CHECK(a.rebuild_builder(h, SplitStrategy::sah) == SplitStrategy::sah);
+        // Only a tree that can see its frames ahead, and only under auto without a builder.
+        h.sees_ahead = false;
+        CHECK(a.rebuild_window(h) == 0);
+        h.sees_ahead = true;
+        CHECK(RebuildPolicy::parse("auto@sah").rebuild_window(h) == 0);
+        CHECK(RebuildPolicy::parse("every:3").rebuild_window(h) == 0);
+        CHECK(RebuildPolicy::parse("every:3+temporal:6").rebuild_window(h) == 6);
+        // A window stays within its limits however little the tree degrades.
+        h.learned.temporal_degradation = 1e-6;
+        CHECK(a.auto_rebuild(h).window == 32);
+    }
+    SECTION("a temporal tree's own loss measures how it degrades, not a tree of one frame") {
+        h.learned.temporal.on_build(200);
+        h.learned.temporal.on_build(200);
+        h.learned.temporal_degradation = 1;
+        h.built_ahead = true;
+        h.frames_since_build = 4;
+        h.cost.lost_ms = 80;  // a = 10, as fast as the last SAH tree: 63 ms a frame
+        CHECK(a.auto_rebuild(h).kind == AutoRebuild::Kind::sequence);
+        h.cost.lost_ms = 8;  // a = 1: 20 ms a frame
+        CHECK(a.auto_rebuild(h).kind == AutoRebuild::Kind::temporal);
+        // The same loss on a SAH tree: that tree degrades as slowly, and its build is cheaper.
+        h.built_ahead = false;
+        CHECK(a.auto_rebuild(h).kind == AutoRebuild::Kind::sequence);
+    }
 }
 
 TEST_CASE("the auto rule fires exactly when lost time exceeds the build time", "[policy][auto]") {

@@ -309,6 +309,14 @@ TEST_CASE("rebuild_degraded_subtrees rebuilds degraded subtrees within budget an
                     rebuild_degraded_subtrees(bvh, boxes, growth, options, ws, q);
                 REQUIRE(stats.subtrees == q.rebuilt.size());
                 CHECK(stats.top_units == 0);
+                // The tree's whole cost before and after, as a sweep from scratch finds it.
+                auto whole_cost = [](const Bvh& t) {
+                    return oracle_ratio(t, 0) * double(t.nodes[0].box().area());
+                };
+                CHECK(stats.cost_before == Approx(whole_cost(before)).epsilon(1e-5));
+                CHECK(stats.cost_after == Approx(whole_cost(bvh)).epsilon(1e-5));
+                CHECK(stats.cost_after <= stats.cost_before);
+                if (stats.subtrees > 0) CHECK(stats.cost_after < stats.cost_before);
                 std::vector<Subtree> subs;
                 uint32_t prims = 0;
                 for (uint32_t root : q.rebuilt) {

@@ -391,21 +391,53 @@ TEST_CASE("temporal:K windows start at the sequence's first frame", "[temporal]"
     }
 }
 
+namespace {
+
+// Frames ahead whose boxes are all `boxes`, recording the frames each call asks for.
+struct FrameRequests {
+    explicit FrameRequests(std::span<const Aabb> b) : boxes(b) {}
+    FutureBoxes future(int64_t first, int64_t last) {
+        return {first, last, [this](std::span<const int64_t> asked) {
+                    frames.emplace_back(asked.begin(), asked.end());
+                    samples.assign(asked.size(), boxes);
+                    return std::span<const std::span<const Aabb>>(samples);
+                }};
+    }
+    std::span<const Aabb> boxes;
+    std::vector<std::vector<int64_t>> frames;
+    std::vector<std::span<const Aabb>> samples;
+};
+
+}  // namespace
+
 TEST_CASE("temporal:K samples its window's frames, clamped to the last frame", "[temporal]") {
     TriangleMesh mesh = make_torus(1.f, 0.3f, 24, 12);
     const std::vector<Aabb> boxes = triangle_boxes(mesh);
-    std::vector<std::vector<int64_t>> asked;
-    std::vector<std::span<const Aabb>> samples;
-    FutureBoxes future{5, 11, [&](std::span<const int64_t> frames) {
-                           asked.emplace_back(frames.begin(), frames.end());
-                           samples.assign(frames.size(), boxes);
-                           return std::span<const std::span<const Aabb>>(samples);
-                       }};
+    FrameRequests asked(boxes);
+    const FutureBoxes future = asked.future(5, 11);
     MaintainedTree tree;
     BuildWorkspace ws;
     const RebuildPolicy p = RebuildPolicy::parse("temporal:4");
     for (int64_t f = 5; f <= 11; ++f) tree.update(f, p, false, mesh, {}, ws, &future);
     const std::vector<std::vector<int64_t>> expect = {{5, 6, 7, 8}, {9, 10, 11}};
-    CHECK(asked == expect);
+    CHECK(asked.frames == expect);
     CHECK(validate(tree.bvh(), boxes).empty());
+}
+
+TEST_CASE("a window that starts at its build frame samples from there", "[temporal]") {
+    TriangleMesh mesh = make_torus(1.f, 0.3f, 24, 12);
+    const std::vector<Aabb> boxes = triangle_boxes(mesh);
+    FrameRequests asked(boxes);
+    const FutureBoxes future = asked.future(0, 20);
+    MaintainedTree tree;
+    BuildWorkspace ws;
+    tree.rebuild_temporal(3, 6, false, future, mesh, {}, ws);
+    CHECK(tree.built_frame() == 3);
+    CHECK(tree.built_ahead());
+    tree.rebuild_temporal(18, 6, false, future, mesh, {}, ws);  // clamped to the last frame
+    const std::vector<std::vector<int64_t>> expect = {{3, 5, 6, 8}, {18, 19, 20}};
+    CHECK(asked.frames == expect);
+    CHECK(validate(tree.bvh(), boxes).empty());
+    tree.rebuild(19, mesh, {}, ws);
+    CHECK_FALSE(tree.built_ahead());
 }

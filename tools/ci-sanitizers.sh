@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # CI: the whole test suite under AddressSanitizer + UndefinedBehaviorSanitizer (build-asan/), then
-# the parallel build, refit and render tests under ThreadSanitizer (build-tsan/, linked against a
-# oneTBB built with TSan from Debian's source package, so that TSan sees the scheduler's
-# synchronisation). The first report stops its test with a failure, so a green run means zero
+# the parallel build, refit, render and tree-maintenance tests under ThreadSanitizer
+# (build-tsan/, linked against a oneTBB built with TSan from Debian's source package, so that TSan
+# sees the scheduler's synchronisation). The first report stops its test with a failure, so a green run means zero
 # findings. The only suppressions are in tools/lsan.supp, each entry explained there; TSan needs
 # none.
 set -euo pipefail
@@ -17,5 +17,5 @@ UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
 
 tools/checked-build.sh tsan
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
-  build-tsan/tests/deformray_tests "[build],[refit],[render]"
+  build-tsan/tests/deformray_tests "[build],[refit],[render],[lbvh],[rotate],[partial],[temporal]"
 echo "ci-sanitizers: no findings"

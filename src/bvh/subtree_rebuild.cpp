@@ -600,8 +600,13 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
     const uint32_t budget = uint32_t(q.max_share * double(bvh.prims.size()));
     find_candidates(bvh, growth, budget, q);
     choose_within_budget(bvh, budget, q);
+    stats.cost_before = stats.cost_after = q.cost[0];
+    for (uint32_t root : q.chosen) stats.cost_after -= q.cost[root];
     rebuild_chosen(bvh, prim_boxes, options, workspace, q);
+    // A rebuilt subtree's root keeps its box, so its ancestors' areas do not change: the tree's
+    // cost changes by its roots' alone, which record_range swept anew.
     for (size_t k = 0; k < q.chosen.size(); ++k) {
+        stats.cost_after += q.cost[q.chosen[k]];
         if (q.chosen_leaves[k] == 0) continue;
         ++stats.subtrees;
         stats.prims += q.prims[q.chosen[k]];
@@ -613,6 +618,7 @@ SubtreeRebuildStats rebuild_degraded_subtrees(Bvh& bvh, std::span<const Aabb> pr
     q.ancestors.erase(std::unique(q.ancestors.begin(), q.ancestors.end()), q.ancestors.end());
     for (uint32_t a : q.ancestors) recompute_box(bvh, a, prim_boxes);
     if (top_degraded) stats.top_units = rebuild_top_treelet(bvh, q.top_units, workspace, q);
+    if (stats.top_units > 0) stats.cost_after = q.cost[0];
     return stats;
 }
 

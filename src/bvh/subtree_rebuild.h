@@ -92,6 +92,8 @@ struct SubtreeRebuildStats {
     uint32_t subtrees = 0;   // subtrees rebuilt
     uint32_t prims = 0;      // primitives under them
     uint32_t top_units = 0;  // units of the top treelet rebuilt (0: the top was left as it was)
+    // The tree's unnormalised SAH cost before and after the call: what the rebuilds took off.
+    double cost_before = 0, cost_after = 0;
 };
 
 // After a refit: finds the top-most subtrees (never the root) whose quality ratio grew by more

@@ -77,17 +77,18 @@ TreeStep MaintainedTree::step(int64_t frame, const RebuildPolicy& policy, bool f
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool force,
                                 const TriangleMesh& mesh, const BuildOptions& build,
                                 BuildWorkspace& workspace, const FutureBoxes* future) {
+    sees_ahead_ = future != nullptr;
     auto repair_mesh_tree = [&](TreeStep& s) {
         if (policy.partial_growth(history(frame)) > 0) fill_triangle_boxes(mesh, prim_boxes_);
         if (repair(frame, policy, prim_boxes_, build, workspace, s))
             remake_trace_tree(trace_, bvh_, mesh);
     };
-    const uint32_t k = future ? policy.temporal_window() : 0;
     return step(
         frame, policy, force, build, [&] { refit(mesh); }, repair_mesh_tree,
         [&](const BuildOptions& options) {
-            if (k)
-                rebuild_temporal(frame, k, *future, mesh, options, workspace);
+            if (const uint32_t k = policy.rebuild_window(history(frame)))
+                rebuild_temporal(frame, k, policy.temporal_window() > 0, *future, mesh, options,
+                                 workspace);
             else
                 rebuild(frame, mesh, options, workspace);
         });
@@ -95,6 +96,7 @@ TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool
 
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy,
                                 std::span<const Aabb> boxes, const BuildOptions& build) {
+    sees_ahead_ = false;
     return step(
         frame, policy, false, build, [&] { refit(boxes); },
         [&](TreeStep& s) { repair(frame, policy, boxes, build, own_workspace_, s); },
@@ -118,10 +120,14 @@ bool MaintainedTree::repair(int64_t frame, const RebuildPolicy& policy,
         if (reshaped) follow_rotations(subtree_quality_.at_build);
     }
     if (const double growth = policy.partial_growth(h); growth > 0) {
+        Stopwatch clock;
         BuildOptions options = build;
         if (policy.builder()) options.strategy = *policy.builder();
+        subtree_quality_.max_share = policy.partial_share(h);
         const SubtreeRebuildStats s = rebuild_degraded_subtrees(bvh_, prim_boxes, growth, options,
                                                                 workspace, subtree_quality_);
+        learned_.partial.on_use(clock.ms(),
+                                predicted_saving(learned_.share_ms, s.cost_before, s.cost_after));
         step.subtrees_rebuilt = s.subtrees;
         step.subtree_prims = s.prims;
         reshaped = reshaped || s.subtrees > 0;
@@ -145,13 +151,19 @@ void MaintainedTree::follow_rotations(std::vector<float>& per_node) {
 void MaintainedTree::learn_from_kept_tree(int64_t frame) {
     if (!built()) return;
     const double kept = double(frame - built_frame_);
-    if (kept > 0 && cost_.lost_ms > 0) learned_.degradation = 2 * cost_.lost_ms / (kept * kept);
+    if (kept > 0 && cost_.lost_ms > 0)
+        (built_ahead() ? learned_.temporal_degradation : learned_.degradation) =
+            2 * cost_.lost_ms / (kept * kept);
 }
 
 void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy builder) {
     cost_.on_build(build_ms);
-    (builder == SplitStrategy::lbvh ? learned_.fast : learned_.sah).on_build(build_ms);
+    BuildRecord& record = built_ahead()                    ? learned_.temporal
+                          : builder == SplitStrategy::lbvh ? learned_.fast
+                                                           : learned_.sah;
+    record.on_build(build_ms);
     ++learned_.rotate.builds_since;
+    ++learned_.partial.builds_since;
     built_with_ = builder;
     metrics_at_build_ = compute_metrics(bvh_);
     record_subtree_quality(bvh_, subtree_quality_);
@@ -175,11 +187,12 @@ void MaintainedTree::rebuild(int64_t frame, std::span<const Aabb> boxes,
     after_build(frame, clock.ms(), build.strategy);
 }
 
-void MaintainedTree::rebuild_temporal(int64_t frame, uint32_t k, const FutureBoxes& future,
-                                      const TriangleMesh& mesh, const BuildOptions& build,
-                                      BuildWorkspace& workspace) {
+void MaintainedTree::rebuild_temporal(int64_t frame, uint32_t k, bool aligned,
+                                      const FutureBoxes& future, const TriangleMesh& mesh,
+                                      const BuildOptions& build, BuildWorkspace& workspace) {
     Stopwatch clock;
-    const int64_t window = future.first_frame + (frame - future.first_frame) / k * k;
+    const int64_t window =
+        aligned ? future.first_frame + (frame - future.first_frame) / k * k : frame;
     const int64_t end = std::min(window + k - 1, std::max(future.last_frame, frame));
     const uint32_t samples = std::min(k, kTemporalSamples);
     std::span<const std::span<const Aabb>> boxes;
@@ -192,9 +205,9 @@ void MaintainedTree::rebuild_temporal(int64_t frame, uint32_t k, const FutureBox
     if (boxes.empty()) return rebuild(frame, mesh, build, workspace);
     build_temporal_bvh(boxes, build, workspace, bvh_);
     remake_trace_tree(trace_, bvh_, mesh);
+    window_end_ = end;
     after_build(start, clock.ms(), build.strategy);
     if (start != frame) refit(mesh);
-    window_end_ = end;
 }
 
 void MaintainedTree::refit(const TriangleMesh& mesh) {
@@ -222,6 +235,8 @@ TreeHistory MaintainedTree::history(int64_t frame) const {
     h.cost = cost_;
     h.learned = learned_;
     h.sequence_builder = sequence_builder_;
+    h.sees_ahead = sees_ahead_;
+    h.built_ahead = built_ahead();
     return h;
 }
 

@@ -38,9 +38,6 @@ struct FutureBoxes {
     std::function<std::span<const std::span<const Aabb>>(std::span<const int64_t> frames)> boxes;
 };
 
-// Sampled frames per window, the build frame included, when the rule does not say.
-constexpr uint32_t kTemporalSamples = 4;
-
 // The frames a temporal tree samples: `samples` frames spread evenly over [start, end], both
 // included (fewer when the window is shorter), start first.
 std::vector<int64_t> window_samples(int64_t start, int64_t end, uint32_t samples);
@@ -49,7 +46,7 @@ class MaintainedTree {
   public:
     // A mesh tree over `mesh`'s triangles, with its trace tree. `force` rebuilds whatever the
     // policy says: the mesh's topology changed, so the tree cannot be refit to it.
-    // With `future` and a temporal:K policy, builds are temporal (rebuild_temporal).
+    // With `future`, builds are temporal when the policy says (rebuild_window).
     TreeStep update(int64_t frame, const RebuildPolicy& policy, bool force,
                     const TriangleMesh& mesh, const BuildOptions& build, BuildWorkspace& workspace,
                     const FutureBoxes* future = nullptr);
@@ -66,7 +63,8 @@ class MaintainedTree {
     // before is rebuilt from `frame` on; a first build starts at its window's first frame, so a
     // process that starts inside a window builds the tree one that started before it built.
     // Without any sample of the mesh's topology it is an ordinary build.
-    void rebuild_temporal(int64_t frame, uint32_t k, const FutureBoxes& future,
+    // With `aligned` false the window starts at `frame` (auto's windows, which it sizes itself).
+    void rebuild_temporal(int64_t frame, uint32_t k, bool aligned, const FutureBoxes& future,
                           const TriangleMesh& mesh, const BuildOptions& build,
                           BuildWorkspace& workspace);
     // The same tree's boxes (and trace tree) made to bound the primitives where they are now.
@@ -87,6 +85,7 @@ class MaintainedTree {
     const TreeCost& cost() const { return cost_; }
     const AutoRecord& learned() const { return learned_; }
     SplitStrategy built_with() const { return built_with_; }
+    bool built_ahead() const { return window_end_ >= 0; }  // for the frames ahead
     const Bvh& bvh() const { return bvh_; }
     const MeshTraceTree& trace() const { return trace_; }
     // For damaging the tree on purpose (the sweep's self-check); nothing else writes it.
@@ -109,6 +108,7 @@ class MaintainedTree {
     TreeMetrics metrics_at_build_;
     int64_t built_frame_ = -1;
     int64_t window_end_ = -1;  // a temporal tree's last frame; -1 for any other tree
+    bool sees_ahead_ = false;  // the last update could build for the frames ahead
     TreeCost cost_;
     AutoRecord learned_;  // kept across builds
     SplitStrategy built_with_ = SplitStrategy::sah;

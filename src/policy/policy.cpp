@@ -4,6 +4,7 @@
 #include <charconv>
 #include <cmath>
 
+#include "bvh/subtree_rebuild.h"
 #include "geom/mesh.h"
 
 namespace dr {
@@ -118,13 +119,28 @@ bool RebuildPolicy::rotates(const TreeHistory& h) const {
     return has(PolicyRule::Kind::rotate) || auto_repairs(h, h.learned.rotate);
 }
 
+namespace {
+
+// The subtree rebuilds auto tries: past the growth factor the sweeps measured best
+// (docs/performance.md), over at most an eighth of the primitives a frame, so that a trial
+// costs at most about an eighth of a full build.
+constexpr double kAutoPartialGrowth = 1.5;
+constexpr double kAutoPartialShare = 0.125;
+
+}  // namespace
+
 // Several partial rules: the smallest growth wins, since it rebuilds whatever the others would.
-double RebuildPolicy::partial_growth(const TreeHistory&) const {
+double RebuildPolicy::partial_growth(const TreeHistory& h) const {
     double growth = 0;
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::partial && (growth == 0 || r.param < growth))
             growth = r.param;
+    if (growth == 0 && auto_repairs(h, h.learned.partial)) growth = kAutoPartialGrowth;
     return growth;
+}
+
+double RebuildPolicy::partial_share(const TreeHistory&) const {
+    return has(PolicyRule::Kind::partial) ? SubtreeQuality{}.max_share : kAutoPartialShare;
 }
 
 namespace {
@@ -135,18 +151,58 @@ namespace {
 // changes with the animation.
 constexpr double kFastTreeExtraWork = 0.06;
 
-// How fast the tree degrades (its loss grows as a T^2 / 2 over T frames): from its own loss
-// so far, else from the last kept tree's.
-double degradation(const TreeHistory& h) {
+// Until a temporal build has been measured: it takes about this many SAH builds per sampled
+// frame (posing the frames ahead included), and its tree degrades at this share of the rate of a
+// tree built for its own frame (both measured on twist, docs/performance.md). The priors decide
+// whether it is tried at all: a trial costs several builds.
+constexpr double kTemporalBuildsPerSample = 0.8;
+constexpr double kTemporalDegradation = 0.4;
+// Its window stays within these frames: a window of one frame is an ordinary build, and a long
+// one samples the frames too sparsely (kTemporalSamples) to bound them well.
+constexpr uint32_t kMinTemporalWindow = 2, kMaxTemporalWindow = 32;
+
+// The degradation (loss a * T^2 / 2 over T frames) of the tree kept now, from its own loss so
+// far; negative when it has lost nothing yet.
+double current_degradation(const TreeHistory& h) {
     const double t = h.frames_since_build;
-    return h.cost.lost_ms > 0 && t > 0 ? 2 * h.cost.lost_ms / (t * t) : h.learned.degradation;
+    return h.cost.lost_ms > 0 && t > 0 ? 2 * h.cost.lost_ms / (t * t) : -1;
+}
+
+// That of a tree built for its own frame: the current tree's if it is one, else the last kept.
+double degradation(const TreeHistory& h) {
+    const double now = current_degradation(h);
+    return now >= 0 && !h.built_ahead ? now : h.learned.degradation;
+}
+
+// That of a temporal tree: measured on one, else the prior.
+double temporal_degradation(const TreeHistory& h) {
+    const double now = current_degradation(h);
+    if (now >= 0 && h.built_ahead) return now;
+    if (h.learned.temporal_degradation >= 0) return h.learned.temporal_degradation;
+    return kTemporalDegradation * degradation(h);
+}
+
+// A build measured once is trusted only up to its guess: the first build with a builder also
+// faults in its memory.
+double build_ms(const BuildRecord& r, double guess) {
+    if (r.trusted() || guess < 0) return r.ms;
+    return r.builds > 0 ? std::min(r.ms, guess) : guess;
 }
 
 // A fast build untrusted yet is assumed to take at most a quarter of the sequence builder's.
 double fast_build_ms(const AutoRecord& r) {
-    const double guess = r.sah.ms / 4;
-    if (r.fast.trusted() || r.sah.ms < 0) return r.fast.ms;
-    return r.fast.builds > 0 ? std::min(r.fast.ms, guess) : guess;
+    return build_ms(r.fast, r.sah.ms < 0 ? -1 : r.sah.ms / 4);
+}
+
+double temporal_build_ms(const AutoRecord& r) {
+    return build_ms(r.temporal,
+                    r.sah.ms < 0 ? -1 : kTemporalBuildsPerSample * kTemporalSamples * r.sah.ms);
+}
+
+// Per frame, a tree rebuilt every T frames at B ms whose loss grows as a T^2 / 2 costs
+// B / T + a T / 2.
+double per_frame(double build, double a, double frames) {
+    return build / frames + a * frames / 2;
 }
 
 }  // namespace
@@ -154,25 +210,56 @@ double fast_build_ms(const AutoRecord& r) {
 // With the threshold rule (rebuild once the loss exceeds the build time B), a tree whose loss
 // grows as a T^2 / 2 is kept T = sqrt(2 B / a) frames and costs (B + B) / T = sqrt(2 a B) per
 // frame. The fast tree also renders slower than a SAH tree every frame, by its extra work's share
-// of the tree's render time.
+// of the tree's render time. A temporal tree is built for the interval its own degradation
+// allows, within the window limits.
+AutoRebuild RebuildPolicy::auto_rebuild(const TreeHistory& h) const {
+    const AutoRecord& r = h.learned;
+    AutoRebuild choice{AutoRebuild::Kind::sequence, 0, r.sah.ms};
+    const double a = degradation(h);
+    if (!has(PolicyRule::Kind::cost) || h.sequence_builder != SplitStrategy::sah || r.sah.ms < 0 ||
+        a <= 0)
+        return choice;
+    double best = std::sqrt(2 * a * r.sah.ms);
+    const double fast = std::sqrt(2 * a * fast_build_ms(r)) + kFastTreeExtraWork * r.share_ms;
+    if (fast < best) {
+        best = fast;
+        choice = {AutoRebuild::Kind::fast, 0, fast_build_ms(r)};
+    }
+    const double at = temporal_degradation(h), bt = temporal_build_ms(r);
+    if (!h.sees_ahead || at <= 0) return choice;
+    const double window = std::clamp(std::round(std::sqrt(2 * bt / at)), double(kMinTemporalWindow),
+                                     double(kMaxTemporalWindow));
+    if (per_frame(bt, at, window) < best)
+        choice = {AutoRebuild::Kind::temporal, uint32_t(window), bt};
+    return choice;
+}
+
 SplitStrategy RebuildPolicy::rebuild_builder(const TreeHistory& h,
                                              SplitStrategy sequence_builder) const {
     if (builder_) return *builder_;
-    const AutoRecord& r = h.learned;
-    const double a = degradation(h);
-    if (!has(PolicyRule::Kind::cost) || sequence_builder != SplitStrategy::sah || r.sah.ms < 0 ||
-        a <= 0)
-        return sequence_builder;
-    const double sah_cost = std::sqrt(2 * a * r.sah.ms);
-    const double fast_cost = std::sqrt(2 * a * fast_build_ms(r)) + kFastTreeExtraWork * r.share_ms;
-    return fast_cost < sah_cost ? SplitStrategy::lbvh : sequence_builder;
+    TreeHistory with = h;
+    with.sequence_builder = sequence_builder;
+    return auto_rebuild(with).kind == AutoRebuild::Kind::fast ? SplitStrategy::lbvh
+                                                              : sequence_builder;
 }
 
 double RebuildPolicy::expected_build_ms(const TreeHistory& h) const {
-    const AutoRecord& r = h.learned;
-    const bool fast = rebuild_builder(h, h.sequence_builder) == SplitStrategy::lbvh;
-    const double ms = fast ? fast_build_ms(r) : r.sah.ms;
+    const double ms = !builder_                          ? auto_rebuild(h).build_ms
+                      : *builder_ == SplitStrategy::lbvh ? fast_build_ms(h.learned)
+                                                         : h.learned.sah.ms;
     return ms >= 0 ? ms : h.cost.build_ms;
+}
+
+uint32_t RebuildPolicy::rebuild_window(const TreeHistory& h) const {
+    if (!h.sees_ahead) return 0;
+    if (const uint32_t k = temporal_window()) return k;
+    if (builder_) return 0;
+    const AutoRebuild choice = auto_rebuild(h);
+    return choice.kind == AutoRebuild::Kind::temporal ? choice.window : 0;
+}
+
+bool RebuildPolicy::looks_ahead() const {
+    return has(PolicyRule::Kind::temporal) || has(PolicyRule::Kind::cost);
 }
 
 uint32_t RebuildPolicy::temporal_window() const {

@@ -15,6 +15,10 @@
 
 namespace dr {
 
+// Sampled frames per window of a tree built for the frames ahead, the build frame included,
+// when the window is at least this long.
+constexpr uint32_t kTemporalSamples = 4;
+
 struct PolicyRule {
     enum class Kind { refit, rebuild, every, volume, sah, cost, rotate, partial, temporal };
     Kind kind;
@@ -75,15 +79,26 @@ struct BuildRecord {
 
 // What auto learns of one tree across its builds, to choose how to rebuild and repair it.
 struct AutoRecord {
-    BuildRecord sah, fast;  // the sequence's builder (a SAH build) and the fast one (lbvh)
+    // The sequence's builder (a SAH build), the fast one (lbvh), and the build for the frames
+    // ahead (build_temporal.h), whose time includes posing those frames.
+    BuildRecord sah, fast, temporal;
     // How fast the tree degrades: a kept tree loses about degradation * T^2 / 2 ms of render
-    // time over T frames (its loss grows linearly per frame), measured on the last kept tree.
+    // time over T frames (its loss grows linearly per frame), measured on the last kept tree
+    // built for its own frame; the same for the last kept tree built for the frames ahead
+    // (negative: none kept yet).
     double degradation = 0;
+    double temporal_degradation = -1;
     double share_ms = 0;  // the last frame's render time spent inside this tree
-    // Subtree rebuilds are not among auto's choices: on the trees measured, their first call
-    // costs about as much as a full build and then saved less than it cost
-    // (docs/performance.md).
-    RepairRecord rotate;
+    RepairRecord rotate, partial;
+};
+
+// How auto would rebuild a tree now: with the sequence's builder, the fast one, or for the
+// `window` frames ahead from this one; and what it expects that build to take.
+struct AutoRebuild {
+    enum class Kind { sequence, fast, temporal };
+    Kind kind = Kind::sequence;
+    uint32_t window = 0;   // frames a temporal build is for, this one included
+    double build_ms = -1;  // negative: nothing measured yet
 };
 
 // What a rule sees about one tree on one frame: a view of it that MaintainedTree::history makes.
@@ -94,6 +109,8 @@ struct TreeHistory {
     TreeCost cost;                    // for auto
     AutoRecord learned;               // for auto
     SplitStrategy sequence_builder = SplitStrategy::sah;  // what builds when no rule says
+    bool sees_ahead = false;   // the tree can be built for the frames ahead (FutureBoxes)
+    bool built_ahead = false;  // the tree now kept was built for the frames ahead
 };
 
 class RebuildPolicy {
@@ -118,23 +135,36 @@ class RebuildPolicy {
     // True when some rule needs the tree's metrics after refit.
     bool measures_tree() const;
     // The repairs of a refit tree this frame: rotations, and the growth factor past which
-    // subtrees are rebuilt (0: none). Under auto, rotations while their last use paid
-    // (RepairRecord).
+    // subtrees are rebuilt (0: none). Under auto, each repair while its last use paid
+    // (RepairRecord), subtree rebuilds past a growth of kAutoPartialGrowth.
     bool rotates(const TreeHistory& h) const;
     double partial_growth(const TreeHistory& h) const;
-    // The builder of a full rebuild: the one named after '@'; under auto with a SAH sequence
-    // builder, the SAH build or the fast one, whichever costs less per frame as measured
-    // (build time amortised over the interval the degradation allows, plus the fast tree's
-    // extra render time); else the sequence's.
+    // The share of the primitives one frame's subtree rebuilds may cover: a partial rule's
+    // SubtreeQuality::max_share, or auto's smaller one, which bounds a trial's cost.
+    double partial_share(const TreeHistory& h) const;
+    // The builder of a full rebuild that is not temporal: the one named after '@'; under auto
+    // with a SAH sequence builder, the fast one when auto_rebuild says so; else the sequence's.
     SplitStrategy rebuild_builder(const TreeHistory& h, SplitStrategy sequence_builder) const;
     // What the rebuild that rebuild_builder picks is expected to take: auto rebuilds once the
     // lost time exceeds it. Its builder's least measured time (a fast build untrusted yet: at
     // most a quarter of the SAH build's); before anything is learned, the last build's time.
     double expected_build_ms(const TreeHistory& h) const;
+    // The frames a full rebuild builds the tree for, this one included: 0 for an ordinary
+    // build; under temporal:K, K (a window aligned to the sequence's first frame); under auto,
+    // the window of a temporal build when that is the cheapest per frame (auto_rebuild).
+    uint32_t rebuild_window(const TreeHistory& h) const;
+    // How auto would rebuild the tree now (auto only; for any other policy, the sequence's
+    // builder): the choice among the sequence's builder, the fast builder and a temporal build
+    // that costs least per frame as measured (build time amortised over the interval the
+    // degradation allows, plus the fast tree's extra render time).
+    AutoRebuild auto_rebuild(const TreeHistory& h) const;
     const std::optional<SplitStrategy>& builder() const { return builder_; }
     const std::vector<PolicyRule>& rules() const { return rules_; }
     // K of the first temporal:K rule, 0 without one.
     uint32_t temporal_window() const;
+    // Whether the policy may build trees for the frames ahead (temporal:K, auto): the frame
+    // loop then hands the trees those frames (FutureBoxes).
+    bool looks_ahead() const;
 
   private:
     bool has(PolicyRule::Kind kind) const;

@@ -256,7 +256,7 @@ class PolicyEngine {
     TreeStep update(int64_t frame, const RebuildPolicy& policy) {
         posing_ms_ = 0;
         TreeStep step = tree_.update(frame, policy, false, workload_.mesh, options_, workspace_,
-                                     policy.temporal_window() ? &future_ : nullptr);
+                                     policy.looks_ahead() ? &future_ : nullptr);
         step.ms = std::max(0.0, step.ms - posing_ms_);
         return step;
     }
