@@ -212,8 +212,9 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     h.cost.lost_ms = 4;  // less than half the build: not worth a repair yet
     CHECK_FALSE(a.rotates(h));
     h.cost.lost_ms = 6;
-    CHECK(a.rotates(h));            // never measured: tried
-    h.learned.rotate.on_use(2, 1);  // cost 2 ms, saved 1 ms a frame
+    CHECK(a.rotates(h));              // never measured: tried
+    CHECK(a.partial_growth(h) == 0);  // subtree rebuilds are not auto's
+    h.learned.rotate.on_use(2, 1);    // cost 2 ms, saved 1 ms a frame
     CHECK_FALSE(a.rotates(h));
     // Retried once enough builds have passed since it was measured, if it could pay at all.
     for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
@@ -230,29 +231,6 @@ TEST_CASE("auto repairs a degraded tree while the repair saves more than it cost
     h.cost.degraded = false;  // a tree as built needs no repair
     CHECK_FALSE(a.rotates(h));
     CHECK_FALSE(RebuildPolicy::parse("every:4").rotates(TreeHistory{}));
-}
-
-TEST_CASE("auto rebuilds subtrees of a degraded tree while that saves more than it costs",
-          "[policy][auto]") {
-    const RebuildPolicy a = RebuildPolicy::parse("auto");
-    TreeHistory h;
-    h.cost.degraded = true;
-    h.cost.build_ms = 10;
-    h.cost.lost_ms = 4;
-    CHECK(a.partial_growth(h) == 0);
-    h.cost.lost_ms = 6;
-    CHECK(a.partial_growth(h) == 1.5);  // never measured: tried, on a smaller share
-    CHECK(a.partial_share(h) < SubtreeQuality{}.max_share);
-    h.learned.partial.on_use(3, 1);
-    CHECK(a.partial_growth(h) == 0);
-    h.learned.partial.on_use(3, 4);
-    CHECK(a.partial_growth(h) == 1.5);
-    // A partial rule keeps its own growth and the whole share, whatever auto measured.
-    const RebuildPolicy p = RebuildPolicy::parse("auto+partial:2");
-    h.learned.partial.on_use(3, 1);
-    CHECK(p.partial_growth(h) == 2);
-    CHECK(p.partial_share(h) == SubtreeQuality{}.max_share);
-    CHECK(RebuildPolicy::parse("every:4").partial_growth(h) == 0);
 }
 
 TEST_CASE("auto builds for the frames ahead when that costs least per frame", "[policy][auto]") {

@@ -120,14 +120,10 @@ bool MaintainedTree::repair(int64_t frame, const RebuildPolicy& policy,
         if (reshaped) follow_rotations(subtree_quality_.at_build);
     }
     if (const double growth = policy.partial_growth(h); growth > 0) {
-        Stopwatch clock;
         BuildOptions options = build;
         if (policy.builder()) options.strategy = *policy.builder();
-        subtree_quality_.max_share = policy.partial_share(h);
         const SubtreeRebuildStats s = rebuild_degraded_subtrees(bvh_, prim_boxes, growth, options,
                                                                 workspace, subtree_quality_);
-        learned_.partial.on_use(clock.ms(),
-                                predicted_saving(learned_.share_ms, s.cost_before, s.cost_after));
         step.subtrees_rebuilt = s.subtrees;
         step.subtree_prims = s.prims;
         reshaped = reshaped || s.subtrees > 0;
@@ -163,7 +159,6 @@ void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy b
                                                            : learned_.sah;
     record.on_build(build_ms);
     ++learned_.rotate.builds_since;
-    ++learned_.partial.builds_since;
     built_with_ = builder;
     metrics_at_build_ = compute_metrics(bvh_);
     record_subtree_quality(bvh_, subtree_quality_);

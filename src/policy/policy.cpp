@@ -119,28 +119,15 @@ bool RebuildPolicy::rotates(const TreeHistory& h) const {
     return has(PolicyRule::Kind::rotate) || auto_repairs(h, h.learned.rotate);
 }
 
-namespace {
-
-// The subtree rebuilds auto tries: past the growth factor the sweeps measured best
-// (docs/performance.md), over at most an eighth of the primitives a frame, so that a trial
-// costs at most about an eighth of a full build.
-constexpr double kAutoPartialGrowth = 1.5;
-constexpr double kAutoPartialShare = 0.125;
-
-}  // namespace
-
 // Several partial rules: the smallest growth wins, since it rebuilds whatever the others would.
-double RebuildPolicy::partial_growth(const TreeHistory& h) const {
+// Subtree rebuilds are not among auto's choices: their trial cost 0.3-0.7 full builds on the
+// trees measured, and never saved what it cost (docs/performance.md).
+double RebuildPolicy::partial_growth(const TreeHistory&) const {
     double growth = 0;
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::partial && (growth == 0 || r.param < growth))
             growth = r.param;
-    if (growth == 0 && auto_repairs(h, h.learned.partial)) growth = kAutoPartialGrowth;
     return growth;
-}
-
-double RebuildPolicy::partial_share(const TreeHistory&) const {
-    return has(PolicyRule::Kind::partial) ? SubtreeQuality{}.max_share : kAutoPartialShare;
 }
 
 namespace {

@@ -89,7 +89,7 @@ struct AutoRecord {
     double degradation = 0;
     double temporal_degradation = -1;
     double share_ms = 0;  // the last frame's render time spent inside this tree
-    RepairRecord rotate, partial;
+    RepairRecord rotate;
 };
 
 // How auto would rebuild a tree now: with the sequence's builder, the fast one, or for the
@@ -135,13 +135,10 @@ class RebuildPolicy {
     // True when some rule needs the tree's metrics after refit.
     bool measures_tree() const;
     // The repairs of a refit tree this frame: rotations, and the growth factor past which
-    // subtrees are rebuilt (0: none). Under auto, each repair while its last use paid
-    // (RepairRecord), subtree rebuilds past a growth of kAutoPartialGrowth.
+    // subtrees are rebuilt (0: none). Under auto, rotations while their last use paid
+    // (RepairRecord).
     bool rotates(const TreeHistory& h) const;
     double partial_growth(const TreeHistory& h) const;
-    // The share of the primitives one frame's subtree rebuilds may cover: a partial rule's
-    // SubtreeQuality::max_share, or auto's smaller one, which bounds a trial's cost.
-    double partial_share(const TreeHistory& h) const;
     // The builder of a full rebuild that is not temporal: the one named after '@'; under auto
     // with a SAH sequence builder, the fast one when auto_rebuild says so; else the sequence's.
     SplitStrategy rebuild_builder(const TreeHistory& h, SplitStrategy sequence_builder) const;
