@@ -6,9 +6,11 @@
 // charged once however many trees degrade.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <functional>
 #include <random>
 
 #include "base/stopwatch.h"
+#include "bvh/subtree_rebuild.h"
 #include "io/sequence.h"
 #include "policy/policy.h"
 #include "render/render.h"
@@ -206,31 +208,66 @@ TEST_CASE("auto chooses the builder whose measured cost per frame is lower", "[p
 TEST_CASE("auto repairs a degraded tree while the repair saves more than it costs",
           "[policy][auto]") {
     const RebuildPolicy a = RebuildPolicy::parse("auto");
-    TreeHistory h;
-    h.cost.degraded = true;
-    h.cost.build_ms = 10;
-    h.cost.lost_ms = 4;  // less than half the build: not worth a repair yet
-    CHECK_FALSE(a.rotates(h));
-    h.cost.lost_ms = 6;
-    CHECK(a.rotates(h));              // never measured: tried
-    CHECK(a.partial_growth(h) == 0);  // subtree rebuilds are not auto's
-    h.learned.rotate.on_use(2, 1);    // cost 2 ms, saved 1 ms a frame
-    CHECK_FALSE(a.rotates(h));
-    // Retried once enough builds have passed since it was measured, if it could pay at all.
-    for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
-        ++h.learned.rotate.builds_since;
-        CHECK_FALSE(a.rotates(h));
+    struct Repair {
+        const char* name;
+        RepairRecord AutoRecord::*record;
+        std::function<bool(const TreeHistory&)> chosen;
+    };
+    const Repair repairs[] = {
+        {"rotate", &AutoRecord::rotate, [&](const TreeHistory& h) { return a.rotates(h); }},
+        {"partial", &AutoRecord::partial,
+         [&](const TreeHistory& h) { return a.partial_growth(h) == 1.5; }},
+    };
+    for (const Repair& r : repairs) {
+        INFO(r.name);
+        TreeHistory h;
+        h.sequence_builder = SplitStrategy::midpoint;  // no fast builds: the SAH record is B
+        h.learned.sah.on_build(10);
+        h.learned.sah.on_build(10);
+        h.learned.share_ms = 30;
+        h.cost.degraded = true;
+        h.frames_since_build = 2;
+        RepairRecord& record = h.learned.*r.record;
+        h.cost.lost_ms = 4;  // less than half the build: not worth a repair yet
+        CHECK_FALSE(r.chosen(h));
+        // a = 3: rebuilding costs sqrt(2 a B) = 7.7 ms a frame, and a trial is expected to take
+        // a fifth of a build, 2 ms: tried.
+        h.cost.lost_ms = 6;
+        CHECK(r.chosen(h));
+        // The same loss over 12 frames: a = 0.083, and rebuilding costs 1.3 ms a frame, less
+        // than the trial would.
+        h.frames_since_build = 12;
+        CHECK_FALSE(r.chosen(h));
+        h.frames_since_build = 2;
+        record.on_use(2, 1);  // cost 2 ms, saved 1 ms a frame
+        CHECK_FALSE(r.chosen(h));
+        // Retried once enough builds have passed since it was measured, if it could pay at all.
+        for (uint32_t b = 1; b < RepairRecord::kRetryBuilds; ++b) {
+            ++record.builds_since;
+            CHECK_FALSE(r.chosen(h));
+        }
+        ++record.builds_since;
+        h.learned.share_ms = 1.5;  // less than the 2 ms it costs: it cannot pay
+        CHECK_FALSE(r.chosen(h));
+        h.learned.share_ms = 30;
+        CHECK(r.chosen(h));
+        record.on_use(2, 2.5);
+        CHECK(r.chosen(h));
+        h.cost.degraded = false;  // a tree as built needs no repair
+        CHECK_FALSE(r.chosen(h));
     }
-    ++h.learned.rotate.builds_since;
-    h.learned.share_ms = 1.5;  // less than the 2 ms it costs: it cannot pay
-    CHECK_FALSE(a.rotates(h));
-    h.learned.share_ms = 30;
-    CHECK(a.rotates(h));
-    h.learned.rotate.on_use(2, 2.5);
-    CHECK(a.rotates(h));
-    h.cost.degraded = false;  // a tree as built needs no repair
-    CHECK_FALSE(a.rotates(h));
     CHECK_FALSE(RebuildPolicy::parse("every:4").rotates(TreeHistory{}));
+    CHECK(RebuildPolicy::parse("every:4").partial_growth(TreeHistory{}) == 0);
+}
+
+TEST_CASE("auto's subtree rebuilds cover a smaller share than a partial rule's", "[policy][auto]") {
+    const TreeHistory h;
+    CHECK(RebuildPolicy::parse("auto").partial_share(h) < SubtreeQuality{}.max_share);
+    CHECK(RebuildPolicy::parse("auto+partial:2").partial_share(h) == SubtreeQuality{}.max_share);
+    TreeHistory degraded;
+    degraded.cost.degraded = true;
+    degraded.cost.lost_ms = 1e9;
+    CHECK(RebuildPolicy::parse("auto+partial:2").partial_growth(degraded) == 2);
 }
 
 TEST_CASE("auto builds for the frames ahead when that costs least per frame", "[policy][auto]") {

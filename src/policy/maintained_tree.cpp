@@ -79,8 +79,9 @@ TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool
                                 BuildWorkspace& workspace, const FutureBoxes* future) {
     sees_ahead_ = future != nullptr;
     auto repair_mesh_tree = [&](TreeStep& s) {
+        Stopwatch clock;
         if (policy.partial_growth(history(frame)) > 0) fill_triangle_boxes(mesh, prim_boxes_);
-        if (repair(frame, policy, prim_boxes_, build, workspace, s))
+        if (repair(frame, policy, prim_boxes_, clock.ms(), build, workspace, s))
             remake_trace_tree(trace_, bvh_, mesh);
     };
     return step(
@@ -99,15 +100,15 @@ TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy,
     sees_ahead_ = false;
     return step(
         frame, policy, false, build, [&] { refit(boxes); },
-        [&](TreeStep& s) { repair(frame, policy, boxes, build, own_workspace_, s); },
+        [&](TreeStep& s) { repair(frame, policy, boxes, 0, build, own_workspace_, s); },
         [&](const BuildOptions& options) { rebuild(frame, boxes, options); });
 }
 
 // Each repair is timed on its own and its saving predicted from the SAH cost it took off, for
 // auto; the metrics that prediction needs are taken only when auto decides.
 bool MaintainedTree::repair(int64_t frame, const RebuildPolicy& policy,
-                            std::span<const Aabb> prim_boxes, const BuildOptions& build,
-                            BuildWorkspace& workspace, TreeStep& step) {
+                            std::span<const Aabb> prim_boxes, double boxes_ms,
+                            const BuildOptions& build, BuildWorkspace& workspace, TreeStep& step) {
     const TreeHistory h = history(frame);
     bool reshaped = false;
     if (policy.rotates(h)) {
@@ -120,10 +121,14 @@ bool MaintainedTree::repair(int64_t frame, const RebuildPolicy& policy,
         if (reshaped) follow_rotations(subtree_quality_.at_build);
     }
     if (const double growth = policy.partial_growth(h); growth > 0) {
+        Stopwatch clock;
         BuildOptions options = build;
         if (policy.builder()) options.strategy = *policy.builder();
+        subtree_quality_.max_share = policy.partial_share(h);
         const SubtreeRebuildStats s = rebuild_degraded_subtrees(bvh_, prim_boxes, growth, options,
                                                                 workspace, subtree_quality_);
+        learned_.partial.on_use(boxes_ms + clock.ms(),
+                                predicted_saving(learned_.share_ms, s.cost_before, s.cost_after));
         step.subtrees_rebuilt = s.subtrees;
         step.subtree_prims = s.prims;
         reshaped = reshaped || s.subtrees > 0;
@@ -159,6 +164,7 @@ void MaintainedTree::after_build(int64_t frame, double build_ms, SplitStrategy b
                                                            : learned_.sah;
     record.on_build(build_ms);
     ++learned_.rotate.builds_since;
+    ++learned_.partial.builds_since;
     built_with_ = builder;
     metrics_at_build_ = compute_metrics(bvh_);
     record_subtree_quality(bvh_, subtree_quality_);

@@ -95,10 +95,12 @@ class MaintainedTree {
     template <class Refit, class Repair, class Rebuild>
     TreeStep step(int64_t frame, const RebuildPolicy& policy, bool force, const BuildOptions& build,
                   Refit&& refit_tree, Repair&& repair_tree, Rebuild&& rebuild_tree);
-    // The policy's repairs of the refit tree over its primitives' current boxes; true when the
-    // tree's shape changed, so that a trace tree derived from it must be made again.
+    // The policy's repairs of the refit tree over its primitives' current boxes (which took
+    // `boxes_ms` to compute, a part of the subtree rebuilds' cost); true when the tree's shape
+    // changed, so that a trace tree derived from it must be made again.
     bool repair(int64_t frame, const RebuildPolicy& policy, std::span<const Aabb> prim_boxes,
-                const BuildOptions& build, BuildWorkspace& workspace, TreeStep& step);
+                double boxes_ms, const BuildOptions& build, BuildWorkspace& workspace,
+                TreeStep& step);
     void follow_rotations(std::vector<float>& per_node);
     void learn_from_kept_tree(int64_t frame);
     void after_build(int64_t frame, double build_ms, SplitStrategy builder);

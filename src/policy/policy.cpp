@@ -107,12 +107,30 @@ bool RebuildPolicy::measures_tree() const {
     return has(PolicyRule::Kind::volume) || has(PolicyRule::Kind::sah);
 }
 
+namespace {
+
+// A repair's time before its first use, as a share of a SAH build of the same tree: rotations
+// took 0.15-0.21, subtree rebuilds over an eighth of the triangles about 0.2, on the
+// million-triangle sequences (docs/performance.md).
+constexpr double kRepairTrialBuilds = 0.2;
+// The subtree rebuilds auto makes: past the growth factor the sweeps measured best, over at most
+// an eighth of the triangles a frame.
+constexpr double kAutoPartialGrowth = 1.5;
+constexpr double kAutoPartialShare = 0.125;
+
+}  // namespace
+
 // Auto repairs a tree only once it is halfway to its rebuild (its loss past half the expected
-// build time): a tree that holds gains little from a repair, and the first trial of one also
-// faults in its memory.
+// build time): a tree that holds gains little from a repair. A repair made every frame must also
+// cost less per frame than rebuilding the tree more often would (auto_rebuild's per-frame
+// figure), and less than the tree's whole render time, or it cannot pay.
 bool RebuildPolicy::auto_repairs(const TreeHistory& h, const RepairRecord& repair) const {
-    return has(PolicyRule::Kind::cost) && h.cost.degraded &&
-           2 * h.cost.lost_ms > expected_build_ms(h) && repair.pays(h.learned.share_ms);
+    if (!has(PolicyRule::Kind::cost) || !h.cost.degraded ||
+        2 * h.cost.lost_ms <= expected_build_ms(h))
+        return false;
+    const double sah_ms = h.learned.sah.ms >= 0 ? h.learned.sah.ms : h.cost.build_ms;
+    const double limit = std::min(h.learned.share_ms, auto_rebuild(h).per_frame_ms);
+    return repair.pays(kRepairTrialBuilds * sah_ms, limit);
 }
 
 bool RebuildPolicy::rotates(const TreeHistory& h) const {
@@ -120,14 +138,17 @@ bool RebuildPolicy::rotates(const TreeHistory& h) const {
 }
 
 // Several partial rules: the smallest growth wins, since it rebuilds whatever the others would.
-// Subtree rebuilds are not among auto's choices: their trial cost 0.3-0.7 full builds on the
-// trees measured, and never saved what it cost (docs/performance.md).
-double RebuildPolicy::partial_growth(const TreeHistory&) const {
+double RebuildPolicy::partial_growth(const TreeHistory& h) const {
     double growth = 0;
     for (const PolicyRule& r : rules_)
         if (r.kind == PolicyRule::Kind::partial && (growth == 0 || r.param < growth))
             growth = r.param;
+    if (growth == 0 && auto_repairs(h, h.learned.partial)) growth = kAutoPartialGrowth;
     return growth;
+}
+
+double RebuildPolicy::partial_share(const TreeHistory&) const {
+    return has(PolicyRule::Kind::partial) ? SubtreeQuality{}.max_share : kAutoPartialShare;
 }
 
 namespace {
@@ -201,23 +222,19 @@ double per_frame(double build, double a, double frames) {
 // allows, within the window limits.
 AutoRebuild RebuildPolicy::auto_rebuild(const TreeHistory& h) const {
     const AutoRecord& r = h.learned;
-    AutoRebuild choice{AutoRebuild::Kind::sequence, 0, r.sah.ms};
+    AutoRebuild choice{AutoRebuild::Kind::sequence, 0, r.sah.ms, 0};
     const double a = degradation(h);
-    if (!has(PolicyRule::Kind::cost) || h.sequence_builder != SplitStrategy::sah || r.sah.ms < 0 ||
-        a <= 0)
-        return choice;
-    double best = std::sqrt(2 * a * r.sah.ms);
+    if (!has(PolicyRule::Kind::cost) || r.sah.ms < 0 || a <= 0) return choice;
+    choice.per_frame_ms = std::sqrt(2 * a * r.sah.ms);
+    if (h.sequence_builder != SplitStrategy::sah) return choice;
     const double fast = std::sqrt(2 * a * fast_build_ms(r)) + kFastTreeExtraWork * r.share_ms;
-    if (fast < best) {
-        best = fast;
-        choice = {AutoRebuild::Kind::fast, 0, fast_build_ms(r)};
-    }
+    if (fast < choice.per_frame_ms) choice = {AutoRebuild::Kind::fast, 0, fast_build_ms(r), fast};
     const double at = temporal_degradation(h), bt = temporal_build_ms(r);
     if (!h.sees_ahead || at <= 0) return choice;
     const double window = std::clamp(std::round(std::sqrt(2 * bt / at)), double(kMinTemporalWindow),
                                      double(kMaxTemporalWindow));
-    if (per_frame(bt, at, window) < best)
-        choice = {AutoRebuild::Kind::temporal, uint32_t(window), bt};
+    if (const double t = per_frame(bt, at, window); t < choice.per_frame_ms)
+        choice = {AutoRebuild::Kind::temporal, uint32_t(window), bt, t};
     return choice;
 }
 

@@ -58,11 +58,12 @@ struct RepairRecord {
     double ms = 0, saving_ms = 0;
     bool measured = false;
     uint32_t builds_since = 0;  // builds since it was last measured
-    // Tried when never measured, kept while it saves more than it costs, retried after
-    // kRetryBuilds builds if it could pay at all: if it costs less than the whole of the tree's
-    // render time, `share_ms`.
-    bool pays(double share_ms) const {
-        return !measured || saving_ms > ms || (builds_since >= kRetryBuilds && ms < share_ms);
+    // Tried when never measured and its expected time, `trial_ms`, is below `limit_ms`; kept
+    // while it saves more than it costs; retried after kRetryBuilds builds if it could pay at
+    // all: if its measured time is below `limit_ms`.
+    bool pays(double trial_ms, double limit_ms) const {
+        if (!measured) return trial_ms < limit_ms;
+        return saving_ms > ms || (builds_since >= kRetryBuilds && ms < limit_ms);
     }
     void on_use(double used_ms, double saved_ms) { *this = {used_ms, saved_ms, true, 0}; }
 };
@@ -89,7 +90,7 @@ struct AutoRecord {
     double degradation = 0;
     double temporal_degradation = -1;
     double share_ms = 0;  // the last frame's render time spent inside this tree
-    RepairRecord rotate;
+    RepairRecord rotate, partial;
 };
 
 // How auto would rebuild a tree now: with the sequence's builder, the fast one, or for the
@@ -99,6 +100,9 @@ struct AutoRebuild {
     Kind kind = Kind::sequence;
     uint32_t window = 0;   // frames a temporal build is for, this one included
     double build_ms = -1;  // negative: nothing measured yet
+    // What keeping and rebuilding the tree this way costs per frame, build and lost render time
+    // together; 0 when nothing is known of how the tree degrades.
+    double per_frame_ms = 0;
 };
 
 // What a rule sees about one tree on one frame: a view of it that MaintainedTree::history makes.
@@ -135,10 +139,13 @@ class RebuildPolicy {
     // True when some rule needs the tree's metrics after refit.
     bool measures_tree() const;
     // The repairs of a refit tree this frame: rotations, and the growth factor past which
-    // subtrees are rebuilt (0: none). Under auto, rotations while their last use paid
-    // (RepairRecord).
+    // subtrees are rebuilt (0: none). Under auto, each repair while its last use paid
+    // (RepairRecord); subtree rebuilds past a growth of 1.5.
     bool rotates(const TreeHistory& h) const;
     double partial_growth(const TreeHistory& h) const;
+    // The share of the primitives one frame's subtree rebuilds may cover: a partial rule's
+    // SubtreeQuality::max_share, or auto's smaller one.
+    double partial_share(const TreeHistory& h) const;
     // The builder of a full rebuild that is not temporal: the one named after '@'; under auto
     // with a SAH sequence builder, the fast one when auto_rebuild says so; else the sequence's.
     SplitStrategy rebuild_builder(const TreeHistory& h, SplitStrategy sequence_builder) const;
