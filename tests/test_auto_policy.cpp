@@ -320,6 +320,21 @@ TEST_CASE("auto builds for the frames ahead when that costs least per frame", "[
     }
 }
 
+TEST_CASE("auto makes no rebuild that the frames left cannot repay", "[policy][auto]") {
+    const RebuildPolicy a = RebuildPolicy::parse("auto");
+    TreeHistory h;
+    h.cost.build_ms = 100;
+    h.frames_since_build = 10;
+    h.cost.lost_ms = 120;              // past the build's time, lost at 24 ms a frame by now
+    CHECK(a.rebuild_before_refit(h));  // the frames left not known
+    h.frames_left = 3;                 // four frames to render, this one included: 96 ms
+    CHECK_FALSE(a.rebuild_before_refit(h));
+    h.frames_left = 4;  // five: 120 ms, more than the build
+    CHECK(a.rebuild_before_refit(h));
+    h.frames_left = 0;
+    CHECK(RebuildPolicy::parse("every:5").rebuild_before_refit(h));  // only auto weighs this
+}
+
 TEST_CASE("the auto rule fires exactly when lost time exceeds the build time", "[policy][auto]") {
     const RebuildPolicy a = RebuildPolicy::parse("auto");
     REQUIRE(a.rules().size() == 1);

@@ -441,3 +441,20 @@ TEST_CASE("a window that starts at its build frame samples from there", "[tempor
     tree.rebuild(19, mesh, {}, ws);
     CHECK_FALSE(tree.built_ahead());
 }
+
+TEST_CASE("a tree knows how many frames are left to render", "[temporal][auto]") {
+    TriangleMesh mesh = make_torus(1.f, 0.3f, 24, 12);
+    const std::vector<Aabb> boxes = triangle_boxes(mesh);
+    FrameRequests asked(boxes);
+    FutureBoxes future = asked.future(0, 20);
+    MaintainedTree tree;
+    BuildWorkspace ws;
+    const RebuildPolicy p = RebuildPolicy::parse("auto");
+    tree.update(5, p, false, mesh, {}, ws, &future);
+    CHECK(tree.history(6).frames_left == ~0u);  // not known
+    future.render_end = 11;
+    tree.update(6, p, false, mesh, {}, ws, &future);
+    CHECK(tree.history(6).frames_left == 5);
+    tree.update(7, p, false, mesh, {}, ws);  // without the frames ahead: not known
+    CHECK(tree.history(7).frames_left == ~0u);
+}

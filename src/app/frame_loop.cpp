@@ -1,5 +1,6 @@
 #include "app/frame_loop.h"
 
+#include <algorithm>
 #include <cstdio>
 
 #include "base/stopwatch.h"
@@ -60,6 +61,7 @@ LoopTotals run_frames(Sequence& seq, const RebuildPolicy& policy, const std::vec
     std::vector<float> cost;
     FramesAhead ahead(s.first_frame, s.last_frame(),
                       [&s](int64_t frame) { return s.time_of(int(frame)); });
+    if (!frames.empty()) ahead.render_end = *std::max_element(frames.begin(), frames.end());
     for (size_t i = 0; i < frames.size(); ++i) {
         if (options.stop_requested && options.stop_requested()) {
             totals.stopped = true;

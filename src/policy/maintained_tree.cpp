@@ -78,6 +78,7 @@ TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool
                                 const TriangleMesh& mesh, const BuildOptions& build,
                                 BuildWorkspace& workspace, const FutureBoxes* future) {
     sees_ahead_ = future != nullptr;
+    render_end_ = future ? future->render_end : -1;
     auto repair_mesh_tree = [&](TreeStep& s) {
         Stopwatch clock;
         if (policy.partial_growth(history(frame)) > 0) fill_triangle_boxes(mesh, prim_boxes_);
@@ -98,6 +99,7 @@ TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool
 TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy,
                                 std::span<const Aabb> boxes, const BuildOptions& build) {
     sees_ahead_ = false;
+    render_end_ = -1;
     return step(
         frame, policy, false, build, [&] { refit(boxes); },
         [&](TreeStep& s) { repair(frame, policy, boxes, 0, build, own_workspace_, s); },
@@ -237,6 +239,7 @@ TreeHistory MaintainedTree::history(int64_t frame) const {
     h.learned = learned_;
     h.sequence_builder = sequence_builder_;
     h.sees_ahead = sees_ahead_;
+    if (render_end_ >= frame) h.frames_left = uint32_t(std::min<int64_t>(render_end_ - frame, ~0u));
     h.built_ahead = built_ahead();
     return h;
 }

@@ -36,6 +36,9 @@ struct FutureBoxes {
     int64_t last_frame = 0;   // and end there at the latest
     // The primitives' boxes at `frames`, in order; fewer when a topology change cuts them short.
     std::function<std::span<const std::span<const Aabb>>(std::span<const int64_t> frames)> boxes;
+    // The last frame this process renders (negative: not known), for auto: a rebuild that the
+    // frames left cannot repay is not made.
+    int64_t render_end = -1;
 };
 
 // The frames a temporal tree samples: `samples` frames spread evenly over [start, end], both
@@ -111,6 +114,7 @@ class MaintainedTree {
     int64_t built_frame_ = -1;
     int64_t window_end_ = -1;  // a temporal tree's last frame; -1 for any other tree
     bool sees_ahead_ = false;  // the last update could build for the frames ahead
+    int64_t render_end_ = -1;  // the last update's FutureBoxes::render_end
     TreeCost cost_;
     AutoRecord learned_;  // kept across builds
     SplitStrategy built_with_ = SplitStrategy::sah;

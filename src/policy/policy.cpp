@@ -84,9 +84,20 @@ bool RebuildPolicy::rebuild_before_refit(const TreeHistory& h) const {
         if (r.kind == PolicyRule::Kind::rebuild) return true;
         if (r.kind == PolicyRule::Kind::every && h.frames_since_build >= r.param) return true;
         if (r.kind == PolicyRule::Kind::temporal && h.frames_since_build >= r.param) return true;
-        if (r.kind == PolicyRule::Kind::cost && h.cost.lost_ms > expected_build_ms(h)) return true;
+        if (r.kind == PolicyRule::Kind::cost && auto_rebuilds(h)) return true;
     }
     return false;
+}
+
+// Once the loss exceeds the build's expected time, and only if the frames left can repay it: a
+// kept tree goes on losing at least its current rate, 2 * lost / T a frame, on each of them,
+// which a new tree would save.
+bool RebuildPolicy::auto_rebuilds(const TreeHistory& h) const {
+    const double build = expected_build_ms(h);
+    if (!(h.cost.lost_ms > build)) return false;
+    if (h.frames_left == ~0u || h.frames_since_build == 0) return true;
+    const double rate = 2 * h.cost.lost_ms / h.frames_since_build;
+    return rate * (double(h.frames_left) + 1) > build;
 }
 
 bool RebuildPolicy::rebuild_after_refit(const TreeHistory& h) const {

@@ -115,6 +115,8 @@ struct TreeHistory {
     SplitStrategy sequence_builder = SplitStrategy::sah;  // what builds when no rule says
     bool sees_ahead = false;   // the tree can be built for the frames ahead (FutureBoxes)
     bool built_ahead = false;  // the tree now kept was built for the frames ahead
+    // Frames still to render after this one; the most a uint32_t holds when not known.
+    uint32_t frames_left = ~0u;
 };
 
 class RebuildPolicy {
@@ -173,6 +175,7 @@ class RebuildPolicy {
   private:
     bool has(PolicyRule::Kind kind) const;
     bool auto_repairs(const TreeHistory& h, const RepairRecord& repair) const;
+    bool auto_rebuilds(const TreeHistory& h) const;
 
     std::string spelling_;
     std::vector<PolicyRule> rules_;

@@ -62,7 +62,8 @@ const FutureBoxes* future_of(const MeshObject& obj, int64_t frame, FramesAhead* 
     future = {ahead->first_frame(), ahead->last_frame(),
               [&obj, frame, ahead](std::span<const int64_t> frames) {
                   return ahead->boxes(obj, frame, frames);
-              }};
+              },
+              ahead->render_end};
     return &future;
 }
 

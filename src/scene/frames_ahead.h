@@ -23,6 +23,8 @@ class FramesAhead {
 
     int64_t first_frame() const { return first_; }
     int64_t last_frame() const { return last_; }
+    // The last frame this process renders (FutureBoxes::render_end); negative: not known.
+    int64_t render_end = -1;
 
     // The canonical triangle boxes of `obj` at each of `frames`, in order. A frame equal to
     // `current` reads the mesh's current positions instead of deforming again. The samples stop

@@ -248,6 +248,7 @@ class PolicyEngine {
           packets_(packets) {
         future_.first_frame = 0;
         future_.last_frame = frames - 1;
+        future_.render_end = frames - 1;
         future_.boxes = [this](std::span<const int64_t> f) { return boxes_ahead(f); };
     }
     void reset() { tree_ = MaintainedTree{}; }
