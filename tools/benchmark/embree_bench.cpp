@@ -34,6 +34,7 @@
 #include "bvh/metrics.h"
 #include "policy/maintained_tree.h"
 #include "policy/policy.h"
+#include "trace/simd_isa.h"
 #include "trace/trace.h"
 #include "workload.h"
 
@@ -84,69 +85,159 @@ struct PassTimes {
     TraceCounters primary_work, shadow_work;  // deformray only
 };
 
-// Engine: closest(origin, dirs, n, hits, counters) fills hits[0, n) for n neighbouring pixels of a
-// row; occluded(origins, dir, n, blocked, counters) fills blocked[0, n) for the shadow rays of n
-// hit pixels of a row, in order.
+// The pixels of one closest() call, row-major within the tile: a row's eight (deformray, Embree's
+// single rays and 8-ray packets) or a 4x4 square (Embree's 16-ray packets). Tiles at the image's
+// right and bottom edges are clipped to it.
+struct Tile {
+    int w = kRaysPerPacket, h = 1;
+};
+constexpr int kMaxLanes = 16;  // the widest tile, Embree's 16-ray packets
+
+// An engine traces as deformray does unless it says otherwise: rows of eight pixels, and shadow
+// rays of a row's hits gathered into full packets. An engine with masked shadows (Embree's
+// packets) instead gets one call per tile, its lanes valid where the tile's pixel hit.
+template <class Engine>
+Tile tile_of(const Engine& engine) {
+    if constexpr (requires { engine.tile(); })
+        return engine.tile();
+    else
+        return Tile{};
+}
+
+// The shadow ray of a hit pixel leaves from the hit point, moved off the surface along the
+// engine's own geometric normal, turned to the side the primary ray came from.
+glm::vec3 shadow_origin(const Camera& cam, const Shadow& shadow, int x, int y, const PixelHit& h) {
+    const glm::vec3 d = cam.dir(x, y);
+    glm::vec3 ng = h.ng;
+    const float len = glm::length(ng);
+    ng = len > 0 ? ng / len : glm::vec3(0);
+    if (glm::dot(ng, d) > 0) ng = -ng;
+    return cam.eye + h.t * d + shadow.offset * ng;
+}
+
+// Engine: closest(origin, dirs, n, hits, counters) fills hits[0, n) for the n pixels of a tile.
+template <class Engine>
+void primary_pass(const Engine& engine, const Camera& cam, Frame& out, PassTimes& pt) {
+    const int res = cam.res;
+    const Tile tile = tile_of(engine);
+    const int tile_rows = (res + tile.h - 1) / tile.h;
+    tbb::enumerable_thread_specific<TraceCounters> work;
+    Stopwatch clock;
+    tbb::parallel_for(tbb::blocked_range<int>(0, tile_rows), [&](const tbb::blocked_range<int>& r) {
+        TraceCounters& tc = work.local();
+        glm::vec3 dirs[kMaxLanes];
+        PixelHit lanes[kMaxLanes];
+        for (int ty = r.begin(); ty < r.end(); ++ty)
+            for (int x = 0; x < res; x += tile.w) {
+                const int y0 = ty * tile.h;
+                const int w = std::min(tile.w, res - x), h = std::min(tile.h, res - y0);
+                for (int j = 0; j < h; ++j)
+                    for (int i = 0; i < w; ++i) dirs[j * w + i] = cam.dir(x + i, y0 + j);
+                // A one-row tile is a run of the row's pixels: hits go straight into place.
+                PixelHit* hits = h == 1 ? &out.hits[size_t(y0) * res + x] : lanes;
+                engine.closest(cam.eye, dirs, w * h, hits, tc);
+                if (h == 1) continue;
+                for (int j = 0; j < h; ++j)
+                    std::copy_n(lanes + j * w, w, &out.hits[size_t(y0 + j) * res + x]);
+            }
+    });
+    pt.primary_ms = clock.ms();
+    for (const TraceCounters& tc : work) pt.primary_work += tc;
+}
+
+// occluded(origins, dir, n, blocked, counters) fills blocked[0, n) for the shadow rays of n hit
+// pixels of a row, in order: a row's hits fill packets of eight whatever the pixels between.
+template <class Engine>
+void shadow_pass_rows(const Engine& engine, const Camera& cam, const Shadow& shadow, Frame& out,
+                      PassTimes& pt) {
+    const int res = cam.res;
+    tbb::enumerable_thread_specific<TraceCounters> work;
+    tbb::enumerable_thread_specific<uint64_t> rays(0);
+    Stopwatch clock;
+    tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
+        TraceCounters& tc = work.local();
+        uint64_t& n = rays.local();
+        glm::vec3 origins[kRaysPerPacket];
+        size_t pixels[kRaysPerPacket];
+        int pending = 0;
+        auto flush = [&] {
+            bool blocked[kRaysPerPacket];
+            engine.occluded(origins, shadow.sun, pending, blocked, tc);
+            for (int j = 0; j < pending; ++j) out.shadowed[pixels[j]] = blocked[j];
+            n += uint64_t(pending);
+            pending = 0;
+        };
+        for (int y = r.begin(); y < r.end(); ++y) {
+            for (int x = 0; x < res; ++x) {
+                const size_t i = size_t(y) * res + x;
+                const PixelHit h = out.hits[i];
+                if (!h.found()) continue;
+                origins[pending] = shadow_origin(cam, shadow, x, y, h);
+                pixels[pending] = i;
+                if (++pending == kRaysPerPacket) flush();
+            }
+            if (pending > 0) flush();  // packets stay within a row
+        }
+    });
+    pt.shadow_ms = clock.ms();
+    for (uint64_t n : rays) pt.shadow_rays += n;
+    for (const TraceCounters& tc : work) pt.shadow_work += tc;
+}
+
+// occluded_lanes(origins, valid, n, dir, blocked) fills blocked[i] for the valid lanes of a tile
+// of n pixels, a lane valid where its pixel hit; a tile without hits makes no call.
+template <class Engine>
+void shadow_pass_tiles(const Engine& engine, const Camera& cam, const Shadow& shadow, Frame& out,
+                       PassTimes& pt) {
+    const int res = cam.res;
+    const Tile tile = tile_of(engine);
+    const int tile_rows = (res + tile.h - 1) / tile.h;
+    tbb::enumerable_thread_specific<uint64_t> rays(0);
+    Stopwatch clock;
+    tbb::parallel_for(tbb::blocked_range<int>(0, tile_rows), [&](const tbb::blocked_range<int>& r) {
+        uint64_t& n = rays.local();
+        glm::vec3 origins[kMaxLanes];
+        bool valid[kMaxLanes], blocked[kMaxLanes];
+        for (int ty = r.begin(); ty < r.end(); ++ty)
+            for (int x = 0; x < res; x += tile.w) {
+                const int y0 = ty * tile.h;
+                const int w = std::min(tile.w, res - x), h = std::min(tile.h, res - y0);
+                int hits = 0;
+                for (int j = 0; j < h; ++j)
+                    for (int i = 0; i < w; ++i) {
+                        const PixelHit& hit = out.hits[size_t(y0 + j) * res + x + i];
+                        valid[j * w + i] = hit.found();
+                        if (!hit.found()) continue;
+                        origins[j * w + i] = shadow_origin(cam, shadow, x + i, y0 + j, hit);
+                        ++hits;
+                    }
+                if (hits == 0) continue;
+                engine.occluded_lanes(origins, valid, w * h, shadow.sun, blocked);
+                for (int j = 0; j < h; ++j)
+                    for (int i = 0; i < w; ++i)
+                        if (valid[j * w + i])
+                            out.shadowed[size_t(y0 + j) * res + x + i] = blocked[j * w + i];
+                n += uint64_t(hits);
+            }
+    });
+    pt.shadow_ms = clock.ms();
+    for (uint64_t n : rays) pt.shadow_rays += n;
+}
+
 template <class Engine>
 PassTimes trace_frame(const Engine& engine, const Camera& cam, const Shadow& shadow, Frame& out) {
     const int res = cam.res;
     out.hits.assign(size_t(res) * res, PixelHit{});
     out.shadowed.assign(size_t(res) * res, 0);
     PassTimes pt;
-    {
-        tbb::enumerable_thread_specific<TraceCounters> work;
-        Stopwatch clock;
-        tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
-            TraceCounters& tc = work.local();
-            glm::vec3 dirs[kRaysPerPacket];
-            for (int y = r.begin(); y < r.end(); ++y)
-                for (int x = 0; x < res; x += kRaysPerPacket) {
-                    const int n = std::min(kRaysPerPacket, res - x);
-                    for (int i = 0; i < n; ++i) dirs[i] = cam.dir(x + i, y);
-                    engine.closest(cam.eye, dirs, n, &out.hits[size_t(y) * res + x], tc);
-                }
-        });
-        pt.primary_ms = clock.ms();
-        for (const TraceCounters& tc : work) pt.primary_work += tc;
+    primary_pass(engine, cam, out, pt);
+    if constexpr (requires { engine.masked_shadows(); }) {
+        if (engine.masked_shadows()) {
+            shadow_pass_tiles(engine, cam, shadow, out, pt);
+            return pt;
+        }
     }
-    {
-        tbb::enumerable_thread_specific<TraceCounters> work;
-        tbb::enumerable_thread_specific<uint64_t> rays(0);
-        Stopwatch clock;
-        tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& r) {
-            TraceCounters& tc = work.local();
-            uint64_t& n = rays.local();
-            glm::vec3 origins[kRaysPerPacket];
-            size_t pixels[kRaysPerPacket];
-            int pending = 0;
-            auto flush = [&] {
-                bool blocked[kRaysPerPacket];
-                engine.occluded(origins, shadow.sun, pending, blocked, tc);
-                for (int j = 0; j < pending; ++j) out.shadowed[pixels[j]] = blocked[j];
-                n += uint64_t(pending);
-                pending = 0;
-            };
-            for (int y = r.begin(); y < r.end(); ++y) {
-                for (int x = 0; x < res; ++x) {
-                    const size_t i = size_t(y) * res + x;
-                    const PixelHit h = out.hits[i];
-                    if (!h.found()) continue;
-                    const glm::vec3 d = cam.dir(x, y);
-                    glm::vec3 ng = h.ng;
-                    const float len = glm::length(ng);
-                    ng = len > 0 ? ng / len : glm::vec3(0);
-                    if (glm::dot(ng, d) > 0) ng = -ng;
-                    origins[pending] = cam.eye + h.t * d + shadow.offset * ng;
-                    pixels[pending] = i;
-                    if (++pending == kRaysPerPacket) flush();
-                }
-                if (pending > 0) flush();  // packets stay within a row
-            }
-        });
-        pt.shadow_ms = clock.ms();
-        for (uint64_t n : rays) pt.shadow_rays += n;
-        for (const TraceCounters& tc : work) pt.shadow_work += tc;
-    }
+    shadow_pass_rows(engine, cam, shadow, out, pt);
     return pt;
 }
 
@@ -315,10 +406,14 @@ void on_embree_error(void* user, RTCError code, const char* message) {
 
 class EmbreeDevice {
   public:
-    explicit EmbreeDevice(int threads) {
-        const std::string config = threads > 0 ? "threads=" + std::to_string(threads) : "";
+    // isa: Embree's instruction set ("avx2", ...); empty: the best this CPU runs.
+    EmbreeDevice(int threads, const std::string& isa) {
+        std::string config = threads > 0 ? "threads=" + std::to_string(threads) : "";
+        if (!isa.empty()) config += (config.empty() ? "isa=" : ",isa=") + isa;
         device_ = rtcNewDevice(config.c_str());
-        if (!device_) throw std::runtime_error("rtcNewDevice failed");
+        if (!device_)
+            throw std::runtime_error("rtcNewDevice(\"" + config + "\") failed: Embree error " +
+                                     std::to_string(int(rtcGetDeviceError(nullptr))));
         rtcSetDeviceErrorFunction(device_, on_embree_error, &errors_);
     }
     ~EmbreeDevice() { rtcReleaseDevice(device_); }
@@ -338,20 +433,180 @@ class EmbreeDevice {
     EmbreeErrors errors_;
 };
 
+// How one Embree column traces and builds, spelled in --embree-modes as words joined by '+': a ray
+// API (single: rtcIntersect1/rtcOccluded1 per ray; packet8: rtcIntersect8/rtcOccluded8 over a
+// row's 8 pixels; packet16: rtcIntersect16/rtcOccluded16 over 4x4 tiles), then any of high (the
+// rebuilt trees at RTC_BUILD_QUALITY_HIGH instead of MEDIUM), robust (RTC_SCENE_FLAG_ROBUST, the
+// rebuilt and the refit trees) and coherent (packets traced with
+// RTC_INTERSECT_CONTEXT_FLAG_COHERENT, Embree's hint for rays that travel together).
+enum class EmbreeApi { single, packet8, packet16 };
+
+struct EmbreeMode {
+    std::string name;
+    EmbreeApi api = EmbreeApi::single;
+    bool high = false;
+    bool robust = false;
+    bool coherent = false;
+    // A refit tree is the same at any build quality: a HIGH mode runs no refit sequence.
+    bool refits() const { return !high; }
+    bool packets() const { return api != EmbreeApi::single; }
+    bool same_tree(const EmbreeMode& o) const { return high == o.high && robust == o.robust; }
+    bool same_as(const EmbreeMode& o) const {
+        return api == o.api && same_tree(o) && coherent == o.coherent;
+    }
+};
+
+EmbreeMode parse_embree_mode(const std::string& spelling) {
+    const std::string bad = "--embree-modes: '" + spelling + "': ";
+    EmbreeMode m{spelling};
+    int apis = 0;
+    std::stringstream in(spelling);
+    for (std::string word; std::getline(in, word, '+');) {
+        if (word == "single" || word == "packet8" || word == "packet16") {
+            ++apis;
+            m.api = word == "single"    ? EmbreeApi::single
+                    : word == "packet8" ? EmbreeApi::packet8
+                                        : EmbreeApi::packet16;
+        } else if (word == "high") {
+            m.high = true;
+        } else if (word == "robust") {
+            m.robust = true;
+        } else if (word == "coherent") {
+            m.coherent = true;
+        } else {
+            throw InputError(bad +
+                             "expected single, packet8 or packet16 and any of high, robust, "
+                             "coherent, joined by +");
+        }
+    }
+    if (spelling.empty() || spelling.back() == '+') throw InputError(bad + "an empty word");
+    if (apis > 1) throw InputError(bad + "more than one of single, packet8, packet16");
+    if (m.coherent && !m.packets()) throw InputError(bad + "coherent needs packet8 or packet16");
+    return m;
+}
+
+// The modes in the order given, repeats dropped; plain single first, run whether named or not:
+// it is the yardstick of the single-ray table and of the packet engines' check.
+std::vector<EmbreeMode> parse_embree_modes(const std::string& list) {
+    std::vector<EmbreeMode> modes{EmbreeMode{"single"}};
+    std::stringstream in(list);
+    for (std::string item; std::getline(in, item, ',');) {
+        const EmbreeMode m = parse_embree_mode(item);
+        if (std::none_of(modes.begin(), modes.end(),
+                         [&](const EmbreeMode& k) { return k.same_as(m); }))
+            modes.push_back(m);
+    }
+    return modes;
+}
+
+// Embree's N-ray packet types and calls, N = 8 or 16.
+template <int N>
+struct EmbreePacket;
+template <>
+struct EmbreePacket<8> {
+    using RayHit = RTCRayHit8;
+    using Ray = RTCRay8;
+    static void intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* r) {
+        rtcIntersect8(valid, s, c, r);
+    }
+    static void occluded(const int* valid, RTCScene s, RTCIntersectContext* c, Ray* r) {
+        rtcOccluded8(valid, s, c, r);
+    }
+};
+template <>
+struct EmbreePacket<16> {
+    using RayHit = RTCRayHit16;
+    using Ray = RTCRay16;
+    static void intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* r) {
+        rtcIntersect16(valid, s, c, r);
+    }
+    static void occluded(const int* valid, RTCScene s, RTCIntersectContext* c, Ray* r) {
+        rtcOccluded16(valid, s, c, r);
+    }
+};
+
+// Lane i of a packet, with the single-ray calls' conventions: tnear 0, tfar infinity.
+template <class RayN>
+void set_lane(RayN& r, int i, const glm::vec3& o, const glm::vec3& d) {
+    r.org_x[i] = o.x;
+    r.org_y[i] = o.y;
+    r.org_z[i] = o.z;
+    r.tnear[i] = 0.f;
+    r.dir_x[i] = d.x;
+    r.dir_y[i] = d.y;
+    r.dir_z[i] = d.z;
+    r.time[i] = 0.f;
+    r.tfar[i] = kInf;
+    r.mask[i] = ~0u;
+    r.id[i] = unsigned(i);
+    r.flags[i] = 0;
+}
+
+RTCIntersectContext packet_context(bool coherent) {
+    RTCIntersectContext context;
+    rtcInitIntersectContext(&context);
+    if (coherent) context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    return context;
+}
+
+// Lanes [n, N) are invalid; they still hold a finite ray (lane 0's) so that no lane is read
+// uninitialised.
+template <int N>
+void closest_packet(RTCScene scene, bool coherent, const glm::vec3& o, const glm::vec3* dirs, int n,
+                    PixelHit* out) {
+    using P = EmbreePacket<N>;
+    alignas(64) int valid[N];
+    typename P::RayHit rh;
+    for (int i = 0; i < N; ++i) {
+        valid[i] = i < n ? -1 : 0;
+        set_lane(rh.ray, i, o, dirs[i < n ? i : 0]);
+        rh.hit.geomID[i] = rh.hit.primID[i] = rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+    }
+    RTCIntersectContext context = packet_context(coherent);
+    P::intersect(valid, scene, &context, &rh);
+    for (int i = 0; i < n; ++i)
+        out[i] = rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID
+                     ? PixelHit{}
+                     : PixelHit{rh.ray.tfar[i],
+                                rh.hit.primID[i],
+                                {rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]}};
+}
+
+// Lanes valid where use[i]; an invalid lane holds the first valid lane's ray.
+template <int N>
+void occluded_packet(RTCScene scene, bool coherent, const glm::vec3* origins, const bool* use,
+                     int n, const glm::vec3& d, bool* blocked) {
+    using P = EmbreePacket<N>;
+    const int first = int(std::find(use, use + n, true) - use);
+    alignas(64) int valid[N];
+    typename P::Ray ray;
+    for (int i = 0; i < N; ++i) {
+        const bool on = i < n && use[i];
+        valid[i] = on ? -1 : 0;
+        set_lane(ray, i, origins[on ? i : first], d);
+    }
+    RTCIntersectContext context = packet_context(coherent);
+    P::occluded(valid, scene, &context, &ray);
+    for (int i = 0; i < n; ++i) blocked[i] = use[i] && ray.tfar[i] == -kInf;
+}
+
 // One triangle geometry in one scene. The vertex buffer is shared with mesh.current (padded, see
 // workload.h): the deformer writes it, then rtcUpdateGeometryBuffer + rtcCommitGeometry +
 // rtcCommitScene rebuild or refit.
-// - Rebuild mode: scene and geometry at RTC_BUILD_QUALITY_MEDIUM (no scene flags): every commit
-//   is a full SAH build (Embree 3.13 picks BVH8BuilderSAH, BVH8 with Triangle4 leaves on AVX).
+// - Rebuild mode: scene and geometry at RTC_BUILD_QUALITY_MEDIUM, or HIGH for a high mode: every
+//   commit is a full build (Embree 3.13 picks BVH8BuilderSAH, BVH8 with Triangle4 leaves on AVX;
+//   HIGH adds spatial splits).
 // - Refit mode: the geometry at RTC_BUILD_QUALITY_REFIT. Embree honours a per-geometry quality
 //   only in the two-level structure of a scene at RTC_BUILD_QUALITY_LOW
 //   (rtcSetGeometryBuildQuality(3)), so the scene gets LOW; and it needs RTC_SCENE_FLAG_DYNAMIC
 //   too: without it Embree makes the accel immutable after each commit and recreates it (a full
 //   build, at build cost) on the next one, so REFIT never refits (measured with 3.13.5).
+// A robust mode adds RTC_SCENE_FLAG_ROBUST to either.
 class EmbreeEngine {
   public:
-    EmbreeEngine(EmbreeDevice& device, const TriangleMesh& mesh, bool refit_mode)
-        : device_(device), mesh_(mesh), refit_mode_(refit_mode) {
+    EmbreeEngine(EmbreeDevice& device, const TriangleMesh& mesh, bool refit_mode,
+                 const EmbreeMode& mode)
+        : device_(device), mesh_(mesh), refit_mode_(refit_mode), mode_(mode) {
         indices_.resize(3 * mesh.triangle_count() + 4);  // + 16 bytes Embree may read past the end
         std::memcpy(indices_.data(), mesh.indices.data(),
                     mesh.triangle_count() * sizeof(glm::uvec3));
@@ -365,12 +620,13 @@ class EmbreeEngine {
         release();
         RTCDevice dev = device_.get();
         scene_ = rtcNewScene(dev);
-        if (refit_mode_) rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_DYNAMIC);
-        rtcSetSceneBuildQuality(scene_,
-                                refit_mode_ ? RTC_BUILD_QUALITY_LOW : RTC_BUILD_QUALITY_MEDIUM);
+        rtcSetSceneFlags(scene_, RTCSceneFlags((refit_mode_ ? RTC_SCENE_FLAG_DYNAMIC : 0) |
+                                               (mode_.robust ? RTC_SCENE_FLAG_ROBUST : 0)));
+        const RTCBuildQuality built =
+            mode_.high ? RTC_BUILD_QUALITY_HIGH : RTC_BUILD_QUALITY_MEDIUM;
+        rtcSetSceneBuildQuality(scene_, refit_mode_ ? RTC_BUILD_QUALITY_LOW : built);
         geom_ = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
-        rtcSetGeometryBuildQuality(
-            geom_, refit_mode_ ? RTC_BUILD_QUALITY_REFIT : RTC_BUILD_QUALITY_MEDIUM);
+        rtcSetGeometryBuildQuality(geom_, refit_mode_ ? RTC_BUILD_QUALITY_REFIT : built);
         rtcSetSharedGeometryBuffer(geom_, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
                                    mesh_.current.data(), 0, sizeof(glm::vec3),
                                    mesh_.vertex_count());
@@ -385,15 +641,38 @@ class EmbreeEngine {
     // The first commit builds; later ones rebuild (rebuild mode) or refit (refit mode).
     void build() { update(); }
     void refit() { update(); }
+    // Frees the tree between sequences, so that at most one Embree tree is alive at a time.
+    void release() {
+        if (geom_) rtcReleaseGeometry(geom_);
+        if (scene_) rtcReleaseScene(scene_);
+        geom_ = nullptr;
+        scene_ = nullptr;
+    }
 
-    // One rtcIntersect1 per pixel: the yardstick is Embree's single-ray API.
+    Tile tile() const { return mode_.api == EmbreeApi::packet16 ? Tile{4, 4} : Tile{8, 1}; }
+    bool masked_shadows() const { return mode_.packets(); }
+
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
-        for (int i = 0; i < n; ++i) out[i] = closest(o, dirs[i], tc);
+        if (mode_.api == EmbreeApi::packet8)
+            closest_packet<8>(scene_, mode_.coherent, o, dirs, n, out);
+        else if (mode_.api == EmbreeApi::packet16)
+            closest_packet<16>(scene_, mode_.coherent, o, dirs, n, out);
+        else
+            for (int i = 0; i < n; ++i) out[i] = closest(o, dirs[i], tc);
     }
+    // Single rays: one rtcOccluded1 per hit.
     void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
                   TraceCounters& tc) const {
         for (int i = 0; i < n; ++i) blocked[i] = occluded(origins[i], d, tc);
+    }
+    // Packets: one call per tile, masked to the lanes that hit.
+    void occluded_lanes(const glm::vec3* origins, const bool* valid, int n, const glm::vec3& d,
+                        bool* blocked) const {
+        if (mode_.api == EmbreeApi::packet16)
+            occluded_packet<16>(scene_, mode_.coherent, origins, valid, n, d, blocked);
+        else
+            occluded_packet<8>(scene_, mode_.coherent, origins, valid, n, d, blocked);
     }
     PixelHit closest(const glm::vec3& o, const glm::vec3& d, TraceCounters&) const {
         RTCIntersectContext context;
@@ -448,16 +727,10 @@ class EmbreeEngine {
         committed_ = true;
         device_.check("committing the Embree scene");
     }
-    void release() {
-        if (geom_) rtcReleaseGeometry(geom_);
-        if (scene_) rtcReleaseScene(scene_);
-        geom_ = nullptr;
-        scene_ = nullptr;
-    }
-
     EmbreeDevice& device_;
     const TriangleMesh& mesh_;
     bool refit_mode_;
+    EmbreeMode mode_;
     std::vector<uint32_t> indices_;
     RTCScene scene_ = nullptr;
     RTCGeometry geom_ = nullptr;
@@ -573,12 +846,49 @@ void run_policy_sequence(PolicyEngine& engine, const Setup& s, MaintainedResult&
     out.frame_ms.push_back(total_ms / double(s.frames));
 }
 
+// Embree under one mode: its engines and their results. A mode that does not refit (high) has
+// no refit engine, and its refit figures are left out.
+struct EmbreeRun {
+    EmbreeMode mode;
+    std::unique_ptr<EmbreeEngine> refit, rebuild;
+    PolicyResult refitted, rebuilt;
+};
+
+std::vector<EmbreeRun> make_embree_runs(const std::vector<EmbreeMode>& modes, EmbreeDevice& device,
+                                        const TriangleMesh& mesh) {
+    std::vector<EmbreeRun> runs;
+    for (const EmbreeMode& m : modes) {
+        EmbreeRun& r = runs.emplace_back(EmbreeRun{m, nullptr, nullptr, {}, {}});
+        if (m.refits()) r.refit = std::make_unique<EmbreeEngine>(device, mesh, true, m);
+        r.rebuild = std::make_unique<EmbreeEngine>(device, mesh, false, m);
+        r.refitted.policy = "refit";
+        r.rebuilt.policy = "rebuild";
+    }
+    return runs;
+}
+
+// One run of every mode, each tree freed after its sequence.
+void run_embree_modes(std::vector<EmbreeRun>& runs, const Setup& s, bool record) {
+    for (EmbreeRun& r : runs) {
+        if (r.refit) {
+            run_sequence(*r.refit, 0, s, record, r.refitted);
+            r.refit->release();
+        }
+        run_sequence(*r.rebuild, 1, s, record, r.rebuilt);
+        r.rebuild->release();
+    }
+}
+
 // ---- correctness -------------------------------------------------------------------------------
 
 struct Agreement {
     uint64_t pixels = 0, agree = 0, identical = 0;
+    uint64_t same_prim = 0;  // hit/miss agree and the hits found the same triangle
     uint64_t shadow_compared = 0, shadow_agree = 0;
     double percent() const { return pixels ? 100.0 * double(agree) / double(pixels) : 0; }
+    double same_prim_percent() const {
+        return pixels ? 100.0 * double(same_prim) / double(pixels) : 0;
+    }
     double identical_percent() const {
         return pixels ? 100.0 * double(identical) / double(pixels) : 0;
     }
@@ -598,6 +908,7 @@ Agreement compare(const std::vector<Frame>& a, const std::vector<Frame>& b) {
             if (ok && ha.found())
                 ok = std::abs(ha.t - hb.t) <= 1e-4f * std::max(std::abs(ha.t), std::abs(hb.t));
             g.agree += ok;
+            g.same_prim += ha.found() == hb.found() && ha.prim == hb.prim;
             g.identical += ha.found() == hb.found() && ha.prim == hb.prim &&
                            (!ha.found() || ha.t == hb.t) && a[k].shadowed[i] == b[k].shadowed[i];
             if (ok && ha.found()) {
@@ -625,6 +936,11 @@ struct Target {
     bool met() const { return at_most ? ratio <= bound : ratio >= bound; }
 };
 
+// bound: "<= b" or ">= b".
+Target make_target(const std::string& name, double ratio, const char* bound) {
+    return Target{name, ratio, std::atof(bound + 2), bound[0] == '<'};
+}
+
 void print_row(const std::string& label, std::optional<double> dr, std::optional<double> em,
                const char* bound = nullptr, std::vector<Target>* targets = nullptr,
                const std::string& target_name = "") {
@@ -632,9 +948,7 @@ void print_row(const std::string& label, std::optional<double> dr, std::optional
     if (dr && em && *em > 0) ratio = *dr / *em;
     std::string verdict;
     if (bound && ratio) {
-        const bool at_most = bound[0] == '<';
-        const double b = std::atof(bound + 2);
-        const Target t{target_name.empty() ? label : target_name, *ratio, b, at_most};
+        const Target t = make_target(target_name.empty() ? label : target_name, *ratio, bound);
         verdict = std::string(bound) + "  " + (t.met() ? "met" : "NOT met");
         if (targets) targets->push_back(t);
     }
@@ -666,29 +980,262 @@ std::vector<int> parse_every(const std::string& list) {
     return out;
 }
 
+void print_targets(const char* title, const std::vector<Target>& targets) {
+    std::printf("  %s:", title);
+    for (const Target& t : targets)
+        std::printf(" %s %.2fx %s;", t.name.c_str(), t.ratio, t.met() ? "met" : "NOT met");
+    std::printf("\n");
+}
+
+// Embree's fastest frame over every mode and policy, and its name.
+struct BestFrame {
+    std::string name;
+    double ms;
+};
+
 // deformray's tree under the renderer's policies, each against Embree's best policy of the same
-// run; the fastest is marked.
-void print_policy_table(const std::vector<MaintainedResult>& kept, const PolicyResult& em_best,
-                        int frames, int runs) {
+// run with single rays (ratio) and over every mode (vs best); the fastest is marked.
+void print_policy_table(const std::vector<MaintainedResult>& kept, const PolicyResult& em_single,
+                        const BestFrame& em_best, int frames, int runs) {
     if (kept.empty()) return;
-    const double em_ms = median(em_best.frame_ms);
+    const double em_ms = median(em_single.frame_ms);
     std::printf(
         "  deformray's maintained tree (policy/maintained_tree.h), frame ms = tree maintenance + "
-        "trace, mean over %d frames, median of %d runs; ratio to Embree's best (%s, %.2f ms):\n",
-        frames, runs, em_best.policy.c_str(), em_ms);
-    std::printf("    %-22s %10s %7s %9s\n", "policy", "frame ms", "builds", "ratio");
+        "trace, mean over %d frames, median of %d runs; ratio to Embree's best with single rays "
+        "(%s, %.2f ms), vs best to its best mode (%s, %.2f ms):\n",
+        frames, runs, em_single.policy.c_str(), em_ms, em_best.name.c_str(), em_best.ms);
+    std::printf("    %-22s %10s %7s %9s %9s\n", "policy", "frame ms", "builds", "ratio", "vs best");
     size_t best = 0;
     for (size_t i = 1; i < kept.size(); ++i)
         if (median(kept[i].frame_ms) < median(kept[best].frame_ms)) best = i;
     for (size_t i = 0; i < kept.size(); ++i) {
         const double ms = median(kept[i].frame_ms);
-        std::printf("    %-22s %10.2f %7u %8.3fx%s\n", kept[i].policy.spelling().c_str(), ms,
+        std::printf("    %-22s %10.2f %7u %8.3fx %8.3fx%s\n", kept[i].policy.spelling().c_str(), ms,
                     kept[i].builds, em_ms > 0 ? ms / em_ms : 0.0,
+                    em_best.ms > 0 ? ms / em_best.ms : 0.0,
                     i == best ? "  <- deformray's best" : "");
     }
 }
 
-int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& name) {
+// ---- Embree at its best ------------------------------------------------------------------------
+
+std::optional<double> median_or_none(const std::vector<double>& v) {
+    if (v.empty()) return std::nullopt;  // one frame: nothing is refit
+    return median(v);
+}
+
+double primary_mrays(const PolicyResult& r, double rays) {
+    return mrays(rays, median(r.last_primary_ms));
+}
+
+double shadow_mrays(const PolicyResult& r) {
+    return mrays(double(r.last_shadow_rays), median(r.last_shadow_ms));
+}
+
+// Embree's faster policy under a mode, refit winning ties.
+const PolicyResult& best_policy(const EmbreeRun& r) {
+    if (r.refit && median(r.refitted.frame_ms) <= median(r.rebuilt.frame_ms)) return r.refitted;
+    return r.rebuilt;
+}
+
+// One row of the table against Embree at its best: deformray's figure and every mode's.
+struct Figure {
+    std::string label;
+    bool higher_is_better = false;
+    const char* bound = nullptr;  // the target, spelled as print_row takes it
+    std::optional<double> dr;
+    std::vector<std::optional<double>> em;  // per mode, in the runs' order
+    std::vector<std::string> em_policy;     // per mode, where the figure is a choice of policy
+
+    // The mode with the best figure; nullopt when no mode has it.
+    std::optional<size_t> best() const {
+        std::optional<size_t> b;
+        for (size_t m = 0; m < em.size(); ++m)
+            if (em[m] && (!b || (higher_is_better ? *em[m] > *em[*b] : *em[m] < *em[*b]))) b = m;
+        return b;
+    }
+    std::string best_name(const std::vector<EmbreeRun>& runs) const {
+        const std::optional<size_t> b = best();
+        if (!b) return "-";
+        return runs[*b].mode.name + (em_policy.empty() ? "" : " " + em_policy[*b]);
+    }
+};
+
+using ModeFigure = std::function<std::optional<double>(const EmbreeRun&)>;
+
+// The figures of the single-ray table, each for every mode.
+std::vector<Figure> best_figures(const PolicyResult& drb, const PolicyResult& drf,
+                                 double dr_best_frame_ms, const std::vector<EmbreeRun>& runs,
+                                 double rays) {
+    std::vector<Figure> figs;
+    auto add = [&](std::string label, bool higher, const char* bound, std::optional<double> dr,
+                   const ModeFigure& em) -> Figure& {
+        Figure& f = figs.emplace_back(Figure{std::move(label), higher, bound, dr, {}, {}});
+        for (const EmbreeRun& r : runs) f.em.push_back(em(r));
+        return f;
+    };
+    // A refit figure of a mode that refits; a mode that does not has none.
+    auto refitted = [](std::function<double(const PolicyResult&)> get) -> ModeFigure {
+        return [get](const EmbreeRun& r) -> std::optional<double> {
+            if (!r.refit) return std::nullopt;
+            return get(r.refitted);
+        };
+    };
+    auto frame_ms = [](const PolicyResult& r) { return median(r.frame_ms); };
+    auto primary = [rays](const PolicyResult& r) { return primary_mrays(r, rays); };
+    add("build ms", false, "<= 1.0", median(drb.build_ms),
+        [](const EmbreeRun& r) { return median(r.rebuilt.build_ms); });
+    add("refit ms", false, "<= 0.6", median_or_none(drf.refit_ms),
+        [](const EmbreeRun& r) -> std::optional<double> {
+            if (!r.refit) return std::nullopt;
+            return median_or_none(r.refitted.refit_ms);
+        });
+    add("primary Mrays/s, rebuilt tree", true, ">= 1.0", primary(drb),
+        [&](const EmbreeRun& r) { return primary(r.rebuilt); });
+    add("shadow Mrays/s, rebuilt tree", true, ">= 1.0", shadow_mrays(drb),
+        [](const EmbreeRun& r) { return shadow_mrays(r.rebuilt); });
+    add("primary Mrays/s, refit tree", true, ">= 1.0", primary(drf), refitted(primary));
+    add("shadow Mrays/s, refit tree", true, ">= 1.0", shadow_mrays(drf), refitted(shadow_mrays));
+    add("frame ms, refit only", false, nullptr, frame_ms(drf), refitted(frame_ms));
+    add("frame ms, rebuild every frame", false, nullptr, frame_ms(drb),
+        [&](const EmbreeRun& r) { return frame_ms(r.rebuilt); });
+    Figure& best = add("frame ms, best policy", false, "<= 0.8", dr_best_frame_ms,
+                       [&](const EmbreeRun& r) { return frame_ms(best_policy(r)); });
+    for (const EmbreeRun& r : runs) best.em_policy.push_back(best_policy(r).policy);
+    return figs;
+}
+
+// The robust mode that differs from plain single rays in nothing else, else any robust one.
+std::optional<size_t> fair_mode(const std::vector<EmbreeRun>& runs) {
+    std::optional<size_t> any;
+    for (size_t m = 0; m < runs.size(); ++m) {
+        const EmbreeMode& k = runs[m].mode;
+        if (!k.robust) continue;
+        if (!k.high && !k.packets()) return m;
+        if (!any) any = m;
+    }
+    return any;
+}
+
+std::string times(std::optional<double> ratio) {
+    return ratio ? fmt(ratio, "%.3f") + "x" : "-";
+}
+
+std::optional<double> ratio_of(std::optional<double> dr, std::optional<double> em) {
+    if (dr && em && *em > 0) return *dr / *em;
+    return std::nullopt;
+}
+
+// One row per figure, a column per mode, then the best mode, deformray / it, deformray / the
+// robust mode, and the target judged against the best.
+void print_best_table(const std::vector<Figure>& figs, const std::vector<EmbreeRun>& runs,
+                      std::vector<Target>& targets) {
+    int label_w = 6, best_w = 11;
+    for (const Figure& f : figs) {
+        label_w = std::max(label_w, int(f.label.size()));
+        best_w = std::max(best_w, int(f.best_name(runs).size()));
+    }
+    const std::optional<size_t> fair = fair_mode(runs);
+    std::printf(
+        "  against Embree at its best: ratio = deformray / each figure's best Embree mode%s\n",
+        fair ? (", vs fair = deformray / " + runs[*fair].mode.name +
+                " (the fair comparison for deformray's watertight triangle test)")
+                   .c_str()
+             : "");
+    std::printf("    %-*s %10s", label_w, "figure", "deformray");
+    for (const EmbreeRun& r : runs)
+        std::printf(" %*s", std::max(9, int(r.mode.name.size())), r.mode.name.c_str());
+    std::printf("  %-*s %9s %9s  %s\n", best_w, "best Embree", "ratio", "vs fair", "target");
+    for (const Figure& f : figs) {
+        std::printf("    %-*s %10s", label_w, f.label.c_str(), fmt(f.dr).c_str());
+        for (size_t m = 0; m < runs.size(); ++m)
+            std::printf(" %*s", std::max(9, int(runs[m].mode.name.size())), fmt(f.em[m]).c_str());
+        const std::optional<size_t> b = f.best();
+        const std::optional<double> ratio = ratio_of(f.dr, b ? f.em[*b] : std::nullopt);
+        const std::optional<double> vs_fair = ratio_of(f.dr, fair ? f.em[*fair] : std::nullopt);
+        std::string verdict;
+        if (f.bound && ratio) {
+            const Target t = make_target(f.label, *ratio, f.bound);
+            verdict = std::string(f.bound) + "  " + (t.met() ? "met" : "NOT met");
+            targets.push_back(t);
+        }
+        std::printf("  %-*s %9s %9s  %s\n", best_w, f.best_name(runs).c_str(), times(ratio).c_str(),
+                    times(vs_fair).c_str(), verdict.c_str());
+    }
+}
+
+// Which packet mode traced each throughput figure fastest (packet8 rows against packet16 tiles).
+void print_fastest_packets(const std::vector<Figure>& figs, const std::vector<EmbreeRun>& runs) {
+    std::string line;
+    for (const Figure& f : figs) {
+        if (!f.higher_is_better) continue;
+        std::optional<size_t> b;
+        for (size_t m = 0; m < runs.size(); ++m)
+            if (runs[m].mode.packets() && f.em[m] && (!b || *f.em[m] > *f.em[*b])) b = m;
+        if (b) line += " " + f.label + ": " + runs[*b].mode.name + " (" + fmt(f.em[*b]) + ");";
+    }
+    if (!line.empty()) std::printf("  fastest Embree packets:%s\n", line.c_str());
+}
+
+std::string percent(double p) {
+    return fmt(p, "%.4f") + "%";
+}
+
+// Packets must find what single rays find on the same tree: the same hit or miss and the same
+// triangle on all but a hundredth of a percent of pixels (ties between triangles at one distance
+// may go either way), and the same shadows.
+constexpr double kSamePercent = 99.99;
+
+bool same_hits(const Agreement& g) {
+    return g.same_prim_percent() >= kSamePercent && g.shadow_percent() >= kSamePercent;
+}
+
+// A packet mode against the single-ray mode on the same tree. Returns false on a mismatch.
+bool check_packets(const EmbreeRun& r, const EmbreeRun& ref, std::string& line) {
+    const Agreement b = compare(ref.rebuilt.recorded, r.rebuilt.recorded);
+    bool ok = same_hits(b);
+    line += "; vs " + ref.mode.name + " on the same tree, same hit/miss and triangle: rebuilt " +
+            percent(b.same_prim_percent()) + " (shadows " + percent(b.shadow_percent()) + ")";
+    if (r.refit && ref.refit) {
+        const Agreement f = compare(ref.refitted.recorded, r.refitted.recorded);
+        ok = ok && same_hits(f);
+        line += ", refit " + percent(f.same_prim_percent()) + " (shadows " +
+                percent(f.shadow_percent()) + ")";
+    }
+    line += ok ? " ok" : " MISMATCH";
+    return ok;
+}
+
+// Every mode but plain single rays against deformray, as the single-ray engine is checked; packet
+// modes also against single rays on the same tree. Returns false if a packet engine mismatches.
+bool check_modes(const std::vector<EmbreeRun>& runs, const PolicyResult& drb,
+                 const PolicyResult& drf) {
+    bool ok = true;
+    for (size_t m = 1; m < runs.size(); ++m) {
+        const EmbreeRun& r = runs[m];
+        const Agreement b = compare(drb.recorded, r.rebuilt.recorded);
+        bool agree = b.percent() > 99.9;
+        std::string line = "  Embree " + r.mode.name +
+                           " vs deformray (hit/miss, t within 1e-4): " + "rebuilt " +
+                           percent(b.percent());
+        if (r.refit) {
+            const Agreement f = compare(drf.recorded, r.refitted.recorded);
+            agree = agree && f.percent() > 99.9;
+            line += ", refit " + percent(f.percent());
+        }
+        line += agree ? " ok" : " BELOW 99.9%";
+        for (const EmbreeRun& ref : runs)
+            if (r.mode.packets() && !ref.mode.packets() && ref.mode.same_tree(r.mode)) {
+                ok = check_packets(r, ref, line) && ok;
+                break;
+            }
+        std::printf("%s\n", line.c_str());
+    }
+    return ok;
+}
+
+int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::vector<EmbreeMode>& modes,
+                 const std::string& name) {
     Stopwatch setup_clock;
     Workload w = make_workload(name, a.mesh, a.subdiv);
     Setup s{w, Camera(w, a.resolution), Shadow{}, a.frames, {}, true, a.trace_repeats};
@@ -714,22 +1261,20 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
         double(w.diag), a.frames, a.resolution, a.resolution, setup_clock.ms() / 1e3);
     std::fflush(stdout);
 
-    // deformray: refit, rebuild and every:N; Embree: refit and rebuild.
+    // deformray: refit, rebuild and every:N; Embree: refit and rebuild under every mode.
     std::vector<int> dr_policies{0, 1};
     for (int n : parse_every(a.every))
         if (n < a.frames) dr_policies.push_back(n);
     DeformrayEngine dr_engine(w.mesh, a.options, a.occluder_cache, a.packets);
-    EmbreeEngine em_rebuild(device, w.mesh, false), em_refit(device, w.mesh, true);
+    std::vector<EmbreeRun> em = make_embree_runs(modes, device, w.mesh);
 
     PolicyEngine maintained(w, a.frames, a.options, a.occluder_cache, a.packets);
     std::vector<MaintainedResult> kept;
     for (const RebuildPolicy& p : parse_policy_list(a.policies)) kept.push_back({p, {}, 0});
 
-    std::vector<PolicyResult> dr_results(dr_policies.size()), em_results(2);
+    std::vector<PolicyResult> dr_results(dr_policies.size());
     for (size_t p = 0; p < dr_policies.size(); ++p)
         dr_results[p].policy = policy_name(dr_policies[p]);
-    em_results[0].policy = "refit";
-    em_results[1].policy = "rebuild";
 
     Stopwatch run_clock;
     for (int run = 0; run < a.runs; ++run) {
@@ -741,15 +1286,12 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
         dr_engine.reset();
         for (MaintainedResult& k : kept) run_policy_sequence(maintained, s, k);
         maintained.reset();
-        run_sequence(em_refit, 0, s, record, em_results[0]);
-        run_sequence(em_rebuild, 1, s, record, em_results[1]);
-        em_refit.reset();  // free the scenes between runs: at most one Embree tree alive at a time
-        em_rebuild.reset();
+        run_embree_modes(em, s, record);
     }
     const PolicyResult& drf = dr_results[0];
     const PolicyResult& drb = dr_results[1];
-    const PolicyResult& emf = em_results[0];
-    const PolicyResult& emb = em_results[1];
+    const PolicyResult& emf = em[0].refitted;  // plain single rays: the single-ray table
+    const PolicyResult& emb = em[0].rebuilt;
     const double shadow_rays_dr_b = double(drb.last_shadow_rays);
     const double shadow_rays_dr_f = double(drf.last_shadow_rays);
     const double shadow_rays_em_b = double(emb.last_shadow_rays);
@@ -765,10 +1307,6 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     std::vector<Target> targets;
     print_row("build ms (SAH | MEDIUM)", median(drb.build_ms), median(emb.build_ms), "<= 1.0",
               &targets, "SAH build");
-    auto median_or_none = [](const std::vector<double>& v) -> std::optional<double> {
-        if (v.empty()) return std::nullopt;  // one frame: nothing is refit
-        return median(v);
-    };
     print_row("refit ms (refit | DYNAMIC LOW scene, REFIT)", median_or_none(drf.refit_ms),
               median_or_none(emf.refit_ms), "<= 0.6", &targets, "refit");
     print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
@@ -800,11 +1338,10 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
     size_t best_dr = 0;
     for (size_t p = 1; p < dr_results.size(); ++p)
         if (median(dr_results[p].frame_ms) < median(dr_results[best_dr].frame_ms)) best_dr = p;
-    const size_t best_em = median(emf.frame_ms) <= median(emb.frame_ms) ? 0 : 1;
-    print_row("frame ms, best policy (" + dr_results[best_dr].policy + " | " +
-                  em_results[best_em].policy + ")",
-              median(dr_results[best_dr].frame_ms), median(em_results[best_em].frame_ms), "<= 0.8",
-              &targets, "best-policy frame");
+    const PolicyResult& em_best = best_policy(em[0]);
+    print_row("frame ms, best policy (" + dr_results[best_dr].policy + " | " + em_best.policy + ")",
+              median(dr_results[best_dr].frame_ms), median(em_best.frame_ms), "<= 0.8", &targets,
+              "best-policy frame");
 
     // Work per primary ray and tree cost: what degrades as a refit tree ages.
     const TreeMetrics& mb = *drb.last_tree;
@@ -844,13 +1381,20 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::string& n
         "  shadow agreement where the hits agree: rebuilt %.4f%%, refit %.4f%%; "
         "deformray refit vs rebuilt tree: %.4f%% of pixels identical (hit, t, shadow)\n",
         rebuilt.shadow_percent(), refitted.shadow_percent(), self.identical_percent());
-    std::printf("  targets:");
-    for (const Target& t : targets)
-        std::printf(" %s %.2fx %s;", t.name.c_str(), t.ratio, t.met() ? "met" : "NOT met");
-    std::printf("\n");
-    print_policy_table(kept, em_results[best_em], a.frames, a.runs);
+    print_targets("targets", targets);
+    const std::vector<Figure> figs =
+        best_figures(drb, drf, median(dr_results[best_dr].frame_ms), em, rays);
+    std::vector<Target> best_targets;
+    print_best_table(figs, em, best_targets);
+    print_targets("targets against Embree's best", best_targets);
+    print_fastest_packets(figs, em);
+    const bool packets_ok = check_modes(em, drb, drf);
+    const Figure& best_frame = figs.back();
+    print_policy_table(kept, em_best,
+                       {best_frame.best_name(em), *best_frame.em[*best_frame.best()]}, a.frames,
+                       a.runs);
     std::fflush(stdout);
-    return 0;
+    return packets_ok ? 0 : 3;
 }
 
 }  // namespace
@@ -902,6 +1446,17 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
     app.add_flag("!--no-packets", a.packets,
                  "deformray: primary and shadow rays one by one, not in packets of a row's 8 "
                  "pixels");
+    app.add_option("--embree-modes", a.embree_modes,
+                   "Embree's columns, comma-separated, each a ray API (single, packet8: rows of 8, "
+                   "packet16: 4x4 tiles) and any of high (rebuilt trees at HIGH), robust "
+                   "(RTC_SCENE_FLAG_ROBUST), coherent (packets' context flag), joined by +; "
+                   "single always runs")
+        ->capture_default_str();
+    app.add_option("--isa", a.isa,
+                   "both engines' instruction set: Embree's device isa= and deformray's kernels "
+                   "(auto: Embree's best, deformray's as --simd picks)")
+        ->check(CLI::IsMember(simd_isa_names()))
+        ->capture_default_str();
 }
 
 int run_embree_bench(const EmbreeArgs& a) {
@@ -921,6 +1476,17 @@ int run_embree_bench(const EmbreeArgs& a) {
     if (names.empty()) throw InputError("--workload: empty list");
     parse_every(a.every);
     parse_policy_list(a.policies);
+    const std::vector<EmbreeMode> modes = parse_embree_modes(a.embree_modes);
+    std::string modes_list;
+    for (const EmbreeMode& m : modes) modes_list += (modes_list.empty() ? "" : ",") + m.name;
+    // Embree's isa= takes the names deformray's --simd does (sse2, avx2, avx512).
+    std::string embree_isa;
+    if (a.isa != "auto") {
+        const SimdIsa isa = *parse_simd_isa(a.isa);
+        if (!cpu_supports(isa)) throw InputError("--isa " + a.isa + ": this CPU does not run it");
+        set_trace_isa(isa);
+        embree_isa = a.isa;
+    }
 
     std::unique_ptr<tbb::global_control> limit;
     if (a.threads > 0)
@@ -928,17 +1494,24 @@ int run_embree_bench(const EmbreeArgs& a) {
                                                       size_t(a.threads));
     const size_t threads =
         tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
-    EmbreeDevice device(a.threads);
+    EmbreeDevice device(a.threads, embree_isa);
     std::printf(
-        "deformray-bench embree: %zu threads (machine: %u cores), Embree %s "
-        "(rtcIntersect1/rtcOccluded1), deformray %s traversal (primary %s, shadow rays %s), "
-        "%s leaf size %d, %d bins; median of %d runs\n",
-        threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING, to_string(trace_isa()),
+        "deformray-bench embree: %zu threads (machine: %u cores), Embree %s (isa %s; modes %s), "
+        "deformray %s traversal (primary %s, shadow rays %s), %s leaf size %d, %d bins; median "
+        "of %d runs\n",
+        threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
+        embree_isa.empty() ? "auto" : embree_isa.c_str(), modes_list.c_str(),
+        to_string(trace_isa()),
         a.packets ? "and shadow rays in packets of 8" : "and shadow rays one by one",
         a.occluder_cache ? "with an occluder cache" : "without the occluder cache",
         to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
-    for (const std::string& n : names) run_workload(a, device, n);
-    return 0;
+    int status = 0;
+    for (const std::string& n : names) status = std::max(status, run_workload(a, device, modes, n));
+    if (status != 0)
+        std::fprintf(stderr,
+                     "deformray-bench embree: an Embree packet engine found other hits than its "
+                     "single rays (MISMATCH above)\n");
+    return status;
 }
 
 }  // namespace dr::bench

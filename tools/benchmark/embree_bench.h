@@ -28,6 +28,10 @@ struct EmbreeArgs {
     BuildOptions options;        // deformray's builder (SAH by default)
     bool occluder_cache = true;  // deformray's shadow rays test the last blocking leaf first
     bool packets = true;         // deformray's primary rays walk in packets (trace/trace.h)
+    // Embree's columns beside plain single rays (embree_bench.cpp: EmbreeMode).
+    std::string embree_modes =
+        "single,packet16,packet8,packet16+coherent,packet8+coherent,high,robust";
+    std::string isa = "auto";  // both engines' instruction set; auto: Embree's best, --simd's
 };
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a);
