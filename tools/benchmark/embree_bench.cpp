@@ -1083,11 +1083,21 @@ std::vector<Figure> best_figures(const PolicyResult& drb, const PolicyResult& dr
     };
     auto frame_ms = [](const PolicyResult& r) { return median(r.frame_ms); };
     auto primary = [rays](const PolicyResult& r) { return primary_mrays(r, rays); };
+    // A mode that builds the tree of a mode before it has that mode's build and refit: timing
+    // the same build twice and keeping the faster would only pick noise.
+    auto owns_tree = [&](const EmbreeRun& r) {
+        return std::find_if(runs.begin(), runs.end(),
+                            [&](const EmbreeRun& k) { return k.mode.same_tree(r.mode); })
+            ->mode.same_as(r.mode);
+    };
     add("build ms", false, "<= 1.0", median(drb.build_ms),
-        [](const EmbreeRun& r) { return median(r.rebuilt.build_ms); });
+        [&](const EmbreeRun& r) -> std::optional<double> {
+            if (!owns_tree(r)) return std::nullopt;
+            return median(r.rebuilt.build_ms);
+        });
     add("refit ms", false, "<= 0.6", median_or_none(drf.refit_ms),
-        [](const EmbreeRun& r) -> std::optional<double> {
-            if (!r.refit) return std::nullopt;
+        [&](const EmbreeRun& r) -> std::optional<double> {
+            if (!r.refit || !owns_tree(r)) return std::nullopt;
             return median_or_none(r.refitted.refit_ms);
         });
     add("primary Mrays/s, rebuilt tree", true, ">= 1.0", primary(drb),
