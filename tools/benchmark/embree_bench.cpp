@@ -2,8 +2,11 @@
 // run. Per workload and engine, every rebuild policy renders the whole F-frame sequence --runs
 // times (the runs of the engines and policies interleaved, so that machine noise hits all of them
 // alike); a frame is the tree update (build or refit), one primary ray per pixel and one shadow
-// ray per hit, each pass parallel over image rows with tbb::parallel_for. Figures are medians
-// over the runs; ratios are deformray / Embree. It prints figures and asserts nothing.
+// ray per hit, each pass parallel over image rows (or rows of tiles) with tbb::parallel_for.
+// Embree runs under every mode of --embree-modes (EmbreeMode: its ray API and its tree), each an
+// engine of its own. Figures are medians over the runs; ratios are deformray / Embree: the first
+// table against Embree's single rays, the second against each figure's best mode. It asserts one
+// thing: that Embree's packets find what its single rays find on the same tree (exit status 3).
 #include "embree_bench.h"
 
 #include <embree3/rtcore.h>
