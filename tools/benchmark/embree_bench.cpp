@@ -575,7 +575,8 @@ void closest_packet(RTCScene scene, bool coherent, const glm::vec3& o, const glm
                                 {rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]}};
 }
 
-// Lanes valid where use[i]; an invalid lane holds the first valid lane's ray.
+// Lanes valid where use[i], at least one of them (a tile without hits makes no call); an invalid
+// lane holds the first valid lane's ray, as origins[] holds nothing for it.
 template <int N>
 void occluded_packet(RTCScene scene, bool coherent, const glm::vec3* origins, const bool* use,
                      int n, const glm::vec3& d, bool* blocked) {
@@ -1466,8 +1467,8 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
                    "single always runs")
         ->capture_default_str();
     app.add_option("--isa", a.isa,
-                   "both engines' instruction set: Embree's device isa= and deformray's kernels "
-                   "(auto: Embree's best, deformray's as --simd picks)")
+                   "both engines' instruction set: Embree's device isa= and deformray's kernels, "
+                   "over --simd (auto: Embree's best, deformray's as --simd picks)")
         ->check(CLI::IsMember(simd_isa_names()))
         ->capture_default_str();
 }
