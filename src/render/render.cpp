@@ -11,12 +11,38 @@
 
 #include "base/hash.h"
 #include "scene/trace.h"
+#include "trace/kernels.h"
 
 namespace dr {
 
 namespace {
 
-constexpr int kTile = 16;
+// A block of pixels is traced together: kBlockW x kBlockH, as kBlockW / kQuadW quads of
+// kQuadW x kBlockH pixels, each quad one packet of primary rays (kRaysPerPacket). Square-ish
+// packets stay closer together through the tree than a row's eight pixels
+// (docs/performance.md).
+constexpr int kBlockW = 8, kBlockH = 2, kQuadW = 4;
+constexpr int kTile = kBlockW * kBlockH;
+static_assert(kQuadW * kBlockH == kRaysPerPacket, "a quad is one packet");
+
+// The pixels of a block clipped to the image, quad by quad, each quad row-major: so the first
+// kRaysPerPacket of them are the first quad's, as trace_scene_packet takes them.
+struct BlockPixels {
+    int n = 0;
+    int x[kTile], y[kTile];
+};
+
+BlockPixels block_pixels(int x0, int y0, int width, int height) {
+    BlockPixels b;
+    const int w = std::min(kBlockW, width - x0), h = std::min(kBlockH, height - y0);
+    for (int q = 0; q < w; q += kQuadW)
+        for (int j = 0; j < h; ++j)
+            for (int i = q; i < std::min(q + kQuadW, w); ++i) {
+                b.x[b.n] = x0 + i;
+                b.y[b.n++] = y0 + j;
+            }
+    return b;
+}
 
 struct ShadingPoint {
     glm::vec3 position, normal;
@@ -62,12 +88,13 @@ bool shadow_ray(const Light& light, const glm::vec3& origin, const glm::vec3& no
     return true;
 }
 
-// The colours of a span's pixels for one sample, from their primary rays and hits, and each
-// pixel's shadow-ray work added to `work`. For each light in turn, the shadow rays of the span's
+// The colours of a block's pixels for one sample, from their primary rays and hits, and each
+// pixel's shadow-ray work added to `work`. For each light in turn, the shadow rays of the block's
 // lit pixels are traced as packets (occluded_packet), in pixel order with the light's cache; each
 // pixel adds its lights in their order, as one pixel at a time would.
-void shade_span(const Scene& scene, const Ray* rays, const SceneHit* hits, int n, RenderCounters& c,
-                std::span<OccluderCache> caches, glm::vec3* colour, uint64_t* work) {
+void shade_block(const Scene& scene, const Ray* rays, const SceneHit* hits, int n,
+                 RenderCounters& c, std::span<OccluderCache> caches, glm::vec3* colour,
+                 uint64_t* work) {
     glm::vec3 origin[kTile], normal[kTile], light_sum[kTile];
     for (int i = 0; i < n; ++i) {
         if (!hits[i].found()) continue;
@@ -101,21 +128,22 @@ void shade_span(const Scene& scene, const Ray* rays, const SceneHit* hits, int n
                         : scene.background;
 }
 
-// One row's span of pixels [x0, x0 + n), n <= kTile, into `out`, with each pixel's work (box and
-// triangle tests of its rays, per sample) in `cost`. A sample's primary rays of the span are
-// traced as packets (trace_scene_packet), and then its shadow rays (shade_span).
-void render_span(const Scene& scene, const Camera& cam, const RenderSettings& s, int x0, int y,
-                 int n, RenderCounters& c, std::span<OccluderCache> caches, glm::vec3* out,
-                 float* cost) {
+// One block's pixels into `out`, in the block's order, with each pixel's work (box and triangle
+// tests of its rays, per sample) in `cost`. A sample's primary rays of the block are traced as
+// packets (trace_scene_packet), and then its shadow rays (shade_block).
+void render_block(const Scene& scene, const Camera& cam, const RenderSettings& s,
+                  const BlockPixels& b, RenderCounters& c, std::span<OccluderCache> caches,
+                  glm::vec3* out, float* cost) {
     const uint32_t samples = uint32_t(s.samples);
+    const int n = b.n;
     glm::vec3 sum[kTile] = {};
     uint64_t work[kTile] = {};
     for (uint32_t k = 0; k < samples; ++k) {
         Ray rays[kTile];
         for (int i = 0; i < n; ++i) {
-            const uint32_t x = uint32_t(x0 + i);
+            const uint32_t x = uint32_t(b.x[i]), y = uint32_t(b.y[i]);
             const glm::vec2 o =
-                samples == 1 ? glm::vec2(0.5f) : sample_offset(x, uint32_t(y), s.frame, k, samples);
+                samples == 1 ? glm::vec2(0.5f) : sample_offset(x, y, s.frame, k, samples);
             rays[i] = cam.ray(float(x) + o.x, float(y) + o.y);
         }
         SceneHit hits[kTile];
@@ -127,7 +155,7 @@ void render_span(const Scene& scene, const Camera& cam, const RenderSettings& s,
             work[i] += primary[i].box_tests + primary[i].tri_tests;
         }
         glm::vec3 colour[kTile];
-        shade_span(scene, rays, hits, n, c, caches, colour, work);
+        shade_block(scene, rays, hits, n, c, caches, colour, work);
         for (int i = 0; i < n; ++i) sum[i] += colour[i];
     }
     for (int i = 0; i < n; ++i) {
@@ -168,23 +196,24 @@ Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& 
     if (cost) cost->assign(size_t(s.width) * s.height, 0.f);
     const Camera cam(scene.camera, s.width, s.height);
     tbb::combinable<RenderCounters> per_thread;
-    // A tile's columns are whole spans of kTile pixels, and each light's shadow rays keep one
-    // OccluderCache along a span of a row, started empty: so the work counted per pixel (the cost
-    // image, the counters) does not depend on where the scheduler cuts the tiles.
-    const int spans = (s.width + kTile - 1) / kTile;
+    // A tile is whole blocks, and each light's shadow rays keep one OccluderCache along a block,
+    // started empty: so the work counted per pixel (the cost image, the counters) does not depend
+    // on where the scheduler cuts the tiles.
+    const int block_cols = (s.width + kBlockW - 1) / kBlockW;
+    const int block_rows = (s.height + kBlockH - 1) / kBlockH;
     auto render_tile = [&](const tbb::blocked_range2d<int>& tile) {
         RenderCounters& c = per_thread.local();
         c.mesh_work.resize(scene.meshes.size());
         std::vector<OccluderCache> caches(scene.lights.size());
-        for (int y = tile.rows().begin(); y < tile.rows().end(); ++y)
-            for (int span = tile.cols().begin(); span < tile.cols().end(); ++span) {
+        for (int by = tile.rows().begin(); by < tile.rows().end(); ++by)
+            for (int bx = tile.cols().begin(); bx < tile.cols().end(); ++bx) {
                 std::fill(caches.begin(), caches.end(), OccluderCache{});
-                const int x0 = span * kTile, n = std::min(s.width, x0 + kTile) - x0;
+                const BlockPixels b = block_pixels(bx * kBlockW, by * kBlockH, s.width, s.height);
                 glm::vec3 colour[kTile];
                 float work[kTile];
-                render_span(scene, cam, s, x0, y, n, c, caches, colour, work);
-                for (int i = 0; i < n; ++i) {
-                    const size_t pixel = size_t(y) * s.width + size_t(x0 + i);
+                render_block(scene, cam, s, b, c, caches, colour, work);
+                for (int i = 0; i < b.n; ++i) {
+                    const size_t pixel = size_t(b.y[i]) * s.width + size_t(b.x[i]);
                     img.rgb[pixel * 3 + 0] = colour[i].x;
                     img.rgb[pixel * 3 + 1] = colour[i].y;
                     img.rgb[pixel * 3 + 2] = colour[i].z;
@@ -192,7 +221,8 @@ Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& 
                 }
             }
     };
-    tbb::parallel_for(tbb::blocked_range2d<int>(0, s.height, kTile, 0, spans, 1), render_tile);
+    tbb::parallel_for(tbb::blocked_range2d<int>(0, block_rows, kTile / kBlockH, 0, block_cols, 1),
+                      render_tile);
     per_thread.combine_each([&](const RenderCounters& c) { counters += c; });
     return img;
 }
