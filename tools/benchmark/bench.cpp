@@ -29,6 +29,7 @@
 #include "io/file_checks.h"
 #include "trace/simd_isa.h"
 #include "trace/trace.h"
+#include "workload.h"
 
 namespace {
 
@@ -43,51 +44,13 @@ struct Args {
     std::string builder;  // empty: the midpoint and SAH rows only
 };
 
-// "100k", "1M", "4m", "250000" -> a triangle count. Throws InputError naming the item.
-uint64_t parse_count(const std::string& item) {
-    size_t used = 0;
-    double value = 0;
-    try {
-        value = std::stod(item, &used);
-    } catch (const std::exception&) {
-        used = 0;
-    }
-    const std::string suffix = used ? item.substr(used) : "";
-    const double scale = suffix.empty()                     ? 1
-                         : (suffix == "k" || suffix == "K") ? 1e3
-                         : (suffix == "m" || suffix == "M") ? 1e6
-                                                            : 0;
-    if (!used || scale == 0 || !(value * scale >= 8) || value * scale > 4e9)
-        throw InputError("--sizes: '" + item + "': expected a count such as 100k or 1M (8 to 4G)");
-    return uint64_t(value * scale);
-}
-
 std::vector<uint64_t> parse_sizes(const std::string& list) {
     std::vector<uint64_t> sizes;
     std::stringstream in(list);
-    for (std::string item; std::getline(in, item, ',');) sizes.push_back(parse_count(item));
+    for (std::string item; std::getline(in, item, ',');)
+        sizes.push_back(dr::bench::parse_count(item, "--sizes"));
     if (sizes.empty()) throw InputError("--sizes: empty list");
     return sizes;
-}
-
-// A torus of about `triangles` triangles. The tube (minor) circle gets a third of the rings of
-// the major circle, roughly matching their circumferences so triangles stay near square.
-TriangleMesh make_bench_mesh(uint64_t triangles) {
-    const double quads = double(triangles) / 2;
-    const uint32_t nv = std::max(2u, uint32_t(std::lround(std::sqrt(quads / 3))));
-    const uint32_t nu = std::max(2u, uint32_t(std::lround(quads / nv)));
-    return make_torus(1.f, 0.3f, nu, nv);
-}
-
-// A travelling wave along x lifts the surface in y: local motion that keeps the topology, the
-// situation refit is for. t picks the phase, so each run moves the vertices differently.
-void apply_wave(TriangleMesh& mesh, float t) {
-    constexpr float kAmplitude = 0.05f, kWavelength = 0.5f;
-    const float k = 2.f * std::numbers::pi_v<float> / kWavelength;
-    tbb::parallel_for(size_t(0), mesh.rest.size(), [&](size_t i) {
-        const glm::vec3 p = mesh.rest[i];
-        mesh.current[i] = p + glm::vec3(0, kAmplitude * std::sin(k * p.x - t), 0);
-    });
 }
 
 // A pinhole camera 45 degrees above the mesh's middle, close enough that the mesh's widest
@@ -200,7 +163,7 @@ void measure_refit(Bvh& bvh, MeshTraceTree& trace, TriangleMesh& mesh, const Arg
     row.tree = "sah+refit";
     std::vector<double> ms;
     for (int r = 0; r < a.runs; ++r) {
-        apply_wave(mesh, 0.7f * float(r + 1));
+        dr::bench::apply_wave(mesh, 0.7f * float(r + 1));
         Stopwatch clock;
         refit_mesh_tree(bvh, trace, mesh);
         ms.push_back(clock.ms());
@@ -273,7 +236,7 @@ void print_comparison(const TriangleMesh& mesh, SplitStrategy s, const Row& row,
 // refit to a wave and traced on the deformed pose (what a refit-only policy traces).
 // Returns the mesh's triangle count.
 size_t bench_size(uint64_t target, const Args& a) {
-    TriangleMesh mesh = make_bench_mesh(target);
+    TriangleMesh mesh = dr::bench::make_bench_torus(target);
     const Camera cam(mesh.bounds(), a.resolution);
     std::vector<SplitStrategy> builders = {SplitStrategy::midpoint, SplitStrategy::sah};
     std::optional<SplitStrategy> compared;

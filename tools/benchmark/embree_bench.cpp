@@ -35,6 +35,7 @@
 #include "base/stopwatch.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
+#include "memory.h"
 #include "policy/maintained_tree.h"
 #include "policy/policy.h"
 #include "trace/simd_isa.h"
@@ -304,6 +305,8 @@ class DeformrayEngine {
     // The binary tree and the trace tree together, as the renderer refits them.
     void refit() { refit_mesh_tree(bvh_, trace_, mesh_); }
     const Bvh& tree() const { return bvh_; }
+    const MeshTraceTree& trace() const { return trace_; }
+    const BuildWorkspace& workspace() const { return workspace_; }
 
     std::vector<double> trace_tree_ms;  // every build's, all runs
 
@@ -884,6 +887,186 @@ void run_embree_modes(std::vector<EmbreeRun>& runs, const Setup& s, bool record)
     }
 }
 
+// ---- memory, each engine in a process of its own (memory.h) ------------------------------------
+
+// The engines a memory child measures, deformray first (the tables' ratio is against it).
+const std::vector<std::string>& memory_engines() {
+    static const std::vector<std::string> engines{"deformray", "embree-medium", "embree-refit",
+                                                  "embree-high"};
+    return engines;
+}
+
+// A named workload, or torus-N: the procedural torus of about N triangles (--memory-mesh).
+Workload make_memory_workload(const std::string& name, const EmbreeArgs& a) {
+    const std::string torus = "torus-";
+    if (name.compare(0, torus.size(), torus) == 0)
+        return make_torus_workload(parse_count(name.substr(torus.size()), "--workload"));
+    return make_workload(name, a.mesh, a.subdiv);
+}
+
+struct MemoryRun {
+    Workload& workload;
+    Camera camera;
+    Shadow shadow;
+    int frames;
+    Frame frame;  // allocated before the baseline: the image is the benchmark's, not the engine's
+};
+
+// The engine's work as the comparison does it: the first build, one frame's primary and shadow
+// rays, a refit after the next frame's pose (an engine that `refits`; the comparison rebuilds a
+// rebuild scene every frame instead) and a rebuild after the pose of the frame after.
+// `components` reads the engine's structures after the first build and after the rebuild, once
+// the phase's figures are read.
+template <class Engine, class Rebuild, class Components>
+void memory_steps(Engine& engine, bool refits, MemoryRun& m, const MemoryBaseline& base,
+                  MemoryReport& r, Rebuild&& rebuild, Components&& components) {
+    auto phase = [&](const char* name) {
+        const uint64_t held = base.held_above();  // first: the peak is at least the resident set
+        r.phases.push_back({name, base.peak_above(), held});
+    };
+    engine.reset();
+    engine.build();
+    phase("build");
+    components(r.components);
+    trace_frame(engine, m.camera, m.shadow, m.frame);
+    phase("rays");
+    if (refits) {
+        m.workload.pose(1 % m.frames, m.frames);
+        engine.refit();
+        phase("refit");
+    }
+    m.workload.pose(2 % m.frames, m.frames);
+    rebuild();
+    phase("rebuild");
+    components(r.components_rebuilt);
+}
+
+// deformray through the comparison's DeformrayEngine: rebuild_bvh and remake_trace_tree into
+// storage kept across builds, refit_mesh_tree (the calls a MaintainedTree makes too).
+void measure_deformray(const EmbreeArgs& a, MemoryRun& m, MemoryReport& r) {
+    DeformrayEngine engine(m.workload.mesh, a.options, a.occluder_cache, a.packets);
+    const MemoryBaseline base;
+    memory_steps(
+        engine, true, m, base, r, [&] { engine.build(); },
+        [&](std::vector<MemoryComponent>& out) {
+            out = deformray_components(m.workload.mesh, engine.tree(), engine.trace(),
+                                       engine.workspace());
+        });
+    r.baseline = base.bytes();
+    r.peak_reset = base.peak_reset();
+}
+
+// Embree's scene as the comparison makes it. The device and the engine's padded copy of the
+// indices (which Embree could share with a padded mesh) come before the baseline. A refit scene
+// never rebuilds in place: its rebuild is a new scene, as each of its sequences starts with.
+void measure_embree(const EmbreeArgs& a, const std::string& isa, MemoryRun& m, MemoryReport& r) {
+    EmbreeDevice device(a.threads, isa);
+    EmbreeMode mode{r.engine == "embree-high" ? "high" : "single"};
+    mode.high = r.engine == "embree-high";
+    const bool refit_scene = r.engine == "embree-refit";
+    EmbreeEngine engine(device, m.workload.mesh, refit_scene, mode);
+    const MemoryBaseline base;
+    memory_steps(
+        engine, refit_scene, m, base, r,
+        [&] {
+            if (refit_scene) engine.reset();
+            engine.build();
+        },
+        [](std::vector<MemoryComponent>&) {});
+    r.baseline = base.bytes();
+    r.peak_reset = base.peak_reset();
+}
+
+// The child: one engine on --workload, its report on stdout.
+int run_memory_child(const EmbreeArgs& a, const std::string& embree_isa) {
+    Workload w = make_memory_workload(a.workload, a);
+    MemoryRun m{w, Camera(w, a.resolution), Shadow{}, a.frames, {}};
+    m.shadow.offset = 1e-4f * w.diag;
+    w.pose(0, a.frames);
+    m.frame.hits.assign(size_t(a.resolution) * a.resolution, PixelHit{});
+    m.frame.shadowed.assign(m.frame.hits.size(), 0);
+    MemoryReport r;
+    r.engine = a.memory_child;
+    r.triangles = w.mesh.triangle_count();
+    if (r.engine == "deformray")
+        measure_deformray(a, m, r);
+    else
+        measure_embree(a, embree_isa, m, r);
+    write_report(stdout, r);
+    return 0;
+}
+
+// The child's command line: this run's options that shape the workload and the engines.
+std::vector<std::string> memory_child_args(const EmbreeArgs& a, const std::string& engine,
+                                           const std::string& workload) {
+    std::vector<std::string> args{"--simd",
+                                  to_string(trace_isa()),
+                                  "embree",
+                                  "--memory-child",
+                                  engine,
+                                  "--workload",
+                                  workload,
+                                  "--mesh",
+                                  a.mesh,
+                                  "--subdiv",
+                                  std::to_string(a.subdiv),
+                                  "--threads",
+                                  std::to_string(a.threads),
+                                  "--frames",
+                                  std::to_string(a.frames),
+                                  "--res",
+                                  std::to_string(a.resolution),
+                                  "--leaf-size",
+                                  std::to_string(a.options.leaf_size),
+                                  "--bins",
+                                  std::to_string(a.options.sah_bins),
+                                  "--isa",
+                                  a.isa};
+    if (!a.occluder_cache) args.push_back("--no-occluder-cache");
+    if (!a.packets) args.push_back("--no-packets");
+    return args;
+}
+
+struct MemoryChildError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+// Every engine's child on one workload, one after the other.
+struct MemoryTable {
+    std::string workload;
+    std::vector<MemoryReport> reports;  // in memory_engines() order
+    double seconds = 0;
+
+    // Peak bytes per triangle of one engine.
+    double peak(const std::string& engine) const {
+        for (const MemoryReport& r : reports)
+            if (r.engine == engine) return r.per_triangle(r.peak());
+        return 0;
+    }
+};
+
+MemoryTable measure_memory(const EmbreeArgs& a, const std::string& workload) {
+    MemoryTable t{workload, {}, 0};
+    Stopwatch clock;
+    for (const std::string& e : memory_engines()) {
+        try {
+            t.reports.push_back(parse_report(run_self(memory_child_args(a, e, workload)), e));
+        } catch (const std::runtime_error& err) {
+            throw MemoryChildError("the memory child of " + e + " on " + workload +
+                                   " failed: " + err.what());
+        }
+    }
+    t.seconds = clock.ms() / 1e3;
+    return t;
+}
+
+void print_memory(const MemoryTable& t) {
+    print_memory_table(t.workload, t.reports);
+    std::printf("    (%zu child processes in %.1f s)\n", t.reports.size(), t.seconds);
+    print_components(t.reports.front());
+    std::fflush(stdout);
+}
+
 // ---- correctness -------------------------------------------------------------------------------
 
 struct Agreement {
@@ -1071,7 +1254,7 @@ using ModeFigure = std::function<std::optional<double>(const EmbreeRun&)>;
 // The figures of the single-ray table, each for every mode.
 std::vector<Figure> best_figures(const PolicyResult& drb, const PolicyResult& drf,
                                  double dr_best_frame_ms, const std::vector<EmbreeRun>& runs,
-                                 double rays) {
+                                 double rays, const MemoryTable* memory) {
     std::vector<Figure> figs;
     auto add = [&](std::string label, bool higher, const char* bound, std::optional<double> dr,
                    const ModeFigure& em) -> Figure& {
@@ -1105,6 +1288,16 @@ std::vector<Figure> best_figures(const PolicyResult& drb, const PolicyResult& dr
             if (!r.refit || !owns_tree(r)) return std::nullopt;
             return median_or_none(r.refitted.refit_ms);
         });
+    // Memory per tree, not per ray API: a mode's figure is its least measured scene's (a HIGH
+    // mode's rebuilt scene; a MEDIUM mode's rebuilt or refit scene); robust scenes are not
+    // measured.
+    if (memory)
+        add("peak bytes/triangle", false, nullptr, memory->peak("deformray"),
+            [&](const EmbreeRun& r) -> std::optional<double> {
+                if (!owns_tree(r) || r.mode.robust) return std::nullopt;
+                if (r.mode.high) return memory->peak("embree-high");
+                return std::min(memory->peak("embree-medium"), memory->peak("embree-refit"));
+            });
     add("primary Mrays/s, rebuilt tree", true, ">= 1.0", primary(drb),
         [&](const EmbreeRun& r) { return primary(r.rebuilt); });
     add("shadow Mrays/s, rebuilt tree", true, ">= 1.0", shadow_mrays(drb),
@@ -1250,7 +1443,7 @@ bool check_modes(const std::vector<EmbreeRun>& runs, const PolicyResult& drb,
 }
 
 int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::vector<EmbreeMode>& modes,
-                 const std::string& name) {
+                 const std::string& name, const MemoryTable* memory) {
     Stopwatch setup_clock;
     Workload w = make_workload(name, a.mesh, a.subdiv);
     Setup s{w, Camera(w, a.resolution), Shadow{}, a.frames, {}, true, a.trace_repeats};
@@ -1327,6 +1520,12 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::vector<Em
     print_row("first build ms of the refit sequence", median(drf.build_ms), median(emf.build_ms));
     print_row("  of deformray's build: trace tree (collapse, packets) ms",
               median(dr_engine.trace_tree_ms), std::nullopt);
+    if (memory) {
+        print_row("peak bytes/triangle (| MEDIUM rebuild scene)", memory->peak("deformray"),
+                  memory->peak("embree-medium"));
+        print_row("peak bytes/triangle (| DYNAMIC refit scene)", memory->peak("deformray"),
+                  memory->peak("embree-refit"));
+    }
     const int last = a.frames - 1;
     const std::string lf = " (frame " + std::to_string(last) + ")";
     print_row("primary Mrays/s, rebuilt tree" + lf, mrays(rays, median(drb.last_primary_ms)),
@@ -1398,7 +1597,7 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::vector<Em
         rebuilt.shadow_percent(), refitted.shadow_percent(), self.identical_percent());
     print_targets("targets", targets);
     const std::vector<Figure> figs =
-        best_figures(drb, drf, median(dr_results[best_dr].frame_ms), em, rays);
+        best_figures(drb, drf, median(dr_results[best_dr].frame_ms), em, rays, memory);
     std::vector<Target> best_targets;
     print_best_table(figs, em, best_targets);
     print_targets("targets against Embree's best", best_targets);
@@ -1472,12 +1671,24 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
                    "over --simd (auto: Embree's best, deformray's as --simd picks)")
         ->check(CLI::IsMember(simd_isa_names()))
         ->capture_default_str();
+    app.add_flag("!--no-memory", a.memory,
+                 "no table of peak memory per triangle (each engine measured in a child process "
+                 "of its own)");
+    app.add_flag("--memory-only", a.memory_only,
+                 "the memory tables alone, without the timed comparison");
+    app.add_option("--memory-mesh", a.memory_mesh,
+                   "also the memory table of procedural tori of these triangle counts, "
+                   "comma-separated (e.g. 10M), after the workloads'");
+    app.add_option("--memory-child", a.memory_child)
+        ->check(CLI::IsMember(memory_engines()))
+        ->group("");
 }
 
-int run_embree_bench(const EmbreeArgs& a) {
-    check_build_options(a.options);
+namespace {
+
+std::vector<std::string> parse_workloads(const std::string& list) {
     std::vector<std::string> names;
-    std::stringstream in(a.workload);
+    std::stringstream in(list);
     for (std::string item; std::getline(in, item, ',');) {
         if (item == "all")
             names.insert(names.end(), workload_names().begin(), workload_names().end());
@@ -1489,39 +1700,84 @@ int run_embree_bench(const EmbreeArgs& a) {
                              "': expected w1, explode, twist, explode-1m, twist-1m or all");
     }
     if (names.empty()) throw InputError("--workload: empty list");
+    return names;
+}
+
+// --memory-mesh's counts as the memory children's workload names (torus-N).
+std::vector<std::string> parse_memory_meshes(const std::string& list) {
+    std::vector<std::string> names;
+    std::stringstream in(list);
+    for (std::string item; std::getline(in, item, ',');)
+        names.push_back("torus-" + std::to_string(parse_count(item, "--memory-mesh")));
+    return names;
+}
+
+// Embree's isa= takes the names deformray's --simd does (sse2, avx2, avx512); auto: empty.
+std::string apply_isa(const std::string& name) {
+    if (name == "auto") return "";
+    const SimdIsa isa = *parse_simd_isa(name);
+    if (!cpu_supports(isa)) throw InputError("--isa " + name + ": this CPU does not run it");
+    set_trace_isa(isa);
+    return name;
+}
+
+// Per workload: the memory children first (nothing else runs meanwhile), then the timed
+// comparison with their figures as rows, then the memory tables; then --memory-mesh's tori.
+int run_all(const EmbreeArgs& a, EmbreeDevice& device, const std::vector<EmbreeMode>& modes,
+            const std::vector<std::string>& names, const std::vector<std::string>& meshes) {
+    int status = 0;
+    for (const std::string& n : names) {
+        std::optional<MemoryTable> memory;
+        if (a.memory) memory = measure_memory(a, n);
+        if (!a.memory_only)
+            status =
+                std::max(status, run_workload(a, device, modes, n, memory ? &*memory : nullptr));
+        if (memory) print_memory(*memory);
+    }
+    for (const std::string& m : meshes) print_memory(measure_memory(a, m));
+    return status;
+}
+
+}  // namespace
+
+int run_embree_bench(const EmbreeArgs& a) {
+    check_build_options(a.options);
+    const std::string embree_isa = apply_isa(a.isa);
+    std::unique_ptr<tbb::global_control> limit;
+    if (a.threads > 0)
+        limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                      size_t(a.threads));
+    if (!a.memory_child.empty()) return run_memory_child(a, embree_isa);
+    const std::vector<std::string> names = parse_workloads(a.workload);
+    const std::vector<std::string> meshes = parse_memory_meshes(a.memory_mesh);
     parse_every(a.every);
     parse_policy_list(a.policies);
     const std::vector<EmbreeMode> modes = parse_embree_modes(a.embree_modes);
     std::string modes_list;
     for (const EmbreeMode& m : modes) modes_list += (modes_list.empty() ? "" : ",") + m.name;
-    // Embree's isa= takes the names deformray's --simd does (sse2, avx2, avx512).
-    std::string embree_isa;
-    if (a.isa != "auto") {
-        const SimdIsa isa = *parse_simd_isa(a.isa);
-        if (!cpu_supports(isa)) throw InputError("--isa " + a.isa + ": this CPU does not run it");
-        set_trace_isa(isa);
-        embree_isa = a.isa;
-    }
 
-    std::unique_ptr<tbb::global_control> limit;
-    if (a.threads > 0)
-        limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
-                                                      size_t(a.threads));
     const size_t threads =
         tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
     EmbreeDevice device(a.threads, embree_isa);
     std::printf(
         "deformray-bench embree: %zu threads (machine: %u cores), Embree %s (isa %s; modes %s), "
-        "deformray %s traversal (primary %s, shadow rays %s), %s leaf size %d, %d bins; median "
-        "of %d runs\n",
+        "deformray %s traversal (primary %s, shadow rays %s), %s leaf size %d, %d bins; %s\n",
         threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
         embree_isa.empty() ? "auto" : embree_isa.c_str(), modes_list.c_str(),
         to_string(trace_isa()),
         a.packets ? "and shadow rays in packets of 8" : "and shadow rays one by one",
         a.occluder_cache ? "with an occluder cache" : "without the occluder cache",
-        to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins, a.runs);
+        to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins,
+        a.memory_only ? "memory tables only"
+                      : ("median of " + std::to_string(a.runs) + " runs").c_str());
+    std::fflush(stdout);
     int status = 0;
-    for (const std::string& n : names) status = std::max(status, run_workload(a, device, modes, n));
+    try {
+        status = run_all(a, device, modes, names, meshes);
+    } catch (const MemoryChildError& e) {
+        std::fprintf(stderr, "deformray-bench embree: %s\n", e.what());
+        return 4;
+    }
     if (status != 0)
         std::fprintf(stderr,
                      "deformray-bench embree: an Embree packet engine found other hits than its "

@@ -32,6 +32,11 @@ struct EmbreeArgs {
     std::string embree_modes =
         "single,packet16,packet8,packet16+coherent,packet8+coherent,high,robust";
     std::string isa = "auto";  // both engines' instruction set; auto: Embree's best, --simd's
+    // Peak memory per triangle, each engine in a child process of its own (memory.h).
+    bool memory = true;        // a memory table per workload
+    bool memory_only = false;  // the memory tables without the timed comparison
+    std::string memory_mesh;   // triangle counts of procedural tori measured for memory alone
+    std::string memory_child;  // set in a child: the one engine it measures
 };
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a);

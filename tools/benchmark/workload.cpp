@@ -2,8 +2,10 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <exception>
 #include <filesystem>
 #include <numbers>
 
@@ -156,6 +158,55 @@ Workload make_workload(const std::string& name, const std::string& mesh_path, in
         throw InputError("--workload: '" + name +
                          "': expected w1, explode, twist, explode-1m or twist-1m");
     }
+    return w;
+}
+
+uint64_t parse_count(const std::string& item, const std::string& field) {
+    size_t used = 0;
+    double value = 0;
+    try {
+        value = std::stod(item, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    const std::string suffix = used ? item.substr(used) : "";
+    const double scale = suffix.empty()                     ? 1
+                         : (suffix == "k" || suffix == "K") ? 1e3
+                         : (suffix == "m" || suffix == "M") ? 1e6
+                                                            : 0;
+    if (!used || scale == 0 || !(value * scale >= 8) || value * scale > 4e9)
+        throw InputError(field + ": '" + item + "': expected a count such as 100k or 1M (8 to 4G)");
+    return uint64_t(value * scale);
+}
+
+// The tube (minor) circle gets a third of the rings of the major circle, roughly matching their
+// circumferences so triangles stay near square.
+TriangleMesh make_bench_torus(uint64_t triangles) {
+    const double quads = double(triangles) / 2;
+    const uint32_t nv = std::max(2u, uint32_t(std::lround(std::sqrt(quads / 3))));
+    const uint32_t nu = std::max(2u, uint32_t(std::lround(quads / nv)));
+    return make_torus(1.f, 0.3f, nu, nv);
+}
+
+// Local motion that keeps the topology, the situation refit is for.
+void apply_wave(TriangleMesh& mesh, float t) {
+    constexpr float kAmplitude = 0.05f, kWavelength = 0.5f;
+    const float k = 2.f * kPi / kWavelength;
+    tbb::parallel_for(size_t(0), mesh.rest.size(), [&](size_t i) {
+        const glm::vec3 p = mesh.rest[i];
+        mesh.current[i] = p + glm::vec3(0, kAmplitude * std::sin(k * p.x - t), 0);
+    });
+}
+
+Workload make_torus_workload(uint64_t triangles) {
+    Workload w;
+    w.mesh = make_bench_torus(triangles);
+    w.name = "torus-" + std::to_string(w.mesh.triangle_count());
+    w.description = "procedural torus (the scaling benchmark's); a wave along x lifts y";
+    finish(w);
+    w.deform = [](TriangleMesh& m, int f, int frames) {
+        apply_wave(m, 2.f * kPi * float(f) / float(std::max(frames, 1)));
+    };
     return w;
 }
 
