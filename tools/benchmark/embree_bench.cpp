@@ -361,6 +361,8 @@ class PolicyEngine {
     void on_render(double render_ms, double work_per_ray) {
         tree_.on_render(render_ms, work_per_ray, work_per_ray);
     }
+    // A full build at `frame`, whatever the policy (the mesh posed there).
+    void rebuild(int64_t frame) { tree_.rebuild(frame, workload_.mesh, options_, workspace_); }
 
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
@@ -831,6 +833,15 @@ struct MaintainedResult {
     uint32_t builds = 0;           // full builds in the last run
 };
 
+// Box and triangle tests per ray of a frame's primary and shadow rays.
+double work_per_ray(const Frame& frame, const PassTimes& pt) {
+    const double rays = double(frame.hits.size()) + double(pt.shadow_rays);
+    const TraceCounters& p = pt.primary_work;
+    const TraceCounters& sh = pt.shadow_work;
+    const double work = double(p.box_tests + p.tri_tests + sh.box_tests + sh.tri_tests);
+    return rays > 0 ? work / rays : 0;
+}
+
 // One run, frame 0 to F-1, timed as run_sequence times a frame. After each frame the tree learns
 // its render time and its work per ray (primary and shadow rays; the mesh's tree does all of a
 // frame's work), which only auto weighs.
@@ -844,11 +855,7 @@ void run_policy_sequence(PolicyEngine& engine, const Setup& s, MaintainedResult&
         const TreeStep step = engine.update(f, out.policy);
         out.builds += step.built;
         const PassTimes pt = trace_frame(engine, s.camera, s.shadow, frame);
-        const double rays = double(frame.hits.size()) + double(pt.shadow_rays);
-        const TraceCounters& p = pt.primary_work;
-        const TraceCounters& sh = pt.shadow_work;
-        const double work = double(p.box_tests + p.tri_tests + sh.box_tests + sh.tri_tests);
-        engine.on_render(pt.primary_ms + pt.shadow_ms, rays > 0 ? work / rays : 0);
+        engine.on_render(pt.primary_ms + pt.shadow_ms, work_per_ray(frame, pt));
         total_ms += step.ms + pt.primary_ms + pt.shadow_ms;
     }
     out.frame_ms.push_back(total_ms / double(s.frames));
@@ -891,8 +898,8 @@ void run_embree_modes(std::vector<EmbreeRun>& runs, const Setup& s, bool record)
 
 // The engines a memory child measures, deformray first (the tables' ratio is against it).
 const std::vector<std::string>& memory_engines() {
-    static const std::vector<std::string> engines{"deformray", "embree-medium", "embree-refit",
-                                                  "embree-high"};
+    static const std::vector<std::string> engines{"deformray", "deformray-maintained",
+                                                  "embree-medium", "embree-refit", "embree-high"};
     return engines;
 }
 
@@ -912,69 +919,98 @@ struct MemoryRun {
     Frame frame;  // allocated before the baseline: the image is the benchmark's, not the engine's
 };
 
-// The engine's work as the comparison does it: the first build, one frame's primary and shadow
-// rays, a refit after the next frame's pose (an engine that `refits`; the comparison rebuilds a
-// rebuild scene every frame instead) and a rebuild after the pose of the frame after.
-// `components` reads the engine's structures after the first build and after the rebuild, once
-// the phase's figures are read.
-template <class Engine, class Rebuild, class Components>
-void memory_steps(Engine& engine, bool refits, MemoryRun& m, const MemoryBaseline& base,
-                  MemoryReport& r, Rebuild&& rebuild, Components&& components) {
+// One engine's work in a memory child.
+struct MemorySteps {
+    std::function<void()> build, rebuild;
+    std::function<void()> refit;  // empty: the comparison rebuilds this engine every frame
+    std::function<void(const PassTimes&)> rendered = [](const PassTimes&) {};
+    // The engine's structures by component, read after the first build and after the rebuild.
+    std::function<void(std::vector<MemoryComponent>&)> components =
+        [](std::vector<MemoryComponent>&) {};
+};
+
+// The work as the comparison does it: the first build, one frame's primary and shadow rays, a
+// refit after the next frame's pose, and a rebuild after the pose of the frame after; the
+// resident set and its peak after each.
+template <class Engine>
+void memory_steps(const Engine& tracer, const MemorySteps& steps, MemoryRun& m, MemoryReport& r) {
+    const MemoryBaseline base;
     auto phase = [&](const char* name) {
         const uint64_t held = base.held_above();  // first: the peak is at least the resident set
         r.phases.push_back({name, base.peak_above(), held});
     };
-    engine.reset();
-    engine.build();
+    steps.build();
     phase("build");
-    components(r.components);
-    trace_frame(engine, m.camera, m.shadow, m.frame);
+    steps.components(r.components);
+    steps.rendered(trace_frame(tracer, m.camera, m.shadow, m.frame));
     phase("rays");
-    if (refits) {
+    if (steps.refit) {
         m.workload.pose(1 % m.frames, m.frames);
-        engine.refit();
+        steps.refit();
         phase("refit");
     }
     m.workload.pose(2 % m.frames, m.frames);
-    rebuild();
+    steps.rebuild();
     phase("rebuild");
-    components(r.components_rebuilt);
+    steps.components(r.components_rebuilt);
+    r.baseline = base.bytes();
+    r.peak_reset = base.peak_reset();
 }
 
 // deformray through the comparison's DeformrayEngine: rebuild_bvh and remake_trace_tree into
-// storage kept across builds, refit_mesh_tree (the calls a MaintainedTree makes too).
+// storage kept across builds, refit_mesh_tree.
 void measure_deformray(const EmbreeArgs& a, MemoryRun& m, MemoryReport& r) {
     DeformrayEngine engine(m.workload.mesh, a.options, a.occluder_cache, a.packets);
-    const MemoryBaseline base;
-    memory_steps(
-        engine, true, m, base, r, [&] { engine.build(); },
-        [&](std::vector<MemoryComponent>& out) {
-            out = deformray_components(m.workload.mesh, engine.tree(), engine.trace(),
-                                       engine.workspace());
-        });
-    r.baseline = base.bytes();
-    r.peak_reset = base.peak_reset();
+    MemorySteps steps;
+    steps.build = [&] { engine.build(); };
+    steps.refit = [&] { engine.refit(); };
+    steps.rebuild = [&] { engine.build(); };
+    steps.components = [&](std::vector<MemoryComponent>& out) {
+        out = deformray_components(m.workload.mesh, engine.tree(), engine.trace(),
+                                   engine.workspace());
+    };
+    r.label = "deformray";
+    memory_steps(engine, steps, m, r);
+}
+
+// deformray's tree kept by a MaintainedTree under --memory-policy, as the renderer keeps it: the
+// policy's updates at the first two frames, then a full build. The engine's copy of the mesh
+// for the frames ahead comes before the baseline.
+void measure_maintained(const EmbreeArgs& a, MemoryRun& m, MemoryReport& r) {
+    const RebuildPolicy policy = parse_policy_list(a.memory_policy).at(0);
+    PolicyEngine engine(m.workload, m.frames, a.options, a.occluder_cache, a.packets);
+    MemorySteps steps;
+    steps.build = [&] { engine.update(0, policy); };
+    steps.refit = [&] { engine.update(1 % m.frames, policy); };
+    steps.rebuild = [&] { engine.rebuild(2 % m.frames); };
+    steps.rendered = [&](const PassTimes& pt) {
+        engine.on_render(pt.primary_ms + pt.shadow_ms, work_per_ray(m.frame, pt));
+    };
+    r.label = "deformray MaintainedTree " + policy.spelling();
+    memory_steps(engine, steps, m, r);
 }
 
 // Embree's scene as the comparison makes it. The device and the engine's padded copy of the
-// indices (which Embree could share with a padded mesh) come before the baseline. A refit scene
-// never rebuilds in place: its rebuild is a new scene, as each of its sequences starts with.
+// indices (which Embree could share with a padded mesh) come before the baseline. A rebuild
+// scene's commits are all builds; a refit scene never rebuilds in place: its rebuild is a new
+// scene, as each of its sequences starts with.
 void measure_embree(const EmbreeArgs& a, const std::string& isa, MemoryRun& m, MemoryReport& r) {
     EmbreeDevice device(a.threads, isa);
-    EmbreeMode mode{r.engine == "embree-high" ? "high" : "single"};
-    mode.high = r.engine == "embree-high";
+    const bool high = r.engine == "embree-high";
+    EmbreeMode mode{high ? "high" : "single"};
+    mode.high = high;
     const bool refit_scene = r.engine == "embree-refit";
     EmbreeEngine engine(device, m.workload.mesh, refit_scene, mode);
-    const MemoryBaseline base;
-    memory_steps(
-        engine, refit_scene, m, base, r,
-        [&] {
-            if (refit_scene) engine.reset();
-            engine.build();
-        },
-        [](std::vector<MemoryComponent>&) {});
-    r.baseline = base.bytes();
-    r.peak_reset = base.peak_reset();
+    MemorySteps steps;
+    steps.build = [&] {
+        engine.reset();
+        engine.build();
+    };
+    if (refit_scene) steps.refit = [&] { engine.refit(); };
+    steps.rebuild = refit_scene ? steps.build : [&] { engine.build(); };
+    r.label = refit_scene ? "Embree refit scene (DYNAMIC)"
+                          : std::string("Embree ") + (high ? "HIGH" : "MEDIUM") + " rebuild scene";
+    memory_steps(engine, steps, m, r);
 }
 
 // The child: one engine on --workload, its report on stdout.
@@ -990,6 +1026,8 @@ int run_memory_child(const EmbreeArgs& a, const std::string& embree_isa) {
     r.triangles = w.mesh.triangle_count();
     if (r.engine == "deformray")
         measure_deformray(a, m, r);
+    else if (r.engine == "deformray-maintained")
+        measure_maintained(a, m, r);
     else
         measure_embree(a, embree_isa, m, r);
     write_report(stdout, r);
@@ -1021,7 +1059,9 @@ std::vector<std::string> memory_child_args(const EmbreeArgs& a, const std::strin
                                   "--bins",
                                   std::to_string(a.options.sah_bins),
                                   "--isa",
-                                  a.isa};
+                                  a.isa,
+                                  "--memory-policy",
+                                  a.memory_policy};
     if (!a.occluder_cache) args.push_back("--no-occluder-cache");
     if (!a.packets) args.push_back("--no-packets");
     return args;
@@ -1679,6 +1719,9 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
     app.add_option("--memory-mesh", a.memory_mesh,
                    "also the memory table of procedural tori of these triangle counts, "
                    "comma-separated (e.g. 10M), after the workloads'");
+    app.add_option("--memory-policy", a.memory_policy,
+                   "the policy of the memory table's MaintainedTree row (see --policies)")
+        ->capture_default_str();
     app.add_option("--memory-child", a.memory_child)
         ->check(CLI::IsMember(memory_engines()))
         ->group("");
@@ -1752,6 +1795,8 @@ int run_embree_bench(const EmbreeArgs& a) {
     const std::vector<std::string> meshes = parse_memory_meshes(a.memory_mesh);
     parse_every(a.every);
     parse_policy_list(a.policies);
+    if (parse_policy_list(a.memory_policy).size() != 1)
+        throw InputError("--memory-policy: '" + a.memory_policy + "': expected one policy");
     const std::vector<EmbreeMode> modes = parse_embree_modes(a.embree_modes);
     std::string modes_list;
     for (const EmbreeMode& m : modes) modes_list += (modes_list.empty() ? "" : ",") + m.name;

@@ -36,7 +36,8 @@ struct EmbreeArgs {
     bool memory = true;        // a memory table per workload
     bool memory_only = false;  // the memory tables without the timed comparison
     std::string memory_mesh;   // triangle counts of procedural tori measured for memory alone
-    std::string memory_child;  // set in a child: the one engine it measures
+    std::string memory_policy = "auto";  // the MaintainedTree's in the memory table
+    std::string memory_child;            // set in a child: the one engine it measures
 };
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a);

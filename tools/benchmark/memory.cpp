@@ -106,6 +106,7 @@ std::vector<MemoryComponent> deformray_components(const TriangleMesh& mesh, cons
 void write_report(std::FILE* out, const MemoryReport& r) {
     const auto per_tri = [&](uint64_t b) { return r.per_triangle(b); };
     std::fprintf(out, "memory-report %s\n", r.engine.c_str());
+    std::fprintf(out, "label %s\n", r.label.c_str());
     std::fprintf(out, "triangles %llu\n", static_cast<unsigned long long>(r.triangles));
     std::fprintf(out, "baseline %llu bytes resident\n",
                  static_cast<unsigned long long>(r.baseline));
@@ -156,6 +157,7 @@ bool parse_record(const std::string& key, std::istringstream& in, MemoryReport& 
         (key == "component" ? r.components : r.components_rebuilt).push_back(c);
         return kind == "input" || kind == "held";
     }
+    if (key == "label") return bool(std::getline(in >> std::ws, r.label));
     if (key == "end") return ended = true;
     return false;
 }
@@ -226,14 +228,6 @@ std::string run_self(const std::vector<std::string>& args) {
     return out;
 }
 
-std::string memory_engine_label(const std::string& engine) {
-    if (engine == "deformray") return "deformray";
-    if (engine == "embree-medium") return "Embree MEDIUM (rebuild scene)";
-    if (engine == "embree-refit") return "Embree refit scene (DYNAMIC)";
-    if (engine == "embree-high") return "Embree HIGH (rebuild scene)";
-    return engine;
-}
-
 void print_memory_table(const std::string& workload, const std::vector<MemoryReport>& reports) {
     if (reports.empty()) return;
     std::printf(
@@ -250,7 +244,7 @@ void print_memory_table(const std::string& workload, const std::vector<MemoryRep
     const auto held = [](const MemoryReport& r) { return r.phases.back().held_above; };
     for (size_t i = 0; i < reports.size(); ++i) {
         const MemoryReport& r = reports[i];
-        std::printf("    %-30s", memory_engine_label(r.engine).c_str());
+        std::printf("    %-30s", r.label.c_str());
         for (int k = 0; k < 4; ++k) {
             if (const MemoryPhase* p = r.phase(steps[k]))
                 std::printf(" %*.0f", widths[k], r.per_triangle(p->peak_above));
@@ -258,7 +252,7 @@ void print_memory_table(const std::string& workload, const std::vector<MemoryRep
                 std::printf(" %*s", widths[k], "-");
         }
         std::printf(" %9.1f %10.1f\n", mb(r.peak()), r.per_triangle(held(r)));
-        if (i == 0) continue;
+        if (r.engine.compare(0, 7, "embree-") != 0) continue;
         if (!least || r.peak() < reports[*least].peak()) least = i;
         if (!least_held || held(r) < held(reports[*least_held])) least_held = i;
     }
@@ -266,9 +260,9 @@ void print_memory_table(const std::string& workload, const std::vector<MemoryRep
         std::printf("    %-30s %11.3fx peak (against %s), %.3fx held (against %s)\n",
                     "deformray / Embree's least",
                     double(reports[0].peak()) / double(reports[*least].peak()),
-                    memory_engine_label(reports[*least].engine).c_str(),
+                    reports[*least].label.c_str(),
                     double(held(reports[0])) / double(held(reports[*least_held])),
-                    memory_engine_label(reports[*least_held].engine).c_str());
+                    reports[*least_held].label.c_str());
     if (std::any_of(reports.begin(), reports.end(),
                     [](const MemoryReport& r) { return !r.peak_reset; }))
         std::printf(

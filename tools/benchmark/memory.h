@@ -56,7 +56,8 @@ struct MemoryPhase {
 };
 
 struct MemoryReport {
-    std::string engine;  // deformray | embree-medium | embree-refit | embree-high
+    std::string engine;  // deformray | deformray-maintained | embree-medium | embree-refit | ...
+    std::string label;   // how the tables name it
     uint64_t triangles = 0;
     uint64_t baseline = 0;  // the resident set at the baseline
     bool peak_reset = false;
@@ -82,13 +83,10 @@ MemoryReport parse_report(const std::string& text, const std::string& engine);
 std::string run_self(const std::vector<std::string>& args);
 
 // The table of peak bytes per triangle, a row per report, and deformray's ratio to the least
-// Embree figure (reports[0] is deformray's).
+// Embree figure (reports[0] is deformray's; Embree's engines are named embree-*).
 void print_memory_table(const std::string& workload, const std::vector<MemoryReport>& reports);
 // deformray's components in bytes per triangle after the first build and after the rebuild,
 // beside the measured figures.
 void print_components(const MemoryReport& r);
-
-// How the report names an engine in the tables.
-std::string memory_engine_label(const std::string& engine);
 
 }  // namespace dr::bench
