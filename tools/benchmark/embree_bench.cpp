@@ -7,6 +7,8 @@
 // engine of its own. Figures are medians over the runs; ratios are deformray / Embree: the first
 // table against Embree's single rays, the second against each figure's best mode. It asserts one
 // thing: that Embree's packets find what its single rays find on the same tree (exit status 3).
+// Before each workload's runs, each engine's peak memory per triangle is measured in a child
+// process of its own (memory.h; exit status 4 if a child fails).
 #include "embree_bench.h"
 
 #include <embree3/rtcore.h>
@@ -1561,9 +1563,9 @@ int run_workload(const EmbreeArgs& a, EmbreeDevice& device, const std::vector<Em
     print_row("  of deformray's build: trace tree (collapse, packets) ms",
               median(dr_engine.trace_tree_ms), std::nullopt);
     if (memory) {
-        print_row("peak bytes/triangle (| MEDIUM rebuild scene)", memory->peak("deformray"),
+        print_row("peak bytes/triangle (engine | MEDIUM scene)", memory->peak("deformray"),
                   memory->peak("embree-medium"));
-        print_row("peak bytes/triangle (| DYNAMIC refit scene)", memory->peak("deformray"),
+        print_row("peak bytes/triangle (engine | refit scene)", memory->peak("deformray"),
                   memory->peak("embree-refit"));
     }
     const int last = a.frames - 1;
