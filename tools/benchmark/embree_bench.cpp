@@ -91,17 +91,36 @@ struct PassTimes {
     TraceCounters primary_work, shadow_work;  // deformray only
 };
 
-// The pixels of one closest() call, row-major within the tile: a row's eight (deformray, Embree's
-// single rays and 8-ray packets) or a 4x4 square (Embree's 16-ray packets). Tiles at the image's
-// right and bottom edges are clipped to it.
+// The pixels of one closest() call: a row's eight (Embree's single rays and 8-ray packets, and
+// deformray without packets), a 4x4 square (Embree's 16-ray packets), or 8x2 (deformray's, as
+// the renderer's blocks). A tile lists its pixels quad by quad, each quad `quad_w` columns wide
+// and row-major: deformray's quads of 4x2 are its packets. Tiles at the image's right and bottom
+// edges are clipped to it.
 struct Tile {
-    int w = kRaysPerPacket, h = 1;
+    int w = kRaysPerPacket, h = 1, quad_w = kRaysPerPacket;
 };
-constexpr int kMaxLanes = 16;  // the widest tile, Embree's 16-ray packets
+constexpr int kMaxLanes = 16;  // the largest tile
 
-// An engine traces as deformray does unless it says otherwise: rows of eight pixels, and shadow
-// rays of a row's hits gathered into full packets. An engine with masked shadows (Embree's
-// packets) instead gets one call per tile, its lanes valid where the tile's pixel hit.
+// The pixels of a tile clipped to w x h, in the tile's order, as offsets (i, j) from its corner.
+struct TileOrder {
+    int n = 0;
+    int i[kMaxLanes], j[kMaxLanes];
+};
+
+TileOrder tile_order(const Tile& tile, int w, int h) {
+    TileOrder o;
+    for (int q = 0; q < w; q += tile.quad_w)
+        for (int j = 0; j < h; ++j)
+            for (int i = q; i < std::min(q + tile.quad_w, w); ++i) {
+                o.i[o.n] = i;
+                o.j[o.n++] = j;
+            }
+    return o;
+}
+
+// An engine traces rows of eight pixels unless it says otherwise, and its shadow rays a row's
+// hits at a time. An engine with masked shadows (deformray's and Embree's packets) instead gets
+// one call per tile, its lanes valid where the tile's pixel hit.
 template <class Engine>
 Tile tile_of(const Engine& engine) {
     if constexpr (requires { engine.tile(); })
@@ -137,14 +156,14 @@ void primary_pass(const Engine& engine, const Camera& cam, Frame& out, PassTimes
             for (int x = 0; x < res; x += tile.w) {
                 const int y0 = ty * tile.h;
                 const int w = std::min(tile.w, res - x), h = std::min(tile.h, res - y0);
-                for (int j = 0; j < h; ++j)
-                    for (int i = 0; i < w; ++i) dirs[j * w + i] = cam.dir(x + i, y0 + j);
+                const TileOrder o = tile_order(tile, w, h);
+                for (int k = 0; k < o.n; ++k) dirs[k] = cam.dir(x + o.i[k], y0 + o.j[k]);
                 // A one-row tile is a run of the row's pixels: hits go straight into place.
                 PixelHit* hits = h == 1 ? &out.hits[size_t(y0) * res + x] : lanes;
-                engine.closest(cam.eye, dirs, w * h, hits, tc);
+                engine.closest(cam.eye, dirs, o.n, hits, tc);
                 if (h == 1) continue;
-                for (int j = 0; j < h; ++j)
-                    std::copy_n(lanes + j * w, w, &out.hits[size_t(y0 + j) * res + x]);
+                for (int k = 0; k < o.n; ++k)
+                    out.hits[size_t(y0 + o.j[k]) * res + x + o.i[k]] = lanes[k];
             }
     });
     pt.primary_ms = clock.ms();
@@ -190,17 +209,20 @@ void shadow_pass_rows(const Engine& engine, const Camera& cam, const Shadow& sha
     for (const TraceCounters& tc : work) pt.shadow_work += tc;
 }
 
-// occluded_lanes(origins, valid, n, dir, blocked) fills blocked[i] for the valid lanes of a tile
-// of n pixels, a lane valid where its pixel hit; a tile without hits makes no call.
+// occluded_lanes(origins, valid, n, dir, blocked, counters) fills blocked[i] for the valid lanes
+// of a tile of n pixels in the tile's order, a lane valid where its pixel hit; a tile without hits
+// makes no call.
 template <class Engine>
 void shadow_pass_tiles(const Engine& engine, const Camera& cam, const Shadow& shadow, Frame& out,
                        PassTimes& pt) {
     const int res = cam.res;
     const Tile tile = tile_of(engine);
     const int tile_rows = (res + tile.h - 1) / tile.h;
+    tbb::enumerable_thread_specific<TraceCounters> work;
     tbb::enumerable_thread_specific<uint64_t> rays(0);
     Stopwatch clock;
     tbb::parallel_for(tbb::blocked_range<int>(0, tile_rows), [&](const tbb::blocked_range<int>& r) {
+        TraceCounters& tc = work.local();
         uint64_t& n = rays.local();
         glm::vec3 origins[kMaxLanes];
         bool valid[kMaxLanes], blocked[kMaxLanes];
@@ -208,26 +230,26 @@ void shadow_pass_tiles(const Engine& engine, const Camera& cam, const Shadow& sh
             for (int x = 0; x < res; x += tile.w) {
                 const int y0 = ty * tile.h;
                 const int w = std::min(tile.w, res - x), h = std::min(tile.h, res - y0);
+                const TileOrder o = tile_order(tile, w, h);
                 int hits = 0;
-                for (int j = 0; j < h; ++j)
-                    for (int i = 0; i < w; ++i) {
-                        const PixelHit& hit = out.hits[size_t(y0 + j) * res + x + i];
-                        valid[j * w + i] = hit.found();
-                        if (!hit.found()) continue;
-                        origins[j * w + i] = shadow_origin(cam, shadow, x + i, y0 + j, hit);
-                        ++hits;
-                    }
+                for (int k = 0; k < o.n; ++k) {
+                    const int px = x + o.i[k], py = y0 + o.j[k];
+                    const PixelHit& hit = out.hits[size_t(py) * res + px];
+                    valid[k] = hit.found();
+                    if (!hit.found()) continue;
+                    origins[k] = shadow_origin(cam, shadow, px, py, hit);
+                    ++hits;
+                }
                 if (hits == 0) continue;
-                engine.occluded_lanes(origins, valid, w * h, shadow.sun, blocked);
-                for (int j = 0; j < h; ++j)
-                    for (int i = 0; i < w; ++i)
-                        if (valid[j * w + i])
-                            out.shadowed[size_t(y0 + j) * res + x + i] = blocked[j * w + i];
+                engine.occluded_lanes(origins, valid, o.n, shadow.sun, blocked, tc);
+                for (int k = 0; k < o.n; ++k)
+                    if (valid[k]) out.shadowed[size_t(y0 + o.j[k]) * res + x + o.i[k]] = blocked[k];
                 n += uint64_t(hits);
             }
     });
     pt.shadow_ms = clock.ms();
     for (uint64_t n : rays) pt.shadow_rays += n;
+    for (const TraceCounters& tc : work) pt.shadow_work += tc;
 }
 
 template <class Engine>
@@ -249,13 +271,13 @@ PassTimes trace_frame(const Engine& engine, const Camera& cam, const Shadow& sha
 
 // ---- the engines -------------------------------------------------------------------------------
 
-// A packet of the row's pixels (trace/trace.h), as the renderer traces them; without `packets`,
-// one by one.
+// Packets of a tile's pixels (trace/trace.h), a 4x2 quad each, as the renderer traces a block's;
+// without `packets`, a row's pixels one by one.
 void closest_row(const MeshTraceTree& tree, bool packets, const glm::vec3& o, const glm::vec3* dirs,
                  int n, PixelHit* out, TraceCounters& tc) {
-    Ray rays[kRaysPerPacket];
-    Hit hits[kRaysPerPacket];
-    glm::vec3 normals[kRaysPerPacket];
+    Ray rays[kMaxLanes];
+    Hit hits[kMaxLanes];
+    glm::vec3 normals[kMaxLanes];
     for (int i = 0; i < n; ++i) {
         rays[i].origin = o;
         rays[i].dir = dirs[i];
@@ -268,24 +290,37 @@ void closest_row(const MeshTraceTree& tree, bool packets, const glm::vec3& o, co
         out[i] = hits[i].found() ? PixelHit{hits[i].t, hits[i].prim, normals[i]} : PixelHit{};
 }
 
-// Packets of a row's shadow rays, as the renderer traces a span's; one cache per thread, as the
-// renderer keeps one per light and span of pixels (render.cpp): each thread's rays are rows of
-// pixels. Embree's rtcOccluded1 has no counterpart to either; --no-packets and
-// --no-occluder-cache measure without them.
-void occluded_row(const MeshTraceTree& tree, bool packets, bool occluder_cache,
-                  const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
-                  TraceCounters& tc) {
+// A row's shadow rays one by one (--no-packets), with one cache per thread along its rows of
+// pixels, or none with --no-occluder-cache.
+void occluded_row(const MeshTraceTree& tree, bool occluder_cache, const glm::vec3* origins,
+                  const glm::vec3& d, int n, bool* blocked, TraceCounters& tc) {
     thread_local OccluderCache cache;
-    OccluderCache* c = occluder_cache ? &cache : nullptr;
-    Ray rays[kRaysPerPacket];
-    for (int i = 0; i < n; ++i) {
-        rays[i].origin = origins[i];
-        rays[i].dir = d;
-    }
-    if (packets)
-        trace_any_packet(tree, rays, n, blocked, tc, c);
-    else
-        for (int i = 0; i < n; ++i) blocked[i] = trace_any(tree, rays[i], tc, c);
+    for (int i = 0; i < n; ++i)
+        blocked[i] = trace_any(tree, Ray{origins[i], d}, tc, occluder_cache ? &cache : nullptr);
+}
+
+// A tile's shadow rays, as the renderer traces a block's: the lit pixels' rays gathered in the
+// tile's order into packets, with a cache started empty for the tile (the renderer's per light
+// and block), or none with --no-occluder-cache.
+void occluded_tile(const MeshTraceTree& tree, bool occluder_cache, const glm::vec3* origins,
+                   const bool* valid, int n, const glm::vec3& d, bool* blocked, TraceCounters& tc) {
+    OccluderCache cache;
+    Ray rays[kMaxLanes];
+    int lane[kMaxLanes], m = 0;
+    for (int i = 0; i < n; ++i)
+        if (valid[i]) {
+            rays[m].origin = origins[i];
+            rays[m].dir = d;
+            lane[m++] = i;
+        }
+    bool any[kMaxLanes];
+    trace_any_packet(tree, rays, m, any, tc, occluder_cache ? &cache : nullptr);
+    for (int k = 0; k < m; ++k) blocked[lane[k]] = any[k];
+}
+
+// deformray's tiles: the renderer's 8x2 blocks of two 4x2 packets, or rows one ray at a time.
+Tile deformray_tile(bool packets) {
+    return packets ? Tile{8, 2, 4} : Tile{};
 }
 
 class DeformrayEngine {
@@ -312,13 +347,19 @@ class DeformrayEngine {
 
     std::vector<double> trace_tree_ms;  // every build's, all runs
 
+    Tile tile() const { return deformray_tile(packets_); }
+    bool masked_shadows() const { return packets_; }
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
         closest_row(trace_, packets_, o, dirs, n, out, tc);
     }
+    void occluded_lanes(const glm::vec3* origins, const bool* valid, int n, const glm::vec3& d,
+                        bool* blocked, TraceCounters& tc) const {
+        occluded_tile(trace_, occluder_cache_, origins, valid, n, d, blocked, tc);
+    }
     void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
                   TraceCounters& tc) const {
-        occluded_row(trace_, packets_, occluder_cache_, origins, d, n, blocked, tc);
+        occluded_row(trace_, occluder_cache_, origins, d, n, blocked, tc);
     }
 
   private:
@@ -366,13 +407,19 @@ class PolicyEngine {
     // A full build at `frame`, whatever the policy (the mesh posed there).
     void rebuild(int64_t frame) { tree_.rebuild(frame, workload_.mesh, options_, workspace_); }
 
+    Tile tile() const { return deformray_tile(packets_); }
+    bool masked_shadows() const { return packets_; }
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
                  TraceCounters& tc) const {
         closest_row(tree_.trace(), packets_, o, dirs, n, out, tc);
     }
+    void occluded_lanes(const glm::vec3* origins, const bool* valid, int n, const glm::vec3& d,
+                        bool* blocked, TraceCounters& tc) const {
+        occluded_tile(tree_.trace(), occluder_cache_, origins, valid, n, d, blocked, tc);
+    }
     void occluded(const glm::vec3* origins, const glm::vec3& d, int n, bool* blocked,
                   TraceCounters& tc) const {
-        occluded_row(tree_.trace(), packets_, occluder_cache_, origins, d, n, blocked, tc);
+        occluded_row(tree_.trace(), occluder_cache_, origins, d, n, blocked, tc);
     }
 
   private:
@@ -661,7 +708,7 @@ class EmbreeEngine {
         scene_ = nullptr;
     }
 
-    Tile tile() const { return mode_.api == EmbreeApi::packet16 ? Tile{4, 4} : Tile{8, 1}; }
+    Tile tile() const { return mode_.api == EmbreeApi::packet16 ? Tile{4, 4, 4} : Tile{8, 1, 8}; }
     bool masked_shadows() const { return mode_.packets(); }
 
     void closest(const glm::vec3& o, const glm::vec3* dirs, int n, PixelHit* out,
@@ -680,7 +727,7 @@ class EmbreeEngine {
     }
     // Packets: one call per tile, masked to the lanes that hit.
     void occluded_lanes(const glm::vec3* origins, const bool* valid, int n, const glm::vec3& d,
-                        bool* blocked) const {
+                        bool* blocked, TraceCounters&) const {
         if (mode_.api == EmbreeApi::packet16)
             occluded_packet<16>(scene_, mode_.coherent, origins, valid, n, d, blocked);
         else
@@ -1700,7 +1747,7 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
     app.add_flag("!--no-occluder-cache", a.occluder_cache,
                  "deformray: shadow rays without the leaf that blocked the thread's last one");
     app.add_flag("!--no-packets", a.packets,
-                 "deformray: primary and shadow rays one by one, not in packets of a row's 8 "
+                 "deformray: primary and shadow rays one by one, not in packets of 4x2 "
                  "pixels");
     app.add_option("--embree-modes", a.embree_modes,
                    "Embree's columns, comma-separated, each a ray API (single, packet8: rows of 8, "
@@ -1812,7 +1859,7 @@ int run_embree_bench(const EmbreeArgs& a) {
         threads, std::thread::hardware_concurrency(), RTC_VERSION_STRING,
         embree_isa.empty() ? "auto" : embree_isa.c_str(), modes_list.c_str(),
         to_string(trace_isa()),
-        a.packets ? "and shadow rays in packets of 8" : "and shadow rays one by one",
+        a.packets ? "and shadow rays in packets of 4x2 pixels" : "and shadow rays one by one",
         a.occluder_cache ? "with an occluder cache" : "without the occluder cache",
         to_string(a.options.strategy), a.options.leaf_size, a.options.sah_bins,
         a.memory_only ? "memory tables only"
