@@ -42,6 +42,7 @@ struct Args {
     int resolution = 512;
     BuildOptions options;
     std::string builder;  // empty: the midpoint and SAH rows only
+    bool packets = true;  // false: rays one by one
 };
 
 std::vector<uint64_t> parse_sizes(const std::string& list) {
@@ -89,16 +90,37 @@ struct TraceResult {
     TraceTally tally;
 };
 
-// One image of primary rays, rows in parallel; each thread tallies its own counters so that no
-// counter is shared (and contended) between threads.
-TraceResult trace_image(const MeshTraceTree& tree, const Camera& cam, int res) {
+// The rays of a quad of kQuadW x kQuadH pixels at (x0, y0), clipped to the image: one packet, as
+// the renderer traces them (render/render.cpp).
+constexpr int kQuadW = 4, kQuadH = 2;
+static_assert(kQuadW * kQuadH == kRaysPerPacket, "a quad is one packet");
+
+uint64_t trace_quad(const MeshTraceTree& tree, const Camera& cam, int res, int x0, int y0,
+                    bool packets, TraceCounters& counters) {
+    Ray rays[kRaysPerPacket];
+    int n = 0;
+    for (int y = y0; y < std::min(y0 + kQuadH, res); ++y)
+        for (int x = x0; x < std::min(x0 + kQuadW, res); ++x) rays[n++] = cam.ray(x, y);
+    Hit hits[kRaysPerPacket];
+    if (packets)
+        trace_closest_packet(tree, rays, n, hits, counters);
+    else
+        for (int i = 0; i < n; ++i) hits[i] = trace_closest(tree, rays[i], counters);
+    return uint64_t(std::count_if(hits, hits + n, [](const Hit& h) { return h.found(); }));
+}
+
+// One image of primary rays in packets of a quad's pixels (or one by one), rows of quads in
+// parallel; each thread tallies its own counters so that no counter is shared (and contended)
+// between threads.
+TraceResult trace_image(const MeshTraceTree& tree, const Camera& cam, int res, bool packets) {
     tbb::enumerable_thread_specific<TraceTally> local;
     Stopwatch clock;
-    tbb::parallel_for(tbb::blocked_range<int>(0, res), [&](const tbb::blocked_range<int>& rows) {
+    const int quad_rows = (res + kQuadH - 1) / kQuadH;
+    tbb::parallel_for(tbb::blocked_range<int>(0, quad_rows), [&](const tbb::blocked_range<int>& r) {
         TraceTally& tally = local.local();
-        for (int y = rows.begin(); y < rows.end(); ++y)
-            for (int x = 0; x < res; ++x)
-                tally.hits += trace_closest(tree, cam.ray(x, y), tally.counters).found();
+        for (int qy = r.begin(); qy < r.end(); ++qy)
+            for (int x = 0; x < res; x += kQuadW)
+                tally.hits += trace_quad(tree, cam, res, x, qy * kQuadH, packets, tally.counters);
     });
     TraceResult result{clock.ms(), {}};
     for (const TraceTally& t : local) {
@@ -122,7 +144,7 @@ void measure_tree(const Bvh& bvh, const MeshTraceTree& tree, const Camera& cam, 
     std::vector<double> ms;
     TraceTally tally;  // the same rays every run, so any run's counts will do
     for (int r = 0; r < a.runs; ++r) {
-        const TraceResult t = trace_image(tree, cam, a.resolution);
+        const TraceResult t = trace_image(tree, cam, a.resolution, a.packets);
         ms.push_back(t.ms);
         tally = t.tally;
     }
@@ -289,11 +311,11 @@ int run(const Args& a) {
         tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism);
     std::printf(
         "deformray-bench: %zu threads (machine: %u cores), %s traversal, leaf size %d, %d SAH "
-        "bins, "
-        "%dx%d primary rays, median of %d runs (build ms: rebuilds reusing their memory; "
-        "1st build: fresh memory)\n",
+        "bins, %dx%d primary rays %s, median of %d runs (build ms: rebuilds reusing their "
+        "memory; 1st build: fresh memory)\n",
         threads, std::thread::hardware_concurrency(), to_string(trace_isa()), a.options.leaf_size,
-        a.options.sah_bins, a.resolution, a.resolution, a.runs);
+        a.options.sah_bins, a.resolution, a.resolution,
+        a.packets ? "in packets of 4x2 pixels" : "one by one", a.runs);
     print_table_header();
     const double at_start = peak_rss_bytes();
     for (uint64_t n : sizes) {
@@ -325,6 +347,8 @@ void add_flags(CLI::App& app, Args& a) {
     app.add_option("--resolution", a.resolution, "primary rays per image side")
         ->check(CLI::Range(1, 16384))
         ->capture_default_str();
+    app.add_flag("!--no-packets", a.packets,
+                 "rays one by one, not in packets of 4x2 pixels as the renderer traces them");
 }
 
 }  // namespace
