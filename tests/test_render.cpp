@@ -455,6 +455,49 @@ TEST_CASE("rendered pixels, cost image and counters do not depend on the thread 
     }
 }
 
+TEST_CASE("every pixel of a rendered frame is its own camera ray's, whatever the image's size",
+          "[render]") {
+    // Pixels are traced in blocks of packets and written back from them: with no lights, a hit
+    // pixel is exactly its instance's colour times the ambient light and a miss the background,
+    // so each pixel can be checked against its own ray traced alone. Sizes that cut blocks at
+    // the right and bottom edges, a single pixel, and a single row and column.
+    Scene s;
+    add_box(s, "left", {1.2f, 0.8f, 1.f}, {-0.9f, 0.3f, 0}, {0.9f, 0.2f, 0.1f});
+    add_box(s, "right", {0.7f, 1.5f, 0.6f}, {0.8f, -0.2f, 0.3f}, {0.1f, 0.8f, 0.3f});
+    add_box(s, "back", {3.f, 0.4f, 0.5f}, {0, 0.9f, -2.f}, {0.2f, 0.3f, 0.9f});
+    s.camera.from = {0.3f, 0.2f, 5};
+    s.camera.at = {0, 0, 0};
+    s.camera.fov_degrees = 45;
+    s.ambient = glm::vec3(0.5f, 0.25f, 0.75f);
+    s.background = glm::vec3(0.01f, 0.02f, 0.03f);
+    update_scene(s, 0, 0.f, RebuildPolicy::parse("refit"), BuildOptions{});
+    for (auto [w, h] : {std::pair{29, 13}, {64, 48}, {1, 1}, {37, 1}, {1, 23}, {8, 2}, {5, 3}}) {
+        INFO(w << "x" << h);
+        RenderSettings rs;
+        rs.width = w;
+        rs.height = h;
+        RenderCounters counters;
+        const Image img = render_frame(s, rs, counters);
+        REQUIRE(img.rgb.size() == size_t(w) * h * 3);
+        CHECK(counters.primary_rays == uint64_t(w) * h);
+        const Camera cam(s.camera, w, h);
+        size_t hits = 0, wrong = 0;
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x) {
+                TraceCounters c;
+                const SceneHit hit = trace_scene(s, cam.ray(float(x) + 0.5f, float(y) + 0.5f), c);
+                const glm::vec3 expected =
+                    hit.found() ? s.meshes[s.instances[hit.inst].mesh].color * s.ambient
+                                : s.background;
+                hits += hit.found();
+                wrong += pixel(img, x, y) != expected;
+            }
+        CHECK(wrong == 0);
+        if (w * h > 100) CHECK(hits > 0);
+        if (w * h > 100) CHECK(hits < size_t(w) * h);
+    }
+}
+
 namespace {
 
 // The ground, and `copies` instances of one torus, rotated, scaled and moved.
