@@ -15,6 +15,7 @@ add_executable(deformray_tests
   kernel_probes_avx512.cpp
   test_wide.cpp
   test_build.cpp
+  test_build_memory.cpp
   test_subtree_rebuild.cpp
   test_mesh_io.cpp
   test_cli.cpp

@@ -4,20 +4,21 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
-#include <tbb/parallel_scan.h>
 
 #include <algorithm>
 #include <array>
 #include <cstddef>
 #include <cstring>
-#include <functional>
 #include <limits>
 #include <memory>
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
 #include "base/huge_pages.h"
 #include "bvh/build_lbvh.h"
-
-#include "geom/mesh.h"
+#include "bvh/mesh_bvh.h"
 
 namespace dr {
 
@@ -199,29 +200,60 @@ Split best_split(const Bins& bins, const Aabb& centroid_box) {
     return best;
 }
 
+// Makes room for two more nodes at the end of `v`, growing its storage geometrically (on huge
+// pages, as every big buffer of a build) rather than to the exact size, so that appends stay
+// amortised O(1); returns the index of the first of the two.
+uint32_t append_pair(std::vector<Node>& v) {
+    const size_t at = v.size();
+    if (at + 2 > v.capacity()) {
+        v.reserve(std::max<size_t>(2 * v.capacity(), at + 2 + 1024));
+        advise_huge_pages(v.data(), v.capacity() * sizeof(Node));
+    }
+    v.resize(at + 2);
+    return uint32_t(at);
+}
+
+// An interior node's children index moved by `shift` (a leaf's `first` indexes prims: it stays).
+Node shifted(Node node, uint32_t shift) {
+    if (!node.is_leaf()) node.first += shift;
+    return node;
+}
+
+// Appends `from` to `to`, every interior node's children moved by the position it lands at.
+void append_shifted(std::vector<Node>& to, const std::vector<Node>& from) {
+    const size_t at = to.size();
+    if (at + from.size() > to.capacity()) {
+        to.reserve(std::max(2 * to.capacity(), at + from.size()));
+        advise_huge_pages(to.data(), to.capacity() * sizeof(Node));
+    }
+    to.resize(at + from.size());
+    const uint32_t shift = uint32_t(at);
+    Node* out = to.data() + at;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, from.size(), 1 << 14),
+                      [&](const tbb::blocked_range<size_t>& r) {
+                          for (size_t i = r.begin(); i < r.end(); ++i)
+                              out[i] = shifted(from[i], shift);
+                      });
+}
+
 class Builder {
   public:
-    Builder(std::span<const Aabb> boxes, const BuildOptions& opt, BuildWorkspace& ws)
+    // Over n primitives, box_of(i) giving primitive i's box: the references are filled straight
+    // from it, so that no array of boxes need exist beside them.
+    template <class BoxOf>
+    Builder(uint32_t n, BoxOf&& box_of, const BuildOptions& opt, BuildWorkspace& ws)
         : opt_(opt), ws_(ws) {
-        const uint32_t n = uint32_t(boxes.size());
         resize_on_huge_pages(ws.refs, n);
-        // A binary tree over n >= 1 leaves has at most 2n - 1 nodes. Every subtree gets a fixed
-        // slot range up front, so parallel subtrees never share a counter and the layout does
-        // not depend on scheduling; unused slots are squeezed out afterwards.
-        resize_on_huge_pages(ws.slots, 2 * size_t(n) - 1);
-        resize_on_huge_pages(ws.used, ws.slots.size());
-        resize_on_huge_pages(ws.remap, ws.slots.size());
         refs_ = ws.refs.data();
         root_ = tbb::parallel_reduce(
             tbb::blocked_range<uint32_t>(0, n, kParallelGrain / 4), RangeBounds{},
             [&](const tbb::blocked_range<uint32_t>& r, RangeBounds acc) {
                 for (uint32_t i = r.begin(); i < r.end(); ++i) {
-                    refs_[i] = {boxes[i].min, i, boxes[i].max, 0};
+                    const Aabb box = box_of(i);
+                    refs_[i] = {box.min, i, box.max, 0};
                     const Box4 b(refs_[i]);
                     acc.grow(b, b.centroid());
                 }
-                const size_t slot_end = std::min(2 * size_t(r.end()), ws.used.size());
-                std::fill(ws.used.begin() + 2 * r.begin(), ws.used.begin() + slot_end, 0);
                 return acc;
             },
             [](RangeBounds a, const RangeBounds& b) {
@@ -230,9 +262,29 @@ class Builder {
             });
     }
 
+    // The nodes go straight into out.nodes, in the order that a layout with a fixed range per
+    // subtree squeezed of its gaps would give: each node's children as a pair, then the first
+    // child's descendants, then the second's. That order depends only on the splits, never on
+    // which thread built what.
     void run(Bvh& out) {
-        build(0, 1, 0, uint32_t(ws_.refs.size()), 0, root_, nullptr);
-        compact(out);
+        out.nodes.clear();  // its storage stays: a rebuild of the same size allocates nothing
+        out.nodes.resize(1);
+        const Node root = build(out.nodes, 0, uint32_t(ws_.refs.size()), 0, root_, nullptr);
+        out.nodes[0] = root;
+        // The nodes grew geometrically; a workspace's first build (which gives its own memory
+        // back) leaves no slack in the tree either.
+        if (ws_.builds == 0 && out.nodes.capacity() > out.nodes.size()) {
+            std::vector<Node> exact;
+            resize_on_huge_pages(exact, out.nodes.size());
+            std::copy(out.nodes.begin(), out.nodes.end(), exact.begin());
+            out.nodes.swap(exact);
+        }
+        out.prims.resize(ws_.refs.size());
+        uint32_t* prims = out.prims.data();
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
+                          [&](const tbb::blocked_range<size_t>& r) {
+                              for (size_t i = r.begin(); i < r.end(); ++i) prims[i] = refs_[i].id;
+                          });
     }
 
   private:
@@ -258,19 +310,21 @@ class Builder {
             });
     }
 
-    // Recursion with explicit slots: `slot` holds this node, its descendants fill
-    // [desc, desc + 2n - 2). `rb` is the range's bounds, found by the parent's partition.
-    // `scratch` holds a serial subtree's bins (null until the subtree is small enough to be one).
-    void build(uint32_t slot, uint32_t desc, uint32_t begin, uint32_t end, int depth,
+    // The subtree over refs [begin, end): returns its root and appends the root's descendants to
+    // `out` (child indices are positions in `out`). `rb` is the range's bounds, found by the
+    // parent's partition. `scratch` holds a serial subtree's bins (null until the subtree is small
+    // enough to be one). A large node builds its second child in parallel into a vector of its
+    // own, appended once the first child's subtree is complete; only the chain of first children
+    // ever appends to a given vector, so no two tasks share one.
+    Node build(std::vector<Node>& out, uint32_t begin, uint32_t end, int depth,
                const RangeBounds& rb, Bins* scratch) {
         const uint32_t n = end - begin;
-        Node& node = ws_.slots[slot];
+        Node node;
         node.set_box(rb.box.aabb());
-        ws_.used[slot] = 1;
         if (n <= uint32_t(opt_.leaf_size)) {
             node.first = begin;
             node.count = n;
-            return;
+            return node;
         }
         std::unique_ptr<Bins> own;
         if (!scratch && n < kParallelGrain && opt_.strategy == SplitStrategy::sah) {
@@ -279,17 +333,25 @@ class Builder {
         }
         RangeBounds left, right;
         const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), scratch, left, right);
-        node.first = desc;
+        const uint32_t kids = append_pair(out);
+        node.first = kids;
         node.count = 0;
-        const uint32_t nl = mid - begin;
-        if (n >= kParallelGrain)
+        if (n >= kParallelGrain) {
+            std::vector<Node> second_out;
+            Node first, second;
             tbb::parallel_invoke(
-                [&] { build(desc, desc + 2, begin, mid, depth + 1, left, nullptr); },
-                [&] { build(desc + 1, desc + 2 * nl, mid, end, depth + 1, right, nullptr); });
-        else {
-            build(desc, desc + 2, begin, mid, depth + 1, left, scratch);
-            build(desc + 1, desc + 2 * nl, mid, end, depth + 1, right, scratch);
+                [&] { first = build(out, begin, mid, depth + 1, left, nullptr); },
+                [&] { second = build(second_out, mid, end, depth + 1, right, nullptr); });
+            out[kids] = first;
+            out[kids + 1] = shifted(second, uint32_t(out.size()));
+            append_shifted(out, second_out);
+        } else {
+            const Node first = build(out, begin, mid, depth + 1, left, scratch);
+            out[kids] = first;
+            const Node second = build(out, mid, end, depth + 1, right, scratch);
+            out[kids + 1] = second;
         }
+        return node;
     }
 
     // Reorders refs [begin, end) into two non-empty groups, returns where the second starts and
@@ -401,42 +463,6 @@ class Builder {
         return mid;
     }
 
-    // Squeezes out the unused slots, keeping the order (so children stay after parents and
-    // subtrees stay contiguous), and writes the tree into `out`.
-    void compact(Bvh& out) const {
-        const size_t slots = ws_.slots.size();
-        const uint8_t* used = ws_.used.data();
-        uint32_t* remap = ws_.remap.data();
-        const uint32_t count = tbb::parallel_scan(
-            tbb::blocked_range<size_t>(0, slots, 1 << 16), uint32_t(0),
-            [&](const tbb::blocked_range<size_t>& r, uint32_t sum, bool final) {
-                for (size_t i = r.begin(); i < r.end(); ++i) {
-                    if (final) remap[i] = sum;
-                    sum += used[i];
-                }
-                return sum;
-            },
-            std::plus<uint32_t>());
-        out.nodes.resize(count);  // reused storage: only a change in size touches memory
-        Node* nodes = out.nodes.data();
-        const Node* from = ws_.slots.data();
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, slots, 1 << 14),
-                          [&](const tbb::blocked_range<size_t>& r) {
-                              for (size_t i = r.begin(); i < r.end(); ++i) {
-                                  if (!used[i]) continue;
-                                  Node node = from[i];
-                                  if (!node.is_leaf()) node.first = remap[node.first];
-                                  nodes[remap[i]] = node;
-                              }
-                          });
-        out.prims.resize(ws_.refs.size());
-        uint32_t* prims = out.prims.data();
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
-                          [&](const tbb::blocked_range<size_t>& r) {
-                              for (size_t i = r.begin(); i < r.end(); ++i) prims[i] = refs_[i].id;
-                          });
-    }
-
     BuildOptions opt_;
     BuildWorkspace& ws_;
     PrimRef* refs_ = nullptr;
@@ -483,7 +509,46 @@ void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
     if (options.strategy == SplitStrategy::lbvh)
         build_lbvh(prim_boxes, options, workspace, out);
     else
-        Builder(prim_boxes, options, workspace).run(out);
+        Builder(
+            uint32_t(prim_boxes.size()), [&](uint32_t i) { return prim_boxes[i]; }, options,
+            workspace)
+            .run(out);
+    after_build(workspace);
+}
+
+// Declared in mesh_bvh.h; here, because it builds with the builder's own primitive source.
+void rebuild_bvh(Bvh& out, const TriangleMesh& mesh, const BuildOptions& options,
+                 BuildWorkspace& workspace) {
+    check_build_options(options);
+    if (mesh.triangle_count() == 0) {
+        out.nodes.clear();
+        out.prims.clear();
+        return;
+    }
+    if (options.strategy == SplitStrategy::lbvh) {
+        // The linear builder reads a box array; it lives in the workspace like the rest.
+        resize_on_huge_pages(workspace.boxes, mesh.triangle_count());
+        tbb::parallel_for(size_t(0), workspace.boxes.size(), [&](size_t i) {
+            workspace.boxes[i] = mesh.triangle_bounds(uint32_t(i));
+        });
+        build_lbvh(workspace.boxes, options, workspace, out);
+    } else {
+        Builder(
+            uint32_t(mesh.triangle_count()), [&](uint32_t i) { return mesh.triangle_bounds(i); },
+            options, workspace)
+            .run(out);
+    }
+    after_build(workspace);
+}
+
+void after_build(BuildWorkspace& ws) {
+    if (++ws.builds > 1) return;
+    ws = BuildWorkspace{};
+    ws.builds = 1;
+#ifdef __GLIBC__
+    // What the heap freed would otherwise stay resident, unused, beside the trace tree made next.
+    malloc_trim(0);
+#endif
 }
 
 Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {

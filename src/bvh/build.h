@@ -1,6 +1,7 @@
 #pragma once
-// Top-down builders. They see primitive boxes and centroids only, never a mesh or the tree's
-// users, and return a Bvh whose node boxes are the exact unions of the primitive boxes.
+// Top-down builders. They see primitive boxes and centroids only, never the tree's users, and
+// return a Bvh whose node boxes are the exact unions of the primitive boxes. (rebuild_bvh in
+// mesh_bvh.h hands them a mesh's triangle boxes one by one, as they are read.)
 #include <span>
 #include <string>
 #include <vector>
@@ -40,19 +41,27 @@ struct PrimRef {
 };
 
 // The memory a build needs besides the tree, kept between builds: a tree rebuilt every frame
-// reuses it rather than faulting in about 100 bytes per primitive of fresh pages each time.
+// reuses it rather than faulting in fresh pages each time. A workspace's first build gives it all
+// back at its end (after_build), so that a tree built once keeps no dead memory beside itself and
+// its trace tree; from its second build on, the workspace serves repeated rebuilds and keeps it.
 struct BuildWorkspace {
-    std::vector<PrimRef> refs;    // the primitives, partitioned in place node by node
-    std::vector<Node> slots;      // 2n - 1 node slots; every subtree owns a fixed range of them
-    std::vector<uint8_t> used;    // which slots hold a node
-    std::vector<uint32_t> remap;  // slot -> index in the compacted tree
-    std::vector<Aabb> boxes;      // room for the caller's primitive boxes, reused likewise
+    std::vector<PrimRef> refs;  // the primitives, partitioned in place node by node
+    // The temporal builder's: 2n - 1 node slots (every subtree owns a fixed range of them), which
+    // slots hold a node, slot -> index in the compacted tree, and its per-frame boxes.
+    std::vector<Node> slots;
+    std::vector<uint8_t> used;
+    std::vector<uint32_t> remap;
+    std::vector<Aabb> boxes;  // also the linear builder's copy of a mesh's triangle boxes
     // The linear builder's: (Morton code, id) keys and the radix sort's second buffer, its
     // per-block digit counts, and the number of leaves before each sorted position.
     std::vector<uint64_t> keys, key_swap;
     std::vector<uint32_t> digit_counts;
     std::vector<uint32_t> leaves_before;
+    uint32_t builds = 0;  // builds of build_bvh and rebuild_bvh made with it
 };
+
+// Counts a build made with `workspace` and, if it was the first, frees the workspace's memory.
+void after_build(BuildWorkspace& workspace);
 
 // Builds over prim_boxes[i], i = 0..n-1; centroids are the box centres. Deterministic: the same
 // boxes give the same tree for any thread count. Every node's descendants fill one contiguous

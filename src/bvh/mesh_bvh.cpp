@@ -2,8 +2,6 @@
 
 #include <tbb/parallel_for.h>
 
-#include "base/huge_pages.h"
-
 namespace dr {
 
 void fill_triangle_boxes(const TriangleMesh& mesh, std::vector<Aabb>& boxes) {
@@ -16,13 +14,6 @@ std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh) {
     std::vector<Aabb> boxes;
     fill_triangle_boxes(mesh, boxes);
     return boxes;
-}
-
-void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options,
-                 BuildWorkspace& workspace) {
-    resize_on_huge_pages(workspace.boxes, mesh.triangle_count());
-    fill_triangle_boxes(mesh, workspace.boxes);
-    build_bvh(workspace.boxes, options, workspace, bvh);
 }
 
 }  // namespace dr

@@ -1,5 +1,6 @@
 #include "trace/wide_bvh.h"
 
+#include <sys/mman.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_for_each.h>
@@ -7,6 +8,7 @@
 #include <algorithm>
 #include <cassert>
 #include <limits>
+#include <new>
 #include <utility>
 
 #include "base/huge_pages.h"
@@ -14,6 +16,30 @@
 namespace dr {
 
 namespace {
+
+// n elements on pages mapped for them alone and unmapped on destruction, zeroed as every fresh
+// anonymous mapping is. The collapse's scratch is freed just before the trace tree's big buffers
+// are filled: from the heap, its pages would stay resident, freed but unused, all that time.
+template <class T>
+class ScratchPages {
+  public:
+    explicit ScratchPages(size_t n) : bytes_(std::max<size_t>(n * sizeof(T), 1)) {
+        void* p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (p == MAP_FAILED) throw std::bad_alloc();
+        advise_huge_pages(p, bytes_);
+        data_ = static_cast<T*>(p);
+    }
+    ~ScratchPages() { munmap(data_, bytes_); }
+    ScratchPages(const ScratchPages&) = delete;
+    ScratchPages& operator=(const ScratchPages&) = delete;
+
+    T* data() const { return data_; }
+    T& operator[](size_t i) const { return data_[i]; }
+
+  private:
+    size_t bytes_;
+    T* data_ = nullptr;
+};
 
 // Which binary nodes become wide nodes is chosen to minimise the summed surface area of the wide
 // nodes, the expected number of wide nodes a ray visits (every leaf is a slot of some node
@@ -24,9 +50,8 @@ namespace {
 // follows the table's choices.
 class SlotCosts {
   public:
-    // Fills the table for `bvh` into `table` (kWidth floats per binary node, reused across builds).
-    SlotCosts(const Bvh& bvh, std::vector<float>& table) : bvh_(bvh), cost_(table) {
-        resize_on_huge_pages(cost_, bvh.nodes.size() * kWidth);
+    // Fills the table for `bvh` into `table` (kWidth floats per binary node).
+    SlotCosts(const Bvh& bvh, float* table) : bvh_(bvh), cost_(table) {
         for (size_t n = bvh.nodes.size(); n-- > 0;) fill(uint32_t(n));
     }
 
@@ -90,7 +115,7 @@ class SlotCosts {
     }
 
     const Bvh& bvh_;
-    std::vector<float>& cost_;
+    float* cost_;
 };
 
 // Below this depth of the wide tree the marking hands subtrees to other threads; beyond it each
@@ -99,7 +124,7 @@ constexpr int kTaskDepth = 6;
 
 // Sets marks[b] = 1 for every binary node that a wide node takes. Which nodes those are depends
 // only on the tree, so the marks come out the same in any order of work.
-void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, std::vector<uint32_t>& marks) {
+void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, uint32_t* marks) {
     struct Pending {
         uint32_t node;
         int depth;
@@ -129,8 +154,8 @@ void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, std::vector<uint32_
 }
 
 // The wide node of binary node `b` (a marked one); `rank` numbers the marked nodes.
-WideNode wide_node_of(const Bvh& bvh, const SlotCosts& costs, uint32_t b,
-                      const std::vector<uint32_t>& rank, WideBvh& wide) {
+WideNode wide_node_of(const Bvh& bvh, const SlotCosts& costs, uint32_t b, const uint32_t* rank,
+                      WideBvh& wide) {
     uint32_t slots[kWidth];
     const int n = costs.open(b, slots);
     WideNode node{};
@@ -166,13 +191,14 @@ void collapse_into(const Bvh& bvh, WideBvh& wide) {
     const size_t n = bvh.nodes.size();
     wide.root_box = bvh.nodes[0].box();
     // Mark, number the marks in binary order (an exclusive scan: rank[n] is the count), fill.
-    std::vector<uint32_t>& rank = wide.rank_scratch;
-    resize_on_huge_pages(rank, n + 1);
-    std::fill(rank.begin(), rank.end(), 0);
+    // The table and the ranks live only here: kept in the tree, they would sit beside it for
+    // its whole life, and beside the next build's workspace.
+    const ScratchPages<uint32_t> rank(n + 1);  // zeroed: no node marked yet
     resize_on_huge_pages(wide.slot_of, n);
     std::fill(wide.slot_of.begin(), wide.slot_of.end(), kNoSource);
-    const SlotCosts costs(bvh, wide.cost_scratch);
-    mark_wide_roots(bvh, costs, rank);
+    const ScratchPages<float> cost_table(n * kWidth);
+    const SlotCosts costs(bvh, cost_table.data());
+    mark_wide_roots(bvh, costs, rank.data());
     uint32_t count = 0;
     for (size_t b = 0; b <= n; ++b) count += std::exchange(rank[b], count);
     resize_on_huge_pages(wide.nodes, count);
@@ -180,7 +206,7 @@ void collapse_into(const Bvh& bvh, WideBvh& wide) {
         tbb::blocked_range<size_t>(0, n, 4096), [&](const tbb::blocked_range<size_t>& r) {
             for (size_t b = r.begin(); b < r.end(); ++b)
                 if (rank[b + 1] != rank[b])
-                    wide.nodes[rank[b]] = wide_node_of(bvh, costs, uint32_t(b), rank, wide);
+                    wide.nodes[rank[b]] = wide_node_of(bvh, costs, uint32_t(b), rank.data(), wide);
         });
 }
 

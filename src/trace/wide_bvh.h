@@ -38,9 +38,6 @@ struct WideBvh {
     // the binary nodes opened inside a wide node.
     std::vector<uint32_t> slot_of;
     Aabb root_box;
-    // The collapse's own scratch (per binary node, plus one), kept to spare rebuilds page faults.
-    std::vector<uint32_t> rank_scratch;
-    std::vector<float> cost_scratch;
 
     bool empty() const { return nodes.empty(); }
 };
