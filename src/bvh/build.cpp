@@ -200,40 +200,10 @@ Split best_split(const Bins& bins, const Aabb& centroid_box) {
     return best;
 }
 
-// Makes room for two more nodes at the end of `v`, growing its storage geometrically (on huge
-// pages, as every big buffer of a build) rather than to the exact size, so that appends stay
-// amortised O(1); returns the index of the first of the two.
-uint32_t append_pair(std::vector<Node>& v) {
-    const size_t at = v.size();
-    if (at + 2 > v.capacity()) {
-        v.reserve(std::max<size_t>(2 * v.capacity(), at + 2 + 1024));
-        advise_huge_pages(v.data(), v.capacity() * sizeof(Node));
-    }
-    v.resize(at + 2);
-    return uint32_t(at);
-}
-
 // An interior node's children index moved by `shift` (a leaf's `first` indexes prims: it stays).
-Node shifted(Node node, uint32_t shift) {
-    if (!node.is_leaf()) node.first += shift;
+Node shifted(Node node, size_t shift) {
+    if (!node.is_leaf()) node.first += uint32_t(shift);
     return node;
-}
-
-// Appends `from` to `to`, every interior node's children moved by the position it lands at.
-void append_shifted(std::vector<Node>& to, const std::vector<Node>& from) {
-    const size_t at = to.size();
-    if (at + from.size() > to.capacity()) {
-        to.reserve(std::max(2 * to.capacity(), at + from.size()));
-        advise_huge_pages(to.data(), to.capacity() * sizeof(Node));
-    }
-    to.resize(at + from.size());
-    const uint32_t shift = uint32_t(at);
-    Node* out = to.data() + at;
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, from.size(), 1 << 14),
-                      [&](const tbb::blocked_range<size_t>& r) {
-                          for (size_t i = r.begin(); i < r.end(); ++i)
-                              out[i] = shifted(from[i], shift);
-                      });
 }
 
 class Builder {
@@ -262,23 +232,14 @@ class Builder {
             });
     }
 
-    // The nodes go straight into out.nodes, in the order that a layout with a fixed range per
-    // subtree squeezed of its gaps would give: each node's children as a pair, then the first
-    // child's descendants, then the second's. That order depends only on the splits, never on
-    // which thread built what.
+    // The nodes go into out.nodes in the order that a layout with a fixed range per subtree
+    // squeezed of its gaps would give: each node's children as a pair, then the first child's
+    // descendants, then the second's. That order depends only on the splits, never on which
+    // thread built what.
     void run(Bvh& out) {
-        out.nodes.clear();  // its storage stays: a rebuild of the same size allocates nothing
-        out.nodes.resize(1);
-        const Node root = build(out.nodes, 0, uint32_t(ws_.refs.size()), 0, root_, nullptr);
-        out.nodes[0] = root;
-        // The nodes grew geometrically; a workspace's first build (which gives its own memory
-        // back) leaves no slack in the tree either.
-        if (ws_.builds == 0 && out.nodes.capacity() > out.nodes.size()) {
-            std::vector<Node> exact;
-            resize_on_huge_pages(exact, out.nodes.size());
-            std::copy(out.nodes.begin(), out.nodes.end(), exact.begin());
-            out.nodes.swap(exact);
-        }
+        const std::unique_ptr<Subtree> top = build_large(0, uint32_t(ws_.refs.size()), 0, root_);
+        resize_on_huge_pages(out.nodes, 1 + top->size);  // reused storage when it is big enough
+        place(*top, out.nodes.data(), 0, 1);
         out.prims.resize(ws_.refs.size());
         uint32_t* prims = out.prims.data();
         tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
@@ -310,12 +271,61 @@ class Builder {
             });
     }
 
-    // The subtree over refs [begin, end): returns its root and appends the root's descendants to
-    // `out` (child indices are positions in `out`). `rb` is the range's bounds, found by the
-    // parent's partition. `scratch` holds a serial subtree's bins (null until the subtree is small
-    // enough to be one). A large node builds its second child in parallel into a vector of its
-    // own, appended once the first child's subtree is complete; only the chain of first children
-    // ever appends to a given vector, so no two tasks share one.
+    // A subtree as built: its root, and the root's descendants either in one vector with child
+    // indices local to it (a subtree small enough to be built on one thread), or as the subtrees
+    // of its two children (a large node's, built in parallel). They are laid out once every
+    // size is known, each node copied once.
+    struct Subtree {
+        Node root;
+        std::vector<Node> desc;
+        std::unique_ptr<Subtree> kids[2];
+        size_t size = 0;  // the root's descendants
+    };
+
+    std::unique_ptr<Subtree> build_large(uint32_t begin, uint32_t end, int depth,
+                                         const RangeBounds& rb) {
+        auto sub = std::make_unique<Subtree>();
+        const uint32_t n = end - begin;
+        if (n < kParallelGrain) {
+            // Room for the usual count of nodes (about 3 n / leaf size), growing if more.
+            sub->desc.reserve(std::min<size_t>(2 * size_t(n), 4 * size_t(n) / opt_.leaf_size + 64));
+            sub->root = build(sub->desc, begin, end, depth, rb, nullptr);
+            sub->size = sub->desc.size();
+            return sub;
+        }
+        // More primitives than a leaf holds: an interior node.
+        RangeBounds left, right;
+        const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), nullptr, left, right);
+        sub->root.set_box(rb.box.aabb());
+        sub->root.first = 0;
+        sub->root.count = 0;
+        tbb::parallel_invoke([&] { sub->kids[0] = build_large(begin, mid, depth + 1, left); },
+                             [&] { sub->kids[1] = build_large(mid, end, depth + 1, right); });
+        sub->size = 2 + sub->kids[0]->size + sub->kids[1]->size;
+        return sub;
+    }
+
+    // Writes sub's root to nodes[at] and its descendants from nodes[desc] on.
+    static void place(const Subtree& sub, Node* nodes, size_t at, size_t desc) {
+        if (!sub.kids[0]) {
+            nodes[at] = shifted(sub.root, desc);
+            for (size_t i = 0; i < sub.desc.size(); ++i)
+                nodes[desc + i] = shifted(sub.desc[i], desc);
+            return;
+        }
+        Node root = sub.root;
+        root.first = uint32_t(desc);
+        nodes[at] = root;
+        tbb::parallel_invoke(
+            [&] { place(*sub.kids[0], nodes, desc, desc + 2); },
+            [&] { place(*sub.kids[1], nodes, desc + 1, desc + 2 + sub.kids[0]->size); });
+    }
+
+    // The subtree over refs [begin, end), fewer than kParallelGrain, on this thread: returns its
+    // root and appends the root's descendants to `out` (child indices are positions in `out`),
+    // each node's children as a pair, then the first child's descendants, then the second's.
+    // `rb` is the range's bounds, found by the parent's partition. `scratch` holds the subtree's
+    // bins (null at its root).
     Node build(std::vector<Node>& out, uint32_t begin, uint32_t end, int depth,
                const RangeBounds& rb, Bins* scratch) {
         const uint32_t n = end - begin;
@@ -327,30 +337,20 @@ class Builder {
             return node;
         }
         std::unique_ptr<Bins> own;
-        if (!scratch && n < kParallelGrain && opt_.strategy == SplitStrategy::sah) {
+        if (!scratch && opt_.strategy == SplitStrategy::sah) {
             own = std::make_unique<Bins>();
             scratch = own.get();
         }
         RangeBounds left, right;
         const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), scratch, left, right);
-        const uint32_t kids = append_pair(out);
-        node.first = kids;
+        const size_t kids = out.size();
+        out.resize(kids + 2);  // std::vector grows geometrically
+        node.first = uint32_t(kids);
         node.count = 0;
-        if (n >= kParallelGrain) {
-            std::vector<Node> second_out;
-            Node first, second;
-            tbb::parallel_invoke(
-                [&] { first = build(out, begin, mid, depth + 1, left, nullptr); },
-                [&] { second = build(second_out, mid, end, depth + 1, right, nullptr); });
-            out[kids] = first;
-            out[kids + 1] = shifted(second, uint32_t(out.size()));
-            append_shifted(out, second_out);
-        } else {
-            const Node first = build(out, begin, mid, depth + 1, left, scratch);
-            out[kids] = first;
-            const Node second = build(out, mid, end, depth + 1, right, scratch);
-            out[kids + 1] = second;
-        }
+        const Node first = build(out, begin, mid, depth + 1, left, scratch);
+        out[kids] = first;
+        const Node second = build(out, mid, end, depth + 1, right, scratch);
+        out[kids + 1] = second;
         return node;
     }
 

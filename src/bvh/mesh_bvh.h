@@ -23,7 +23,8 @@ inline Bvh build_bvh(const TriangleMesh& mesh, const BuildOptions& options = {})
 }
 
 // The same tree, built into `bvh` with its storage and the workspace's reused: what a tree
-// rebuilt every frame should call.
+// rebuilt every frame should call. The builder reads each triangle's box from the mesh as it
+// fills its references, so no array of boxes is made (but for lbvh, in the workspace).
 void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options,
                  BuildWorkspace& workspace);
 
