@@ -498,8 +498,10 @@ const char* to_string(SplitStrategy s) {
     return "?";
 }
 
-void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
-               BuildWorkspace& workspace, Bvh& out) {
+namespace {
+
+void build_with(std::span<const Aabb> prim_boxes, const BuildOptions& options,
+                BuildWorkspace& workspace, Bvh& out) {
     check_build_options(options);
     if (prim_boxes.empty()) {
         out.nodes.clear();
@@ -513,7 +515,29 @@ void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
             uint32_t(prim_boxes.size()), [&](uint32_t i) { return prim_boxes[i]; }, options,
             workspace)
             .run(out);
-    after_build(workspace);
+}
+
+template <class T>
+size_t capacity_bytes(const std::vector<T>& v) {
+    return v.capacity() * sizeof(T);
+}
+
+size_t bytes_held(const BuildWorkspace& w) {
+    return capacity_bytes(w.refs) + capacity_bytes(w.slots) + capacity_bytes(w.used) +
+           capacity_bytes(w.remap) + capacity_bytes(w.boxes) + capacity_bytes(w.keys) +
+           capacity_bytes(w.key_swap) + capacity_bytes(w.digit_counts) +
+           capacity_bytes(w.leaves_before);
+}
+
+// Below this, memory given back is not worth a walk of the allocator's heap.
+constexpr size_t kTrimBytes = size_t(8) << 20;
+
+}  // namespace
+
+void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
+               BuildWorkspace& workspace, Bvh& out) {
+    build_with(prim_boxes, options, workspace, out);
+    if (!prim_boxes.empty()) after_build(workspace);
 }
 
 // Declared in mesh_bvh.h; here, because it builds with the builder's own primitive source.
@@ -543,18 +567,22 @@ void rebuild_bvh(Bvh& out, const TriangleMesh& mesh, const BuildOptions& options
 
 void after_build(BuildWorkspace& ws) {
     if (++ws.builds > 1) return;
+    const size_t held = bytes_held(ws);
     ws = BuildWorkspace{};
     ws.builds = 1;
 #ifdef __GLIBC__
     // What the heap freed would otherwise stay resident, unused, beside the trace tree made next.
-    malloc_trim(0);
+    if (held >= kTrimBytes) malloc_trim(0);
+#else
+    (void)held;
 #endif
 }
 
+// Its workspace dies here: nothing to give back early.
 Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {
     BuildWorkspace workspace;
     Bvh bvh;
-    build_bvh(prim_boxes, options, workspace, bvh);
+    build_with(prim_boxes, options, workspace, bvh);
     return bvh;
 }
 
