@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cassert>
+#include <cstdint>
 #include <limits>
 #include <new>
 #include <utility>
@@ -19,15 +20,28 @@ namespace {
 
 // n elements on pages mapped for them alone and unmapped on destruction, zeroed as every fresh
 // anonymous mapping is. The collapse's scratch is freed just before the trace tree's big buffers
-// are filled: from the heap, its pages would stay resident, freed but unused, all that time.
+// are filled: from the heap, its pages would stay resident, freed but unused, all that time. A
+// large one is mapped whole 2 MB pages, aligned, so that it faults in a few huge pages rather
+// than hundreds of small ones on every rebuild.
 template <class T>
 class ScratchPages {
   public:
-    explicit ScratchPages(size_t n) : bytes_(std::max<size_t>(n * sizeof(T), 1)) {
-        void* p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-        if (p == MAP_FAILED) throw std::bad_alloc();
-        advise_huge_pages(p, bytes_);
-        data_ = static_cast<T*>(p);
+    explicit ScratchPages(size_t n) {
+        constexpr size_t kHuge = size_t(2) << 20;
+        bytes_ = std::max<size_t>(n * sizeof(T), 1);
+        if (bytes_ < kHuge) {
+            data_ = static_cast<T*>(map(bytes_));
+            return;
+        }
+        bytes_ = (bytes_ + kHuge - 1) & ~(kHuge - 1);
+        char* const raw = static_cast<char*>(map(bytes_ + kHuge));
+        const uintptr_t at = (reinterpret_cast<uintptr_t>(raw) + kHuge - 1) & ~(kHuge - 1);
+        char* const aligned = reinterpret_cast<char*>(at);
+        if (aligned > raw) munmap(raw, size_t(aligned - raw));
+        if (aligned + bytes_ < raw + bytes_ + kHuge)
+            munmap(aligned + bytes_, size_t(raw + bytes_ + kHuge - (aligned + bytes_)));
+        madvise(aligned, bytes_, MADV_HUGEPAGE);
+        data_ = reinterpret_cast<T*>(aligned);
     }
     ~ScratchPages() { munmap(data_, bytes_); }
     ScratchPages(const ScratchPages&) = delete;
@@ -37,7 +51,13 @@ class ScratchPages {
     T& operator[](size_t i) const { return data_[i]; }
 
   private:
-    size_t bytes_;
+    static void* map(size_t bytes) {
+        void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (p == MAP_FAILED) throw std::bad_alloc();
+        return p;
+    }
+
+    size_t bytes_ = 0;
     T* data_ = nullptr;
 };
 
