@@ -287,7 +287,7 @@ class Builder {
         auto sub = std::make_unique<Subtree>();
         const uint32_t n = end - begin;
         if (n < kParallelGrain) {
-            // Room for the usual count of nodes (about 3 n / leaf size), growing if more.
+            // Room for the nodes such a subtree usually has; it grows if it has more.
             sub->desc.reserve(std::min<size_t>(2 * size_t(n), 4 * size_t(n) / opt_.leaf_size + 64));
             sub->root = build(sub->desc, begin, end, depth, rb, nullptr);
             sub->size = sub->desc.size();
@@ -532,6 +532,20 @@ size_t bytes_held(const BuildWorkspace& w) {
 // Below this, memory given back is not worth a walk of the allocator's heap.
 constexpr size_t kTrimBytes = size_t(8) << 20;
 
+// Counts a build made with `ws` and, if it was the first, frees the workspace's memory.
+void after_build(BuildWorkspace& ws) {
+    if (++ws.builds > 1) return;
+    const size_t held = bytes_held(ws);
+    ws = BuildWorkspace{};
+    ws.builds = 1;
+#ifdef __GLIBC__
+    // What the heap freed would otherwise stay resident, unused, beside the trace tree made next.
+    if (held >= kTrimBytes) malloc_trim(0);
+#else
+    (void)held;
+#endif
+}
+
 }  // namespace
 
 void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
@@ -563,19 +577,6 @@ void rebuild_bvh(Bvh& out, const TriangleMesh& mesh, const BuildOptions& options
             .run(out);
     }
     after_build(workspace);
-}
-
-void after_build(BuildWorkspace& ws) {
-    if (++ws.builds > 1) return;
-    const size_t held = bytes_held(ws);
-    ws = BuildWorkspace{};
-    ws.builds = 1;
-#ifdef __GLIBC__
-    // What the heap freed would otherwise stay resident, unused, beside the trace tree made next.
-    if (held >= kTrimBytes) malloc_trim(0);
-#else
-    (void)held;
-#endif
 }
 
 // Its workspace dies here: nothing to give back early.

@@ -42,7 +42,7 @@ struct PrimRef {
 
 // The memory a build needs besides the tree, kept between builds: a tree rebuilt every frame
 // reuses it rather than faulting in fresh pages each time. A workspace's first build gives it all
-// back at its end (after_build), so that a tree built once keeps no dead memory beside itself and
+// back at its end, so that a tree built once keeps no dead memory beside itself and
 // its trace tree; from its second build on, the workspace serves repeated rebuilds and keeps it.
 struct BuildWorkspace {
     std::vector<PrimRef> refs;  // the primitives, partitioned in place node by node
@@ -59,9 +59,6 @@ struct BuildWorkspace {
     std::vector<uint32_t> leaves_before;
     uint32_t builds = 0;  // builds of build_bvh and rebuild_bvh made with it
 };
-
-// Counts a build made with `workspace` and, if it was the first, frees the workspace's memory.
-void after_build(BuildWorkspace& workspace);
 
 // Builds over prim_boxes[i], i = 0..n-1; centroids are the box centres. Deterministic: the same
 // boxes give the same tree for any thread count. Every node's descendants fill one contiguous
