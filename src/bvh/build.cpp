@@ -4,20 +4,21 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
-#include <tbb/parallel_scan.h>
 
 #include <algorithm>
 #include <array>
 #include <cstddef>
 #include <cstring>
-#include <functional>
 #include <limits>
 #include <memory>
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
 #include "base/huge_pages.h"
 #include "bvh/build_lbvh.h"
-
-#include "geom/mesh.h"
+#include "bvh/mesh_bvh.h"
 
 namespace dr {
 
@@ -199,29 +200,30 @@ Split best_split(const Bins& bins, const Aabb& centroid_box) {
     return best;
 }
 
+// An interior node's children index moved by `shift` (a leaf's `first` indexes prims: it stays).
+Node shifted(Node node, size_t shift) {
+    if (!node.is_leaf()) node.first += uint32_t(shift);
+    return node;
+}
+
 class Builder {
   public:
-    Builder(std::span<const Aabb> boxes, const BuildOptions& opt, BuildWorkspace& ws)
+    // Over n primitives, box_of(i) giving primitive i's box: the references are filled straight
+    // from it, so that no array of boxes need exist beside them.
+    template <class BoxOf>
+    Builder(uint32_t n, BoxOf&& box_of, const BuildOptions& opt, BuildWorkspace& ws)
         : opt_(opt), ws_(ws) {
-        const uint32_t n = uint32_t(boxes.size());
         resize_on_huge_pages(ws.refs, n);
-        // A binary tree over n >= 1 leaves has at most 2n - 1 nodes. Every subtree gets a fixed
-        // slot range up front, so parallel subtrees never share a counter and the layout does
-        // not depend on scheduling; unused slots are squeezed out afterwards.
-        resize_on_huge_pages(ws.slots, 2 * size_t(n) - 1);
-        resize_on_huge_pages(ws.used, ws.slots.size());
-        resize_on_huge_pages(ws.remap, ws.slots.size());
         refs_ = ws.refs.data();
         root_ = tbb::parallel_reduce(
             tbb::blocked_range<uint32_t>(0, n, kParallelGrain / 4), RangeBounds{},
             [&](const tbb::blocked_range<uint32_t>& r, RangeBounds acc) {
                 for (uint32_t i = r.begin(); i < r.end(); ++i) {
-                    refs_[i] = {boxes[i].min, i, boxes[i].max, 0};
+                    const Aabb box = box_of(i);
+                    refs_[i] = {box.min, i, box.max, 0};
                     const Box4 b(refs_[i]);
                     acc.grow(b, b.centroid());
                 }
-                const size_t slot_end = std::min(2 * size_t(r.end()), ws.used.size());
-                std::fill(ws.used.begin() + 2 * r.begin(), ws.used.begin() + slot_end, 0);
                 return acc;
             },
             [](RangeBounds a, const RangeBounds& b) {
@@ -230,9 +232,20 @@ class Builder {
             });
     }
 
+    // The nodes go into out.nodes in the order that a layout with a fixed range per subtree
+    // squeezed of its gaps would give: each node's children as a pair, then the first child's
+    // descendants, then the second's. That order depends only on the splits, never on which
+    // thread built what.
     void run(Bvh& out) {
-        build(0, 1, 0, uint32_t(ws_.refs.size()), 0, root_, nullptr);
-        compact(out);
+        const std::unique_ptr<Subtree> top = build_large(0, uint32_t(ws_.refs.size()), 0, root_);
+        resize_on_huge_pages(out.nodes, 1 + top->size);  // reused storage when it is big enough
+        place(*top, out.nodes.data(), 0, 1);
+        out.prims.resize(ws_.refs.size());
+        uint32_t* prims = out.prims.data();
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
+                          [&](const tbb::blocked_range<size_t>& r) {
+                              for (size_t i = r.begin(); i < r.end(); ++i) prims[i] = refs_[i].id;
+                          });
     }
 
   private:
@@ -258,38 +271,87 @@ class Builder {
             });
     }
 
-    // Recursion with explicit slots: `slot` holds this node, its descendants fill
-    // [desc, desc + 2n - 2). `rb` is the range's bounds, found by the parent's partition.
-    // `scratch` holds a serial subtree's bins (null until the subtree is small enough to be one).
-    void build(uint32_t slot, uint32_t desc, uint32_t begin, uint32_t end, int depth,
+    // A subtree as built: its root, and the root's descendants either in one vector with child
+    // indices local to it (a subtree small enough to be built on one thread), or as the subtrees
+    // of its two children (a large node's, built in parallel). They are laid out once every
+    // size is known, each node copied once.
+    struct Subtree {
+        Node root;
+        std::vector<Node> desc;
+        std::unique_ptr<Subtree> kids[2];
+        size_t size = 0;  // the root's descendants
+    };
+
+    std::unique_ptr<Subtree> build_large(uint32_t begin, uint32_t end, int depth,
+                                         const RangeBounds& rb) {
+        auto sub = std::make_unique<Subtree>();
+        const uint32_t n = end - begin;
+        if (n < kParallelGrain) {
+            // Room for the nodes such a subtree usually has; it grows if it has more.
+            sub->desc.reserve(std::min<size_t>(2 * size_t(n), 4 * size_t(n) / opt_.leaf_size + 64));
+            sub->root = build(sub->desc, begin, end, depth, rb, nullptr);
+            sub->size = sub->desc.size();
+            return sub;
+        }
+        // More primitives than a leaf holds: an interior node.
+        RangeBounds left, right;
+        const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), nullptr, left, right);
+        sub->root.set_box(rb.box.aabb());
+        sub->root.first = 0;
+        sub->root.count = 0;
+        tbb::parallel_invoke([&] { sub->kids[0] = build_large(begin, mid, depth + 1, left); },
+                             [&] { sub->kids[1] = build_large(mid, end, depth + 1, right); });
+        sub->size = 2 + sub->kids[0]->size + sub->kids[1]->size;
+        return sub;
+    }
+
+    // Writes sub's root to nodes[at] and its descendants from nodes[desc] on.
+    static void place(const Subtree& sub, Node* nodes, size_t at, size_t desc) {
+        if (!sub.kids[0]) {
+            nodes[at] = shifted(sub.root, desc);
+            for (size_t i = 0; i < sub.desc.size(); ++i)
+                nodes[desc + i] = shifted(sub.desc[i], desc);
+            return;
+        }
+        Node root = sub.root;
+        root.first = uint32_t(desc);
+        nodes[at] = root;
+        tbb::parallel_invoke(
+            [&] { place(*sub.kids[0], nodes, desc, desc + 2); },
+            [&] { place(*sub.kids[1], nodes, desc + 1, desc + 2 + sub.kids[0]->size); });
+    }
+
+    // The subtree over refs [begin, end), fewer than kParallelGrain, on this thread: returns its
+    // root and appends the root's descendants to `out` (child indices are positions in `out`),
+    // each node's children as a pair, then the first child's descendants, then the second's.
+    // `rb` is the range's bounds, found by the parent's partition. `scratch` holds the subtree's
+    // bins (null at its root).
+    Node build(std::vector<Node>& out, uint32_t begin, uint32_t end, int depth,
                const RangeBounds& rb, Bins* scratch) {
         const uint32_t n = end - begin;
-        Node& node = ws_.slots[slot];
+        Node node;
         node.set_box(rb.box.aabb());
-        ws_.used[slot] = 1;
         if (n <= uint32_t(opt_.leaf_size)) {
             node.first = begin;
             node.count = n;
-            return;
+            return node;
         }
         std::unique_ptr<Bins> own;
-        if (!scratch && n < kParallelGrain && opt_.strategy == SplitStrategy::sah) {
+        if (!scratch && opt_.strategy == SplitStrategy::sah) {
             own = std::make_unique<Bins>();
             scratch = own.get();
         }
         RangeBounds left, right;
         const uint32_t mid = partition(begin, end, depth, rb.centroid.aabb(), scratch, left, right);
-        node.first = desc;
+        const size_t kids = out.size();
+        out.resize(kids + 2);  // std::vector grows geometrically
+        node.first = uint32_t(kids);
         node.count = 0;
-        const uint32_t nl = mid - begin;
-        if (n >= kParallelGrain)
-            tbb::parallel_invoke(
-                [&] { build(desc, desc + 2, begin, mid, depth + 1, left, nullptr); },
-                [&] { build(desc + 1, desc + 2 * nl, mid, end, depth + 1, right, nullptr); });
-        else {
-            build(desc, desc + 2, begin, mid, depth + 1, left, scratch);
-            build(desc + 1, desc + 2 * nl, mid, end, depth + 1, right, scratch);
-        }
+        const Node first = build(out, begin, mid, depth + 1, left, scratch);
+        out[kids] = first;
+        const Node second = build(out, mid, end, depth + 1, right, scratch);
+        out[kids + 1] = second;
+        return node;
     }
 
     // Reorders refs [begin, end) into two non-empty groups, returns where the second starts and
@@ -401,42 +463,6 @@ class Builder {
         return mid;
     }
 
-    // Squeezes out the unused slots, keeping the order (so children stay after parents and
-    // subtrees stay contiguous), and writes the tree into `out`.
-    void compact(Bvh& out) const {
-        const size_t slots = ws_.slots.size();
-        const uint8_t* used = ws_.used.data();
-        uint32_t* remap = ws_.remap.data();
-        const uint32_t count = tbb::parallel_scan(
-            tbb::blocked_range<size_t>(0, slots, 1 << 16), uint32_t(0),
-            [&](const tbb::blocked_range<size_t>& r, uint32_t sum, bool final) {
-                for (size_t i = r.begin(); i < r.end(); ++i) {
-                    if (final) remap[i] = sum;
-                    sum += used[i];
-                }
-                return sum;
-            },
-            std::plus<uint32_t>());
-        out.nodes.resize(count);  // reused storage: only a change in size touches memory
-        Node* nodes = out.nodes.data();
-        const Node* from = ws_.slots.data();
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, slots, 1 << 14),
-                          [&](const tbb::blocked_range<size_t>& r) {
-                              for (size_t i = r.begin(); i < r.end(); ++i) {
-                                  if (!used[i]) continue;
-                                  Node node = from[i];
-                                  if (!node.is_leaf()) node.first = remap[node.first];
-                                  nodes[remap[i]] = node;
-                              }
-                          });
-        out.prims.resize(ws_.refs.size());
-        uint32_t* prims = out.prims.data();
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
-                          [&](const tbb::blocked_range<size_t>& r) {
-                              for (size_t i = r.begin(); i < r.end(); ++i) prims[i] = refs_[i].id;
-                          });
-    }
-
     BuildOptions opt_;
     BuildWorkspace& ws_;
     PrimRef* refs_ = nullptr;
@@ -472,8 +498,10 @@ const char* to_string(SplitStrategy s) {
     return "?";
 }
 
-void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
-               BuildWorkspace& workspace, Bvh& out) {
+namespace {
+
+void build_with(std::span<const Aabb> prim_boxes, const BuildOptions& options,
+                BuildWorkspace& workspace, Bvh& out) {
     check_build_options(options);
     if (prim_boxes.empty()) {
         out.nodes.clear();
@@ -483,13 +511,79 @@ void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
     if (options.strategy == SplitStrategy::lbvh)
         build_lbvh(prim_boxes, options, workspace, out);
     else
-        Builder(prim_boxes, options, workspace).run(out);
+        Builder(
+            uint32_t(prim_boxes.size()), [&](uint32_t i) { return prim_boxes[i]; }, options,
+            workspace)
+            .run(out);
 }
 
+template <class T>
+size_t capacity_bytes(const std::vector<T>& v) {
+    return v.capacity() * sizeof(T);
+}
+
+size_t bytes_held(const BuildWorkspace& w) {
+    return capacity_bytes(w.refs) + capacity_bytes(w.slots) + capacity_bytes(w.used) +
+           capacity_bytes(w.remap) + capacity_bytes(w.boxes) + capacity_bytes(w.keys) +
+           capacity_bytes(w.key_swap) + capacity_bytes(w.digit_counts) +
+           capacity_bytes(w.leaves_before);
+}
+
+// Below this, memory given back is not worth a walk of the allocator's heap.
+constexpr size_t kTrimBytes = size_t(8) << 20;
+
+// Counts a build made with `ws` and, if it was the first, frees the workspace's memory.
+void after_build(BuildWorkspace& ws) {
+    if (++ws.builds > 1) return;
+    const size_t held = bytes_held(ws);
+    ws = BuildWorkspace{};
+    ws.builds = 1;
+#ifdef __GLIBC__
+    // What the heap freed would otherwise stay resident, unused, beside the trace tree made next.
+    if (held >= kTrimBytes) malloc_trim(0);
+#else
+    (void)held;
+#endif
+}
+
+}  // namespace
+
+void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
+               BuildWorkspace& workspace, Bvh& out) {
+    build_with(prim_boxes, options, workspace, out);
+    if (!prim_boxes.empty()) after_build(workspace);
+}
+
+// Declared in mesh_bvh.h; here, because it builds with the builder's own primitive source.
+void rebuild_bvh(Bvh& out, const TriangleMesh& mesh, const BuildOptions& options,
+                 BuildWorkspace& workspace) {
+    check_build_options(options);
+    if (mesh.triangle_count() == 0) {
+        out.nodes.clear();
+        out.prims.clear();
+        return;
+    }
+    if (options.strategy == SplitStrategy::lbvh) {
+        // The linear builder reads a box array; it lives in the workspace like the rest.
+        resize_on_huge_pages(workspace.boxes, mesh.triangle_count());
+        tbb::parallel_for(size_t(0), workspace.boxes.size(), [&](size_t i) {
+            workspace.boxes[i] = mesh.triangle_bounds(uint32_t(i));
+        });
+        build_lbvh(workspace.boxes, options, workspace, out);
+    } else {
+        Builder(
+            uint32_t(mesh.triangle_count()), [&](uint32_t i) { return mesh.triangle_bounds(i); },
+            options, workspace)
+            .run(out);
+    }
+    after_build(workspace);
+}
+
+// Its workspace dies here: nothing to give back early.
 Bvh build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options) {
     BuildWorkspace workspace;
     Bvh bvh;
-    build_bvh(prim_boxes, options, workspace, bvh);
+    build_with(prim_boxes, options, workspace, bvh);
     return bvh;
 }
 

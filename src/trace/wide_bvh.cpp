@@ -1,12 +1,15 @@
 #include "trace/wide_bvh.h"
 
+#include <sys/mman.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_for_each.h>
 
 #include <algorithm>
 #include <cassert>
+#include <cstdint>
 #include <limits>
+#include <new>
 #include <utility>
 
 #include "base/huge_pages.h"
@@ -14,6 +17,49 @@
 namespace dr {
 
 namespace {
+
+// n elements on pages mapped for them alone and unmapped on destruction, zeroed as every fresh
+// anonymous mapping is. The collapse's scratch is freed just before the trace tree's big buffers
+// are filled: from the heap, its pages would stay resident, freed but unused, all that time. A
+// large one is mapped whole 2 MB pages, aligned, so that it faults in a few huge pages rather
+// than hundreds of small ones on every rebuild.
+template <class T>
+class ScratchPages {
+  public:
+    explicit ScratchPages(size_t n) {
+        constexpr size_t kHuge = size_t(2) << 20;
+        bytes_ = std::max<size_t>(n * sizeof(T), 1);
+        if (bytes_ < kHuge) {
+            data_ = static_cast<T*>(map(bytes_));
+            return;
+        }
+        bytes_ = (bytes_ + kHuge - 1) & ~(kHuge - 1);
+        char* const raw = static_cast<char*>(map(bytes_ + kHuge));
+        const uintptr_t at = (reinterpret_cast<uintptr_t>(raw) + kHuge - 1) & ~(kHuge - 1);
+        char* const aligned = reinterpret_cast<char*>(at);
+        if (aligned > raw) munmap(raw, size_t(aligned - raw));
+        if (aligned + bytes_ < raw + bytes_ + kHuge)
+            munmap(aligned + bytes_, size_t(raw + bytes_ + kHuge - (aligned + bytes_)));
+        madvise(aligned, bytes_, MADV_HUGEPAGE);
+        data_ = reinterpret_cast<T*>(aligned);
+    }
+    ~ScratchPages() { munmap(data_, bytes_); }
+    ScratchPages(const ScratchPages&) = delete;
+    ScratchPages& operator=(const ScratchPages&) = delete;
+
+    T* data() const { return data_; }
+    T& operator[](size_t i) const { return data_[i]; }
+
+  private:
+    static void* map(size_t bytes) {
+        void* p = mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (p == MAP_FAILED) throw std::bad_alloc();
+        return p;
+    }
+
+    size_t bytes_ = 0;
+    T* data_ = nullptr;
+};
 
 // Which binary nodes become wide nodes is chosen to minimise the summed surface area of the wide
 // nodes, the expected number of wide nodes a ray visits (every leaf is a slot of some node
@@ -24,9 +70,8 @@ namespace {
 // follows the table's choices.
 class SlotCosts {
   public:
-    // Fills the table for `bvh` into `table` (kWidth floats per binary node, reused across builds).
-    SlotCosts(const Bvh& bvh, std::vector<float>& table) : bvh_(bvh), cost_(table) {
-        resize_on_huge_pages(cost_, bvh.nodes.size() * kWidth);
+    // Fills the table for `bvh` into `table` (kWidth floats per binary node).
+    SlotCosts(const Bvh& bvh, float* table) : bvh_(bvh), cost_(table) {
         for (size_t n = bvh.nodes.size(); n-- > 0;) fill(uint32_t(n));
     }
 
@@ -90,7 +135,7 @@ class SlotCosts {
     }
 
     const Bvh& bvh_;
-    std::vector<float>& cost_;
+    float* cost_;
 };
 
 // Below this depth of the wide tree the marking hands subtrees to other threads; beyond it each
@@ -99,7 +144,7 @@ constexpr int kTaskDepth = 6;
 
 // Sets marks[b] = 1 for every binary node that a wide node takes. Which nodes those are depends
 // only on the tree, so the marks come out the same in any order of work.
-void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, std::vector<uint32_t>& marks) {
+void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, uint32_t* marks) {
     struct Pending {
         uint32_t node;
         int depth;
@@ -129,8 +174,8 @@ void mark_wide_roots(const Bvh& bvh, const SlotCosts& costs, std::vector<uint32_
 }
 
 // The wide node of binary node `b` (a marked one); `rank` numbers the marked nodes.
-WideNode wide_node_of(const Bvh& bvh, const SlotCosts& costs, uint32_t b,
-                      const std::vector<uint32_t>& rank, WideBvh& wide) {
+WideNode wide_node_of(const Bvh& bvh, const SlotCosts& costs, uint32_t b, const uint32_t* rank,
+                      WideBvh& wide) {
     uint32_t slots[kWidth];
     const int n = costs.open(b, slots);
     WideNode node{};
@@ -166,13 +211,14 @@ void collapse_into(const Bvh& bvh, WideBvh& wide) {
     const size_t n = bvh.nodes.size();
     wide.root_box = bvh.nodes[0].box();
     // Mark, number the marks in binary order (an exclusive scan: rank[n] is the count), fill.
-    std::vector<uint32_t>& rank = wide.rank_scratch;
-    resize_on_huge_pages(rank, n + 1);
-    std::fill(rank.begin(), rank.end(), 0);
+    // The table and the ranks live only here: kept in the tree, they would sit beside it for
+    // its whole life, and beside the next build's workspace.
+    const ScratchPages<uint32_t> rank(n + 1);  // zeroed: no node marked yet
     resize_on_huge_pages(wide.slot_of, n);
     std::fill(wide.slot_of.begin(), wide.slot_of.end(), kNoSource);
-    const SlotCosts costs(bvh, wide.cost_scratch);
-    mark_wide_roots(bvh, costs, rank);
+    const ScratchPages<float> cost_table(n * kWidth);
+    const SlotCosts costs(bvh, cost_table.data());
+    mark_wide_roots(bvh, costs, rank.data());
     uint32_t count = 0;
     for (size_t b = 0; b <= n; ++b) count += std::exchange(rank[b], count);
     resize_on_huge_pages(wide.nodes, count);
@@ -180,7 +226,7 @@ void collapse_into(const Bvh& bvh, WideBvh& wide) {
         tbb::blocked_range<size_t>(0, n, 4096), [&](const tbb::blocked_range<size_t>& r) {
             for (size_t b = r.begin(); b < r.end(); ++b)
                 if (rank[b + 1] != rank[b])
-                    wide.nodes[rank[b]] = wide_node_of(bvh, costs, uint32_t(b), rank, wide);
+                    wide.nodes[rank[b]] = wide_node_of(bvh, costs, uint32_t(b), rank.data(), wide);
         });
 }
 
