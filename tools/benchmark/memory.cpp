@@ -87,8 +87,6 @@ std::vector<MemoryComponent> deformray_components(const TriangleMesh& mesh, cons
         held("binary tree prim ids (Bvh::prims)", bvh.prims),
         held("wide nodes (WideBvh::nodes)", trace.wide.nodes),
         held("wide slot per binary node (WideBvh::slot_of)", trace.wide.slot_of),
-        held("collapse scratch (WideBvh::rank_scratch)", trace.wide.rank_scratch),
-        held("collapse scratch (WideBvh::cost_scratch)", trace.wide.cost_scratch),
         held("triangle packets (MeshTraceTree::packets)", trace.packets),
         held("leaf triangles (MeshTraceTree::leaf_tris)", trace.leaf_tris),
         held("build workspace refs (BuildWorkspace::refs)", ws.refs),
