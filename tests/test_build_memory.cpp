@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <numeric>
@@ -208,6 +209,46 @@ TEST_CASE("build memory: a trace tree remade in place equals a fresh one", "[bui
                           fresh.packets.size() * sizeof(TrianglePacket)) == 0);
         CHECK(reused.wide.slot_of == fresh.wide.slot_of);
         CHECK(reused.leaf_tris == fresh.leaf_tris);
+    }
+}
+
+TEST_CASE("build memory: a rebuild of both trees borrows the packets' memory, to the same trees",
+          "[build]") {
+    TriangleMesh m = torus(220, 90);
+    const TriangleMesh larger = torus(600, 300);
+    for (const BuildOptions& o : drtest::option_sets({4, 16})) {
+        INFO(drtest::name_of(o));
+        BuildWorkspace ws;
+        Bvh bvh;
+        MeshTraceTree trace;
+        auto check_fresh = [&](const TriangleMesh& mesh) {
+            const Bvh fresh = build_bvh(mesh, o);
+            const MeshTraceTree fresh_trace = make_trace_tree(fresh, mesh);
+            CHECK(same_tree(bvh, fresh));
+            REQUIRE(trace.packets.size() == fresh_trace.packets.size());
+            CHECK(std::memcmp(trace.packets.data(), fresh_trace.packets.data(),
+                              fresh_trace.packets.size() * sizeof(TrianglePacket)) == 0);
+            CHECK(std::memcmp(trace.wide.nodes.data(), fresh_trace.wide.nodes.data(),
+                              fresh_trace.wide.nodes.size() * sizeof(WideNode)) == 0);
+            CHECK(trace.leaf_tris == fresh_trace.leaf_tris);
+            CHECK(trace.id != 0);
+            CHECK(ws.lent.empty());
+        };
+        for (int k = 0; k < 4; ++k) {
+            // A new pose each time, so that every rebuild makes another tree.
+            for (glm::vec3& p : m.current) p.y += 0.3f * std::sin(2.f * p.x + float(k));
+            rebuild_mesh_tree(bvh, trace, m, o, ws);
+            check_fresh(m);
+            // Once the trees exist, the references live in the packets' memory: the workspace
+            // keeps none of its own (the midpoint and SAH builders need nothing else).
+            if (k > 0) CHECK(workspace_bytes(ws) == 0);
+        }
+        // More triangles than the packets can lend memory for: the workspace's own references.
+        const size_t lendable = trace.packets.capacity() * sizeof(TrianglePacket) / sizeof(PrimRef);
+        REQUIRE(lendable < larger.triangle_count());
+        rebuild_mesh_tree(bvh, trace, larger, o, ws);
+        check_fresh(larger);
+        CHECK(ws.refs.capacity() >= larger.triangle_count());
     }
 }
 

@@ -30,4 +30,12 @@ void resize_on_huge_pages(std::vector<T>& v, size_t n) {
     v.resize(n);
 }
 
+// v.resize(n) for a vector whose contents will all be written anew: storage too small is freed
+// before the new is taken, so that the two are never held at once and nothing is copied.
+template <class T>
+void renew_on_huge_pages(std::vector<T>& v, size_t n) {
+    if (n > v.capacity()) v = std::vector<T>();
+    resize_on_huge_pages(v, n);
+}
+
 }  // namespace dr

@@ -212,9 +212,14 @@ class Builder {
     // from it, so that no array of boxes need exist beside them.
     template <class BoxOf>
     Builder(uint32_t n, BoxOf&& box_of, const BuildOptions& opt, BuildWorkspace& ws)
-        : opt_(opt), ws_(ws) {
-        resize_on_huge_pages(ws.refs, n);
-        refs_ = ws.refs.data();
+        : opt_(opt), ws_(ws), n_(n) {
+        if (ws.lent.size() >= n) {
+            refs_ = ws.lent.data();
+            ws.refs = {};
+        } else {
+            resize_on_huge_pages(ws.refs, n);
+            refs_ = ws.refs.data();
+        }
         root_ = tbb::parallel_reduce(
             tbb::blocked_range<uint32_t>(0, n, kParallelGrain / 4), RangeBounds{},
             [&](const tbb::blocked_range<uint32_t>& r, RangeBounds acc) {
@@ -237,12 +242,12 @@ class Builder {
     // descendants, then the second's. That order depends only on the splits, never on which
     // thread built what.
     void run(Bvh& out) {
-        const std::unique_ptr<Subtree> top = build_large(0, uint32_t(ws_.refs.size()), 0, root_);
+        const std::unique_ptr<Subtree> top = build_large(0, n_, 0, root_);
         resize_on_huge_pages(out.nodes, 1 + top->size);  // reused storage when it is big enough
         place(*top, out.nodes.data(), 0, 1);
-        out.prims.resize(ws_.refs.size());
+        out.prims.resize(n_);
         uint32_t* prims = out.prims.data();
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, ws_.refs.size(), 1 << 14),
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, n_, 1 << 14),
                           [&](const tbb::blocked_range<size_t>& r) {
                               for (size_t i = r.begin(); i < r.end(); ++i) prims[i] = refs_[i].id;
                           });
@@ -465,6 +470,7 @@ class Builder {
 
     BuildOptions opt_;
     BuildWorkspace& ws_;
+    uint32_t n_;
     PrimRef* refs_ = nullptr;
     RangeBounds root_;
 };
@@ -534,6 +540,7 @@ constexpr size_t kTrimBytes = size_t(8) << 20;
 
 // Counts a build made with `ws` and, if it was the first, frees the workspace's memory.
 void after_build(BuildWorkspace& ws) {
+    ws.lent = {};
     if (++ws.builds > 1) return;
     const size_t held = bytes_held(ws);
     ws = BuildWorkspace{};
@@ -552,6 +559,7 @@ void build_bvh(std::span<const Aabb> prim_boxes, const BuildOptions& options,
                BuildWorkspace& workspace, Bvh& out) {
     build_with(prim_boxes, options, workspace, out);
     if (!prim_boxes.empty()) after_build(workspace);
+    workspace.lent = {};
 }
 
 // Declared in mesh_bvh.h; here, because it builds with the builder's own primitive source.
@@ -561,6 +569,7 @@ void rebuild_bvh(Bvh& out, const TriangleMesh& mesh, const BuildOptions& options
     if (mesh.triangle_count() == 0) {
         out.nodes.clear();
         out.prims.clear();
+        workspace.lent = {};
         return;
     }
     if (options.strategy == SplitStrategy::lbvh) {

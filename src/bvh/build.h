@@ -4,6 +4,7 @@
 // mesh_bvh.h hands them a mesh's triangle boxes one by one, as they are read.)
 #include <span>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "bvh/bvh.h"
@@ -40,6 +41,8 @@ struct PrimRef {
     uint32_t unused;
 };
 
+static_assert(std::is_trivially_default_constructible_v<PrimRef>, "lent memory needs no writes");
+
 // The memory a build needs besides the tree, kept between builds: a tree rebuilt every frame
 // reuses it rather than faulting in fresh pages each time. A workspace's first build gives it all
 // back at its end, so that a tree built once keeps no dead memory beside itself and
@@ -58,6 +61,10 @@ struct BuildWorkspace {
     std::vector<uint32_t> digit_counts;
     std::vector<uint32_t> leaves_before;
     uint32_t builds = 0;  // builds of build_bvh and rebuild_bvh made with it
+    // Memory lent for the next build's references by the owner of memory that is dead until the
+    // build ends (lend_packet_memory in trace/mesh_trace_tree.h). A build whose references fit
+    // uses it instead of `refs`, which it then frees, and ends the loan either way.
+    std::span<PrimRef> lent;
 };
 
 // Builds over prim_boxes[i], i = 0..n-1; centroids are the box centres. Deterministic: the same

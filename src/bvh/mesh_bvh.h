@@ -10,6 +10,7 @@
 #include "bvh/traverse.h"
 #include "geom/mesh.h"
 #include "geom/triangle.h"
+#include "trace/mesh_trace_tree.h"
 
 namespace dr {
 
@@ -27,6 +28,12 @@ inline Bvh build_bvh(const TriangleMesh& mesh, const BuildOptions& options = {})
 // fills its references, so no array of boxes is made (but for lbvh, in the workspace).
 void rebuild_bvh(Bvh& bvh, const TriangleMesh& mesh, const BuildOptions& options,
                  BuildWorkspace& workspace);
+
+// A full rebuild of a mesh's binary tree and of the trace tree derived from it, with the trace
+// tree's packets lending their memory to the build (lend_packet_memory): at its peak the rebuild
+// holds little more than the two trees it ends with.
+void rebuild_mesh_tree(Bvh& bvh, MeshTraceTree& trace, const TriangleMesh& mesh,
+                       const BuildOptions& options, BuildWorkspace& workspace);
 
 inline Aabb mesh_prims_bounds(const TriangleMesh& mesh, std::span<const uint32_t> prims) {
     Aabb box;

@@ -177,8 +177,7 @@ void MaintainedTree::rebuild(int64_t frame, const TriangleMesh& mesh, const Buil
                              BuildWorkspace& workspace) {
     window_end_ = -1;
     Stopwatch clock;
-    rebuild_bvh(bvh_, mesh, build, workspace);
-    remake_trace_tree(trace_, bvh_, mesh);
+    rebuild_mesh_tree(bvh_, trace_, mesh, build, workspace);
     after_build(frame, clock.ms(), build.strategy);
 }
 

@@ -8,6 +8,8 @@
 #include <atomic>
 #include <cassert>
 #include <limits>
+#include <memory>
+#include <new>
 #include <span>
 
 #include "base/huge_pages.h"
@@ -89,7 +91,7 @@ void prefetch_vertices(const TriangleMesh& mesh, const glm::uvec3* tris, size_t 
 // Gives every wide leaf slot its run of packets, in the order of the wide nodes, and fills them.
 void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh) {
     const size_t prims = bvh.prims.size();
-    resize_on_huge_pages(tree.leaf_tris, prims);
+    renew_on_huge_pages(tree.leaf_tris, prims);
     tbb::parallel_for(
         tbb::blocked_range<size_t>(0, prims, 1 << 14), [&](const tbb::blocked_range<size_t>& r) {
             for (size_t j = r.begin(); j < r.end(); ++j) {
@@ -106,7 +108,7 @@ void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& me
             w.first[k] = packets;
             packets += packets_for(w.count[k]);
         }
-    resize_on_huge_pages(tree.packets, packets);
+    renew_on_huge_pages(tree.packets, packets);
     // Binary leaves in node order meet their triangles in increasing order, so the next leaf's
     // vertices are the ones just past this leaf's.
     tbb::parallel_for(
@@ -117,7 +119,10 @@ void lay_out_packets(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& me
                 if (!leaf.is_leaf()) continue;
                 const uint32_t s = tree.wide.slot_of[b];
                 TrianglePacket* out = &tree.packets[nodes[s / kWidth].first[s % kWidth]];
-                for (uint32_t j = 0; j < packets_for(leaf.count); ++j) out[j] = {};
+                // New objects: the storage may have held a build's references since
+                // (lend_packet_memory).
+                for (uint32_t j = 0; j < packets_for(leaf.count); ++j)
+                    new (&out[j]) TrianglePacket{};
                 const size_t at = leaf.first, end = at + leaf.count;
                 prefetch_vertices(mesh, tree.leaf_tris.data(), end,
                                   std::min(prims, end + kPrefetchTriangles));
@@ -139,6 +144,17 @@ void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& 
     collapse_into(bvh, tree.wide);
     lay_out_packets(tree, bvh, mesh);
     tree.id = last_id.fetch_add(1, std::memory_order_relaxed) + 1;
+}
+
+void lend_packet_memory(MeshTraceTree& tree, BuildWorkspace& workspace) {
+    const size_t bytes = tree.packets.capacity() * sizeof(TrianglePacket);
+    static_assert(alignof(TrianglePacket) % alignof(PrimRef) == 0);
+    PrimRef* refs = reinterpret_cast<PrimRef*>(tree.packets.data());
+    const size_t n = bytes / sizeof(PrimRef);
+    // References, not packets, live there now; the packets are remade as new objects.
+    std::uninitialized_default_construct_n(refs, n);
+    workspace.lent = {std::launder(refs), n};
+    tree.id = 0;
 }
 
 void refit_mesh_tree(Bvh& bvh, MeshTraceTree& tree, const TriangleMesh& mesh) {

@@ -7,6 +7,7 @@
 #include <glm/glm.hpp>
 #include <vector>
 
+#include "bvh/build.h"
 #include "bvh/bvh.h"
 #include "geom/mesh.h"
 #include "trace/triangle_packet.h"
@@ -42,6 +43,12 @@ struct OccluderCache {
 MeshTraceTree make_trace_tree(const Bvh& bvh, const TriangleMesh& mesh);
 // The same into `tree`, reusing its storage (for rebuilds during an animation).
 void remake_trace_tree(MeshTraceTree& tree, const Bvh& bvh, const TriangleMesh& mesh);
+// Before a rebuild of the tree's binary tree: lends the packets' memory, which the remake after
+// the build rewrites anyway, to the build's references (BuildWorkspace::lent), so that a rebuild
+// holds no references beside the trees (a packet's 320 bytes hold at most eight triangles, more
+// than eight 32-byte references). The tree is not to be traced, refit or lent again until it is
+// remade (rebuild_mesh_tree in bvh/mesh_bvh.h does all three steps).
+void lend_packet_memory(MeshTraceTree& tree, BuildWorkspace& workspace);
 // refit(bvh, mesh) with its trace tree (made from this bvh) in the same pass: each leaf gathers
 // its triangles' vertices into its packets and bounds those, and each new box also goes to its
 // wide slot. One pass over the mesh and the nodes rather than three.

@@ -169,8 +169,7 @@ Bvh measure_build(const TriangleMesh& mesh, BuildOptions options, SplitStrategy 
     BuildWorkspace workspace;
     for (int r = 0; r < a.runs; ++r) {
         Stopwatch clock;
-        rebuild_bvh(bvh, mesh, options, workspace);
-        remake_trace_tree(trace, bvh, mesh);
+        rebuild_mesh_tree(bvh, trace, mesh, options, workspace);
         ms.push_back(clock.ms());
     }
     row.first_build_ms = ms.front();

@@ -334,6 +334,7 @@ class DeformrayEngine {
     }
     // Includes deriving the trace tree from the binary one, also timed apart.
     void build() {
+        lend_packet_memory(trace_, workspace_);  // as rebuild_mesh_tree, with the parts timed
         rebuild_bvh(bvh_, mesh_, options_, workspace_);
         Stopwatch clock;
         remake_trace_tree(trace_, bvh_, mesh_);
