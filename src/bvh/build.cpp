@@ -574,10 +574,7 @@ void rebuild_bvh(Bvh& out, const TriangleMesh& mesh, const BuildOptions& options
     }
     if (options.strategy == SplitStrategy::lbvh) {
         // The linear builder reads a box array; it lives in the workspace like the rest.
-        resize_on_huge_pages(workspace.boxes, mesh.triangle_count());
-        tbb::parallel_for(size_t(0), workspace.boxes.size(), [&](size_t i) {
-            workspace.boxes[i] = mesh.triangle_bounds(uint32_t(i));
-        });
+        fill_triangle_boxes(mesh, workspace.boxes);
         build_lbvh(workspace.boxes, options, workspace, out);
     } else {
         Builder(

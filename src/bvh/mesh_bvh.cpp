@@ -2,10 +2,12 @@
 
 #include <tbb/parallel_for.h>
 
+#include "base/huge_pages.h"
+
 namespace dr {
 
 void fill_triangle_boxes(const TriangleMesh& mesh, std::vector<Aabb>& boxes) {
-    boxes.resize(mesh.triangle_count());
+    resize_on_huge_pages(boxes, mesh.triangle_count());
     tbb::parallel_for(size_t(0), boxes.size(),
                       [&](size_t i) { boxes[i] = mesh.triangle_bounds(uint32_t(i)); });
 }

@@ -16,7 +16,7 @@ namespace dr {
 
 // Canonical boxes of every triangle at its current positions, computed in parallel.
 std::vector<Aabb> triangle_boxes(const TriangleMesh& mesh);
-// The same into `boxes`, resized to the triangle count (its storage reused).
+// The same into `boxes`, resized to the triangle count (its storage reused, on huge pages).
 void fill_triangle_boxes(const TriangleMesh& mesh, std::vector<Aabb>& boxes);
 
 inline Bvh build_bvh(const TriangleMesh& mesh, const BuildOptions& options = {}) {
