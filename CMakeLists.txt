@@ -137,6 +137,8 @@ add_library(deformray_anim
   anim/procedural.cpp
   anim/skinning.cpp
   anim/keyframes.cpp
+  anim/curve.cpp
+  anim/motion.cpp
 )
 target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})

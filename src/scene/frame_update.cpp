@@ -97,6 +97,7 @@ Aabb instance_world_box(const Scene& scene, uint32_t instance) {
 TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildPolicy& policy,
                             const BuildOptions& build, FramesAhead* ahead) {
     TreeFrameStats stats;
+    pose_scene(scene, t);
     FutureBoxes future;
     double sah_at_build = 0, volume_at_build = 0;
     for (MeshObject& obj : scene.meshes) {

@@ -11,6 +11,47 @@ void set_transform(Instance& inst, const glm::mat4& to_world) {
     inst.normal_to_world = glm::transpose(glm::mat3(inst.to_object));
 }
 
+std::vector<glm::mat4> node_worlds(const std::vector<TransformNode>& nodes, float t) {
+    std::vector<glm::mat4> world(nodes.size());
+    for (size_t i = 0; i < nodes.size(); ++i) {
+        const TransformNode& n = nodes[i];
+        const glm::mat4 local = n.motion ? n.motion->at(t) : n.local;
+        world[i] = n.parent >= 0 ? world[size_t(n.parent)] * local : local;
+    }
+    return world;
+}
+
+CameraSpec camera_at(const Scene& scene, const std::vector<glm::mat4>& worlds, float t) {
+    const CameraMotion& m = scene.camera_motion;
+    if (!m.moves()) return scene.camera;
+    CameraSpec c = m.base;
+    if (!m.from.empty()) c.from = m.from.at(t);
+    if (!m.at.empty()) c.at = m.at.at(t);
+    if (!m.up.empty()) c.up = m.up.at(t);
+    if (!m.fov.empty()) c.fov_degrees = m.fov.at(t);
+    if (m.rig_node < 0 && !m.rig) return c;
+    const glm::mat4 r = m.rig_node >= 0 ? worlds[size_t(m.rig_node)] : m.rig->at(t);
+    c.from = glm::vec3(r * glm::vec4(c.from, 1.f));
+    c.at = glm::vec3(r * glm::vec4(c.at, 1.f));
+    c.up = glm::mat3(r) * c.up;
+    return c;
+}
+
+void pose_scene(Scene& scene, float t) {
+    const std::vector<glm::mat4> worlds = node_worlds(scene.nodes, t);
+    for (Instance& inst : scene.instances)
+        if (inst.node >= 0) set_transform(inst, worlds[size_t(inst.node)]);
+    scene.camera = camera_at(scene, worlds, t);
+    for (const LightMotion& m : scene.light_motions) {
+        Light& l = scene.lights[m.light];
+        if (!m.direction.empty()) {
+            const glm::vec3 d = m.direction.at(t);
+            if (glm::length(d) > 0) l.direction = glm::normalize(d);
+        }
+        if (!m.position.empty()) l.position = m.position.at(t);
+    }
+}
+
 void prepare_mesh_object(MeshObject& obj) {
     const TriangleMesh& m = obj.mesh;
     obj.rest_info = anim::measure_rest(m.rest);

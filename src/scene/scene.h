@@ -2,12 +2,15 @@
 // A scene: meshes in their rest pose with their deformers and trees, instances that place them
 // (sharing one bottom-level tree per mesh: the seed's InstanceObject), lights, a camera, and a
 // top-level tree over the instances' world boxes.
+#include <cstdint>
 #include <functional>
 #include <glm/glm.hpp>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "anim/deformer.h"
+#include "anim/motion.h"
 #include "bvh/build.h"
 #include "geom/mesh.h"
 #include "policy/maintained_tree.h"
@@ -49,11 +52,40 @@ struct MeshObject {
     bool animated() const { return !deformers.empty() || frame_source; }
 };
 
+// A transform in a hierarchy: world(node, t) = world(parent, t) * local(t), where local(t) is
+// motion->at(t), or `local` when there is no motion.
+struct TransformNode {
+    int32_t parent = -1;  // an earlier node in Scene::nodes, or -1 (the world)
+    glm::mat4 local{1};
+    std::shared_ptr<const anim::TransformMotion> motion;
+};
+
 struct Instance {
     uint32_t mesh = 0;
     glm::mat4 to_world{1};
     glm::mat4 to_object{1};
     glm::mat3 normal_to_world{1};  // inverse transpose of to_world's upper 3x3
+    int32_t node = -1;             // -1: to_world stays as set; else world(node, t) each frame
+};
+
+// The camera over time. Keyed parts replace the base's; then a rig (the world transform of node
+// rig_node, else rig's) maps from and at as points and up as a direction.
+struct CameraMotion {
+    CameraSpec base;
+    anim::Keys<glm::vec3> from, at, up;
+    anim::Keys<float> fov;  // degrees
+    int32_t rig_node = -1;
+    std::shared_ptr<const anim::TransformMotion> rig;
+
+    bool moves() const {
+        return !from.empty() || !at.empty() || !up.empty() || !fov.empty() || rig_node >= 0 || rig;
+    }
+};
+
+// A light's keyed direction (direct lights; normalised when evaluated) or position (point).
+struct LightMotion {
+    uint32_t light = 0;
+    anim::Keys<glm::vec3> direction, position;
 };
 
 struct Scene {
@@ -68,10 +100,19 @@ struct Scene {
     // Shared by every mesh's rebuilds (one at a time), so that a tree rebuilt every frame
     // reuses memory instead of faulting in fresh pages; it stays at the largest mesh's size.
     BuildWorkspace build_workspace;
+    std::vector<TransformNode> nodes;  // parents before children
+    CameraMotion camera_motion;        // when it moves, camera is set from it each frame
+    std::vector<LightMotion> light_motions;
 };
 
 // Fills in an instance's derived matrices from to_world.
 void set_transform(Instance& inst, const glm::mat4& to_world);
+// The world transform of every node at t, in the order of Scene::nodes.
+std::vector<glm::mat4> node_worlds(const std::vector<TransformNode>& nodes, float t);
+// The camera at t: camera_motion evaluated, or the fixed camera when it does not move.
+CameraSpec camera_at(const Scene& scene, const std::vector<glm::mat4>& worlds, float t);
+// Sets every moving instance's transform, the camera and the lights to time t.
+void pose_scene(Scene& scene, float t);
 // Builds vertex_faces and sizes normals; call once a mesh object is loaded.
 void prepare_mesh_object(MeshObject& obj);
 // Recomputes normals from current positions: area-weighted face normals summed per vertex in a
