@@ -106,6 +106,7 @@ add_library(deformray_core
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
   src/io/sequence.cpp
+  src/io/sequence_motion.cpp
   src/io/file_checks.cpp
   src/io/mesh_text.cpp
   src/io/mesh_binary.cpp

@@ -36,6 +36,7 @@ add_executable(deformray_tests
   test_vertex_weld.cpp
   test_temporal.cpp
   test_curves.cpp
+  test_scene_motion.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 # The kernels' probes are compiled as the kernels are, with each instruction set's flags.

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <glm/gtc/matrix_transform.hpp>
 #include <map>
 #include <set>
@@ -11,6 +12,7 @@
 #include "io/deform_spec.h"
 #include "io/frame_pattern.h"
 #include "io/mesh_io.h"
+#include "io/sequence_motion.h"
 #include "io/toml_fields.h"
 #include "policy/policy.h"
 
@@ -190,49 +192,24 @@ MeshObject read_mesh(Fields f, const SequenceSettings& settings, const std::stri
     return obj;
 }
 
-glm::mat4 read_transform(Fields& f) {
-    glm::mat4 m(1);
-    m = glm::translate(m, f.vec3("translate", glm::vec3(0)));
-    glm::vec3 angles(0);
-    if (f.has("rotate")) {
-        const toml::node* n = f.raw().get("rotate");
-        if (n->is_array()) {
-            angles = f.vec3("rotate", angles);
-        } else {
-            Fields r = f.table("rotate");
-            angles = {float(r.number("x", 0, -kBig, kBig)), float(r.number("y", 0, -kBig, kBig)),
-                      float(r.number("z", 0, -kBig, kBig))};
-            r.finish();
-        }
-    }
-    // Applied to points in the order scale, x, y, z rotation, translation.
-    m = glm::rotate(m, angles.z, glm::vec3(0, 0, 1));
-    m = glm::rotate(m, angles.y, glm::vec3(0, 1, 0));
-    m = glm::rotate(m, angles.x, glm::vec3(1, 0, 0));
-    glm::vec3 scale(1);
-    if (f.has("scale")) {
-        const toml::node* n = f.raw().get("scale");
-        scale = n->is_array() ? f.vec3("scale", scale)
-                              : glm::vec3(float(f.number("scale", 1, -kBig, kBig)));
-        if (scale.x == 0 || scale.y == 0 || scale.z == 0) f.fail("scale", "must not be zero");
-    }
-    return glm::scale(m, scale);
-}
-
-Light read_light(Fields f) {
+Light read_light(Fields f, const TimeBase& tb, LightMotion& motion) {
     Light l;
     const std::string type = f.string("type", "direct");
     l.color = f.color("color", glm::vec3(1));
     l.intensity = float(f.number("intensity", 1, 0, kBig));
     if (type == "direct" || type == "sun") {
         l.type = Light::Type::direct;
-        const glm::vec3 d = f.vec3("direction", glm::vec3(0, 1, 0));
+        if (is_keyed(f, "direction")) motion.direction = read_vec3_keys(f, "direction", tb, true);
+        const glm::vec3 d = motion.direction.empty() ? f.vec3("direction", glm::vec3(0, 1, 0))
+                                                     : motion.direction.values[0];
         if (glm::length(d) == 0) f.fail("direction", "must not be zero");
         l.direction = glm::normalize(d);
         l.color *= l.intensity;
     } else if (type == "point") {
         l.type = Light::Type::point;
-        l.position = f.vec3("position", glm::vec3(0));
+        if (is_keyed(f, "position")) motion.position = read_vec3_keys(f, "position", tb);
+        l.position =
+            motion.position.empty() ? f.vec3("position", glm::vec3(0)) : motion.position.values[0];
     } else {
         f.fail("type", "unknown light type '" + type + "' (expected direct or point)");
     }
@@ -275,19 +252,109 @@ void read_settings(Fields& root, SequenceSettings& s) {
     bvh.finish();
 }
 
-void read_camera(Fields c, CameraSpec& cam) {
-    cam.fov_degrees = float(c.number("fov", cam.fov_degrees, 1e-3, 179.9));
+// The nodes of [[groups]], by name.
+struct GroupNodes {
+    std::map<std::string, int32_t> node_of;
+    int32_t find(Fields& f, const std::string& key) const {
+        const std::string name = f.string(key, "");
+        const auto it = node_of.find(name);
+        if (it == node_of.end()) f.fail(key, "no group named '" + name + "'");
+        return it->second;
+    }
+};
+
+// Groups may name parents listed after them; their nodes are made parents first.
+GroupNodes read_groups(Fields& root, Scene& scene, const TimeBase& tb) {
+    std::vector<Fields> tables = root.tables("groups");
+    std::vector<std::string> names, parents;
+    std::vector<LocalTransform> locals;
+    std::map<std::string, size_t> index;
+    for (Fields& f : tables) {
+        names.push_back(f.required_string("name"));
+        if (!index.emplace(names.back(), index.size()).second)
+            f.fail("name", "two groups are named '" + names.back() + "'");
+        parents.push_back(f.string("parent", ""));
+        locals.push_back(read_local_transform(f, tb));
+        f.finish();
+    }
+    for (size_t i = 0; i < tables.size(); ++i)
+        if (!parents[i].empty() && !index.count(parents[i]))
+            tables[i].fail("parent", "no group named '" + parents[i] + "'");
+    GroupNodes out;
+    std::vector<int> state(tables.size(), 0);  // 1: on the path being made, 2: made
+    const std::function<void(size_t)> make = [&](size_t i) {
+        if (state[i] == 2) return;
+        if (state[i] == 1)
+            tables[i].fail("parent",
+                           "groups are their own ancestors: a cycle through '" + names[i] + "'");
+        state[i] = 1;
+        int32_t parent = -1;
+        if (!parents[i].empty()) {
+            make(index[parents[i]]);
+            parent = out.node_of[parents[i]];
+        }
+        state[i] = 2;
+        out.node_of[names[i]] = int32_t(scene.nodes.size());
+        scene.nodes.push_back({parent, locals[i].fixed, locals[i].motion});
+    };
+    for (size_t i = 0; i < tables.size(); ++i) make(i);
+    return out;
+}
+
+void read_camera_vec3(Fields& c, const std::string& key, const TimeBase& tb, glm::vec3& value,
+                      anim::Keys<glm::vec3>& keys) {
+    if (!is_keyed(c, key)) {
+        value = c.vec3(key, value);
+        return;
+    }
+    keys = read_vec3_keys(c, key, tb);
+    value = keys.values[0];
+}
+
+void read_camera(Fields c, Scene& scene, const TimeBase& tb, const GroupNodes& groups) {
+    CameraSpec& cam = scene.camera;
+    CameraMotion& m = scene.camera_motion;
+    if (is_keyed(c, "fov")) {
+        m.fov = read_number_keys(c, "fov", tb, 1e-3, 179.9);
+        cam.fov_degrees = m.fov.values[0];
+    } else {
+        cam.fov_degrees = float(c.number("fov", cam.fov_degrees, 1e-3, 179.9));
+    }
     cam.aspect = float(c.number("aspect", 0, 0, 1e6));
-    cam.from = c.vec3("from", cam.from);
-    cam.at = c.vec3("at", cam.at);
-    cam.up = c.vec3("up", cam.up);
-    if (glm::length(cam.at - cam.from) == 0) c.fail("at", "must differ from camera.from");
-    if (glm::length(glm::cross(cam.at - cam.from, cam.up)) == 0)
-        c.fail("up", "must not be parallel to the view direction");
+    read_camera_vec3(c, "from", tb, cam.from, m.from);
+    read_camera_vec3(c, "at", tb, cam.at, m.at);
+    read_camera_vec3(c, "up", tb, cam.up, m.up);
+    if (c.has("orbit") && c.has("parent"))
+        c.fail("orbit", "cannot be used with camera.parent (give the group a spin instead)");
+    if (c.has("orbit")) m.rig = read_spin(c, "orbit");
+    if (c.has("parent")) m.rig_node = groups.find(c, "parent");
+    m.base = cam;
+    if (!m.moves()) {
+        if (glm::length(cam.at - cam.from) == 0) c.fail("at", "must differ from camera.from");
+        if (glm::length(glm::cross(cam.at - cam.from, cam.up)) == 0)
+            c.fail("up", "must not be parallel to the view direction");
+    }
     c.finish();
 }
 
-void read_instances(Fields& root, Scene& scene) {
+// A moving camera must see somewhere at every frame it renders.
+void check_camera_motion(const Fields& root, const Scene& scene, const SequenceSettings& s) {
+    if (!scene.camera_motion.moves()) return;
+    for (int frame = s.first_frame; frame <= s.last_frame(); ++frame) {
+        const float t = s.time_of(frame);
+        const CameraSpec c = camera_at(scene, node_worlds(scene.nodes, t), t);
+        const char* what = glm::length(c.at - c.from) == 0 ? "camera.at equals camera.from"
+                           : glm::length(glm::cross(c.at - c.from, c.up)) == 0
+                               ? "camera.up is parallel to the view direction"
+                               : nullptr;
+        if (what)
+            throw InputError(location(root.file(), root.raw().get("camera")->source()) +
+                             ": camera: at frame " + std::to_string(frame) +
+                             " (t = " + std::to_string(t) + " s) " + what);
+    }
+}
+
+void read_instances(Fields& root, Scene& scene, const TimeBase& tb, const GroupNodes& groups) {
     std::map<std::string, uint32_t> by_name;
     for (uint32_t i = 0; i < scene.meshes.size(); ++i) by_name[scene.meshes[i].name] = i;
     std::vector<bool> placed(scene.meshes.size(), false);
@@ -297,7 +364,13 @@ void read_instances(Fields& root, Scene& scene) {
         if (it == by_name.end()) f.fail("mesh", "no mesh named '" + mesh + "'");
         Instance inst;
         inst.mesh = it->second;
-        set_transform(inst, read_transform(f));
+        const LocalTransform local = read_local_transform(f, tb);
+        set_transform(inst, local.fixed);
+        const int32_t parent = f.has("parent") ? groups.find(f, "parent") : -1;
+        if (local.motion || parent >= 0) {
+            inst.node = int32_t(scene.nodes.size());
+            scene.nodes.push_back({parent, local.fixed, local.motion});
+        }
         f.finish();
         placed[inst.mesh] = true;
         scene.instances.push_back(inst);
@@ -328,12 +401,19 @@ Sequence load_sequence(const std::string& path) {
     read_settings(root, seq.settings);
     // Like mesh files, a relative output pattern is relative to the sequence file.
     seq.settings.pattern = resolve(path, seq.settings.pattern).lexically_normal().string();
-    read_camera(root.table("camera"), seq.scene.camera);
+    const TimeBase tb{seq.settings.first_frame, seq.settings.fps};
+    const GroupNodes groups = read_groups(root, seq.scene, tb);
+    read_camera(root.table("camera"), seq.scene, tb, groups);
     Fields render = root.table("render");
     seq.scene.ambient = render.color("ambient", seq.scene.ambient);
     seq.scene.background = render.color("background", seq.scene.background);
     render.finish();
-    for (Fields& l : root.tables("lights")) seq.scene.lights.push_back(read_light(std::move(l)));
+    for (Fields& l : root.tables("lights")) {
+        LightMotion motion{uint32_t(seq.scene.lights.size()), {}, {}};
+        seq.scene.lights.push_back(read_light(std::move(l), tb, motion));
+        if (!motion.direction.empty() || !motion.position.empty())
+            seq.scene.light_motions.push_back(std::move(motion));
+    }
     std::set<std::string> names;
     for (Fields& m : root.tables("meshes")) {
         const Fields where = m;
@@ -344,8 +424,10 @@ Sequence load_sequence(const std::string& path) {
     }
     if (seq.scene.meshes.empty())
         throw InputError(path + ": meshes: the sequence has no meshes ([[meshes]] tables)");
-    read_instances(root, seq.scene);
+    read_instances(root, seq.scene, tb, groups);
     root.finish();
+    check_camera_motion(root, seq.scene, seq.settings);
+    pose_scene(seq.scene, seq.settings.time_of(seq.settings.first_frame));
     Aabb world;
     for (const Instance& inst : seq.scene.instances)
         for (const glm::vec3& p : seq.scene.meshes[inst.mesh].mesh.rest)
