@@ -224,3 +224,22 @@ TEST_CASE("a TRS motion is translate * rotate * scale; a spin turns about its ce
     const glm::vec3 p = glm::vec3(spin->at(0.5f) * glm::vec4(2, 1, 0, 1));  // a quarter turn
     CHECK(glm::length(p - glm::vec3(1, 2, 0)) < 1e-5f);
 }
+
+TEST_CASE("glTF's cubic spline of rotations is the normalised Hermite of the four components",
+          "[curves]") {
+    RotationKeys k;
+    k.interpolation = Interpolation::cubic_spline;
+    k.times = {0, 0.5f};
+    k.values = {glm::angleAxis(0.3f, glm::vec3(1, 0, 0)), glm::angleAxis(1.4f, glm::vec3(0, 1, 0))};
+    k.in_tangents = {glm::quat(0, 0, 0, 0), glm::quat(0.2f, 0.1f, -0.3f, 0.4f)};
+    k.out_tangents = {glm::quat(-0.1f, 0.5f, 0.2f, 0), glm::quat(0, 0, 0, 0)};
+    for (float s : {0.f, 0.3f, 0.6f, 1.f}) {
+        const float h00 = 2 * s * s * s - 3 * s * s + 1, h10 = s * s * s - 2 * s * s + s;
+        const float h01 = -2 * s * s * s + 3 * s * s, h11 = s * s * s - s * s;
+        const glm::quat sum = k.values[0] * h00 + k.out_tangents[0] * (h10 * 0.5f) +
+                              k.values[1] * h01 + k.in_tangents[1] * (h11 * 0.5f);
+        const glm::quat want = glm::normalize(sum), got = k.at(0.5f * s);
+        CHECK(std::abs(glm::dot(got, want)) == Approx(1.f).margin(1e-6));
+        CHECK(glm::length(got) == Approx(1.f));
+    }
+}

@@ -280,24 +280,28 @@ GroupNodes read_groups(Fields& root, Scene& scene, const TimeBase& tb) {
     for (size_t i = 0; i < tables.size(); ++i)
         if (!parents[i].empty() && !index.count(parents[i]))
             tables[i].fail("parent", "no group named '" + parents[i] + "'");
+    // Each group's ancestors are made first, walking up (not recursing: chains may be long).
     GroupNodes out;
-    std::vector<int> state(tables.size(), 0);  // 1: on the path being made, 2: made
-    const std::function<void(size_t)> make = [&](size_t i) {
-        if (state[i] == 2) return;
-        if (state[i] == 1)
-            tables[i].fail("parent",
-                           "groups are their own ancestors: a cycle through '" + names[i] + "'");
-        state[i] = 1;
-        int32_t parent = -1;
-        if (!parents[i].empty()) {
-            make(index[parents[i]]);
-            parent = out.node_of[parents[i]];
+    std::vector<int> state(tables.size(), 0);  // 1: on the walk being made, 2: made
+    for (size_t first = 0; first < tables.size(); ++first) {
+        std::vector<size_t> walk;
+        for (size_t i = first; state[i] != 2;) {
+            if (state[i] == 1)
+                tables[i].fail(
+                    "parent", "groups are their own ancestors: a cycle through '" + names[i] + "'");
+            state[i] = 1;
+            walk.push_back(i);
+            if (parents[i].empty()) break;
+            i = index[parents[i]];
         }
-        state[i] = 2;
-        out.node_of[names[i]] = int32_t(scene.nodes.size());
-        scene.nodes.push_back({parent, locals[i].fixed, locals[i].motion});
-    };
-    for (size_t i = 0; i < tables.size(); ++i) make(i);
+        for (auto it = walk.rbegin(); it != walk.rend(); ++it) {
+            const size_t i = *it;
+            const int32_t parent = parents[i].empty() ? -1 : out.node_of[parents[i]];
+            out.node_of[names[i]] = int32_t(scene.nodes.size());
+            scene.nodes.push_back({parent, locals[i].fixed, locals[i].motion});
+            state[i] = 2;
+        }
+    }
     return out;
 }
 
@@ -346,6 +350,8 @@ void check_camera_motion(const Fields& root, const Scene& scene, const SequenceS
         const char* what = glm::length(c.at - c.from) == 0 ? "camera.at equals camera.from"
                            : glm::length(glm::cross(c.at - c.from, c.up)) == 0
                                ? "camera.up is parallel to the view direction"
+                           : !(c.fov_degrees > 0 && c.fov_degrees < 180)
+                               ? "camera.fov is outside (0, 180) degrees"
                                : nullptr;
         if (what)
             throw InputError(location(root.file(), root.raw().get("camera")->source()) +
