@@ -181,6 +181,15 @@ glm::vec4 as_vec4(const glm::quat& q) {
     return {q.x, q.y, q.z, q.w};
 }
 
+// A cubic spline's tangent of key k; zero where none was given.
+template <class T>
+T tangent(const std::vector<T>& tangents, size_t k) {
+    return k < tangents.size() ? tangents[k] : T{};
+}
+glm::quat tangent(const std::vector<glm::quat>& tangents, size_t k) {
+    return k < tangents.size() ? tangents[k] : glm::quat(0, 0, 0, 0);
+}
+
 }  // namespace
 
 glm::quat slerp_shortest(glm::quat a, glm::quat b, float s) {
@@ -196,8 +205,8 @@ T Keys<T>::at(float t) const {
         case Interpolation::linear:
             return add_scaled(values[g.i], sub(values[g.j], values[g.i]), g.s);
         case Interpolation::cubic_spline:
-            return hermite(values[g.i], values[g.j], scaled(out_tangents[g.i], g.h),
-                           scaled(in_tangents[g.j], g.h), g.s);
+            return hermite(values[g.i], values[g.j], scaled(tangent(out_tangents, g.i), g.h),
+                           scaled(tangent(in_tangents, g.j), g.h), g.s);
         default:
             return spline_at(*this, g);
     }
@@ -215,9 +224,9 @@ glm::quat RotationKeys::at(float t) const {
         case Interpolation::linear:
             return slerp_shortest(values[g.i], values[g.j], g.s);
         case Interpolation::cubic_spline: {
-            const glm::vec4 v =
-                hermite(as_vec4(values[g.i]), as_vec4(values[g.j]),
-                        g.h * as_vec4(out_tangents[g.i]), g.h * as_vec4(in_tangents[g.j]), g.s);
+            const glm::vec4 v = hermite(as_vec4(values[g.i]), as_vec4(values[g.j]),
+                                        g.h * as_vec4(tangent(out_tangents, g.i)),
+                                        g.h * as_vec4(tangent(in_tangents, g.j)), g.s);
             const glm::vec4 u = glm::normalize(v);
             return glm::quat(u.w, u.x, u.y, u.z);
         }

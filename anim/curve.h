@@ -25,7 +25,8 @@ struct Keys {
     std::vector<float> times;
     std::vector<T> values;
     std::vector<Tcb> tcb;                      // per key, kochanek_bartels only; empty = all zero
-    std::vector<T> in_tangents, out_tangents;  // cubic_spline only, per key, units per second
+    std::vector<T> in_tangents, out_tangents;  // cubic_spline only, per key, units per second;
+                                               // missing ones are zero
 
     bool empty() const { return times.empty(); }
     // Before the first key the first value, after the last key the last value.
