@@ -118,6 +118,7 @@ add_library(deformray_core
   src/io/keyframe_header.cpp
   src/io/md3_reader.cpp
   src/io/vertex_weld.cpp
+  src/io/movie.cpp
   src/policy/maintained_tree.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
@@ -162,6 +163,7 @@ add_executable(deformray
   src/app/cmd_bake.cpp
   src/app/cmd_plan.cpp
   src/app/cmd_verify.cpp
+  src/app/cmd_movie.cpp
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray PRIVATE deformray_loop CLI11::CLI11)

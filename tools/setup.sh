@@ -11,6 +11,7 @@ packages=(
   libcgal-demo assimp-testmodels python3-matplotlib
   slurm-wlm munge
   clang libclang-rt-14-dev
+  ffmpeg
 )
 missing=()
 for p in "${packages[@]}"; do

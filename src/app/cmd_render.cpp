@@ -27,9 +27,9 @@ namespace {
 namespace fs = std::filesystem;
 
 struct RenderArgs {
-    std::string sequence, frames, chunk, stats, aov;
+    std::string sequence, frames, chunk, stats, aov, movie;
     SettingsFlags settings;
-    int threads = 0;
+    int threads = 0, crf = -1;
     bool resume = false, overwrite = false, quiet = false;
 };
 
@@ -78,6 +78,27 @@ void check_output_dirs(const FramePattern& pattern, const std::vector<int>& fram
     }
 }
 
+// The movie --movie asks for, checked before any frame is rendered; none when there is nothing
+// to encode. Like a frame, an existing movie is an error unless --overwrite replaces it or
+// --resume keeps it: it was renamed into place whole, so it is a finished encode.
+std::optional<MovieSpec> movie_to_encode(const RenderArgs& a, const SequenceSettings& s,
+                                         FrameRange range, std::string& ffmpeg) {
+    if (a.movie.empty()) return std::nullopt;
+    if (!a.chunk.empty())
+        throw InputError(
+            "--movie with --chunk: a chunk is part of the frames; encode them all "
+            "once the chunks are done, with `deformray movie`");
+    MovieSpec spec{a.movie, s.pattern, range.first, range.count(), s.fps, a.crf, a.overwrite};
+    if (a.resume && !a.overwrite && path_exists(a.movie)) {
+        movie_format(a.movie);
+        if (!a.quiet)
+            std::fprintf(stderr, "resume: %s exists, kept\n", terminal_safe(a.movie).c_str());
+        return std::nullopt;
+    }
+    ffmpeg = check_movie(spec);
+    return spec;
+}
+
 int run_render(const RenderArgs& a) {
     catch_interrupts();
     Sequence seq = load_sequence(a.sequence);
@@ -94,6 +115,8 @@ int run_render(const RenderArgs& a) {
     check_image_format(pattern.path(range.first));
     const std::vector<int> todo = frames_to_render(pattern, range, s, a);
     check_output_dirs(pattern, todo);
+    std::string ffmpeg;
+    const std::optional<MovieSpec> movie = movie_to_encode(a, s, range, ffmpeg);
     std::optional<StatsWriter> stats;
     if (!a.stats.empty()) stats.emplace(a.stats);
     std::optional<tbb::global_control> threads;
@@ -123,7 +146,7 @@ int run_render(const RenderArgs& a) {
                          range.count() - int(todo.size()));
         print_totals(totals, s.policy);
     }
-    return 0;
+    return movie ? encode_frames(*movie, ffmpeg, a.quiet) : 0;
 }
 
 }  // namespace
@@ -149,8 +172,15 @@ Action add_render(CLI::App& app) {
                     "also write an AOV beside each frame: cost (box + triangle tests per pixel, "
                     "as <frame>.cost.<ext>)")
         ->check(CLI::IsMember({"cost"}));
-    cmd->add_flag("--resume", a->resume, "skip frames whose images are already complete");
-    cmd->add_flag("--overwrite", a->overwrite, "replace existing frames");
+    cmd->add_option("--movie", a->movie,
+                    "then encode the frames as a movie with ffmpeg: .mp4 (H.264), .webm (VP9) or "
+                    ".gif");
+    cmd->add_option("--crf", a->crf,
+                    "the movie's quality, lower is better: .mp4 0-51 (default 18), .webm 0-63 "
+                    "(default 31)");
+    cmd->add_flag("--resume", a->resume,
+                  "skip frames whose images are already complete (and keep an existing movie)");
+    cmd->add_flag("--overwrite", a->overwrite, "replace existing frames (and movie)");
     cmd->add_flag("-q,--quiet", a->quiet, "no progress and no summary");
     return [a] { return run_render(*a); };
 }

@@ -6,6 +6,7 @@
 #include <functional>
 
 #include "app/cli_flags.h"
+#include "io/movie.h"
 
 namespace dr::app {
 
@@ -19,5 +20,10 @@ Action add_bake(CLI::App& app);
 Action add_sweep(CLI::App& app);
 Action add_verify(CLI::App& app);
 Action add_plan(CLI::App& app);
+Action add_movie(CLI::App& app);
+
+// Encodes finished frames as `render --movie` and `movie` do, ffmpeg from check_movie; prints a
+// summary unless quiet. Returns the exit status: 0, or 128 + the signal that interrupted it.
+int encode_frames(const MovieSpec& spec, const std::string& ffmpeg, bool quiet);
 
 }  // namespace dr::app

@@ -17,7 +17,7 @@ int main(int argc, char** argv) {
     app.footer(
         "Exit status: 0 success; 1 internal error; 2 bad input (a flag, a file or its contents); "
         "3 sweep: policies disagree on an image; 4 output could not be written (disk full); 5 "
-        "verify: frames missing or "
+        "verify, movie: frames missing or "
         "incomplete; "
         "130 / 143 interrupted by SIGINT / SIGTERM (rerun with --resume).");
     app.require_subcommand(1);
@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
     add(dr::app::add_info);
     add(dr::app::add_plan);
     add(dr::app::add_verify);
+    add(dr::app::add_movie);
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {

@@ -40,4 +40,14 @@ std::string FramePattern::path(int frame) const {
     return prefix_ + digits + suffix_;
 }
 
+std::string FramePattern::printf_spelling() const {
+    auto escaped = [](const std::string& text) {
+        std::string out;
+        for (char c : text) out += c == '%' ? std::string("%%") : std::string(1, c);
+        return out;
+    };
+    const std::string field = width_ > 0 ? "%0" + std::to_string(width_) + "d" : "%d";
+    return escaped(prefix_) + field + escaped(suffix_);
+}
+
 }  // namespace dr

@@ -11,6 +11,9 @@ class FramePattern {
     bool has_frame_field() const { return width_ >= 0; }
     std::string path(int frame) const;
     const std::string& spelling() const { return spelling_; }
+    // The pattern as printf and ffmpeg's image2 demuxer read it: the frame field as %0Nd and
+    // every literal '%' doubled. Only for a pattern with a frame field.
+    std::string printf_spelling() const;
 
   private:
     std::string spelling_, prefix_, suffix_;
