@@ -132,9 +132,12 @@ ChildRun run_captured(const std::vector<std::string>& args,
     ChildRun run;
     char buf[4096];
     for (;;) {
-        if (!run.stopped && stop_requested && stop_requested()) {
+        // Killed, the program's output no longer matters, and a process it started could hold
+        // the pipe open: reading stops here.
+        if (stop_requested && stop_requested()) {
             run.stopped = true;
             ::kill(pid, SIGKILL);
+            break;
         }
         pollfd p{fd, POLLIN, 0};
         const int ready = ::poll(&p, 1, kPollMs);
