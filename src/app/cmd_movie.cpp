@@ -1,5 +1,7 @@
 // `deformray movie`: the frames of a sequence already on disk, encoded as one movie by ffmpeg
 // (io/movie.h). `render --movie` encodes through the same function once its frames are written.
+#include <unistd.h>
+
 #include <cstdio>
 #include <filesystem>
 
@@ -105,6 +107,10 @@ int run_movie(const MovieArgs& a) {
 }  // namespace
 
 int encode_frames(const MovieSpec& spec, const std::string& ffmpeg, bool quiet) {
+    // ffmpeg runs silent; a long encode still says what is going on.
+    if (!quiet && ::isatty(STDERR_FILENO))
+        std::fprintf(stderr, "movie: encoding %d frames to %s\n", spec.count,
+                     terminal_safe(spec.path).c_str());
     const MovieResult r = encode_movie(spec, ffmpeg, [] { return interrupt_signal() != 0; });
     if (r.stopped) {
         std::fprintf(stderr,
@@ -116,19 +122,18 @@ int encode_frames(const MovieSpec& spec, const std::string& ffmpeg, bool quiet) 
     if (quiet) return 0;
     const MovieFormat format = movie_format(spec.path);
     std::fprintf(stderr, "movie: %s: %d frames at %g fps, %dx%d, %s",
-                 terminal_safe(spec.path).c_str(), spec.count, spec.fps,
-                 r.width + r.padded * (r.width % 2), r.height + r.padded * (r.height % 2),
+                 terminal_safe(spec.path).c_str(), spec.count, spec.fps, r.width, r.height,
                  codec_name(format));
     if (format != MovieFormat::gif)
         std::fprintf(stderr, " crf %d", spec.crf >= 0 ? spec.crf : default_crf(format));
-    if (r.padded)
+    if (r.padded())
         std::fprintf(stderr,
-                     " (the frames are %dx%d: H.264 4:2:0 needs even sizes, so the last "
-                     "%s repeated once)",
-                     r.width, r.height,
-                     r.width % 2 && r.height % 2 ? "column and row are"
-                     : r.width % 2               ? "column is"
-                                                 : "row is");
+                     " (the frames are %dx%d: H.264 4:2:0 needs even sizes, so the last %s "
+                     "repeated once)",
+                     r.frame_width, r.frame_height,
+                     r.width != r.frame_width && r.height != r.frame_height ? "column and row are"
+                     : r.width != r.frame_width                             ? "column is"
+                                                                            : "row is");
     std::fprintf(stderr, "\n");
     return 0;
 }

@@ -356,8 +356,9 @@ MovieResult encode_movie(const MovieSpec& spec, const std::string& ffmpeg,
     const MovieFormat format = movie_format(spec.path);
     const int crf = spec.crf >= 0 ? spec.crf : default_crf(format);
     const FrameSize size = first_frame_size(FramePattern(spec.frames).path(spec.first));
-    MovieResult result{false, size.width, size.height,
-                       format == MovieFormat::mp4 && (size.width % 2 || size.height % 2)};
+    const bool even = format == MovieFormat::mp4;
+    MovieResult result{false, size.width, size.height, size.width + (even && size.width % 2),
+                       size.height + (even && size.height % 2)};
 
     const fs::path temp = temp_beside(fs::path(spec.path));
     std::vector<std::string> args = {ffmpeg,     "-nostdin",  "-hide_banner",

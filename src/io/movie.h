@@ -38,9 +38,10 @@ std::string find_ffmpeg();
 std::string check_movie(const MovieSpec& spec);
 
 struct MovieResult {
-    bool stopped = false;       // stop_requested ended the encode; no movie was written
-    int width = 0, height = 0;  // the frames' size
-    bool padded = false;        // the movie is one pixel wider or taller (odd size, H.264)
+    bool stopped = false;                   // stop_requested ended the encode; no movie was written
+    int frame_width = 0, frame_height = 0;  // the frames' size
+    int width = 0, height = 0;              // the movie's: one pixel more on an odd side for H.264
+    bool padded() const { return width != frame_width || height != frame_height; }
 };
 
 // Encodes the frames, which must all exist, into spec.path. ffmpeg's output is captured; a
