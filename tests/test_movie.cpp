@@ -242,16 +242,16 @@ TEST_CASE("a failing ffmpeg leaves no movie and no temporary file, and says why"
     CHECK(list_dir(d.path() / "out") == frames);
 }
 
-TEST_CASE("an interrupted encode leaves no movie and no temporary file", "[movie]") {
-    TempDir d;
-    const std::string seq = d.write("s.toml", tiny_sequence(d.file("out/f.####.png"), 40, 30));
-    REQUIRE(run_deformray(d, "render -q " + sq(seq)).code == 0);
-    const std::string ffmpeg =
-        fake_ffmpeg(d, "ffmpeg-hangs", "printf 'half a movie' > \"$out\"\nexec sleep 60\n");
-    const std::string err = d.file(".movie-err");
-    std::vector<std::string> args = {DEFORMRAY_BIN, "movie", seq, "-o", d.file("out/m.mp4")};
+namespace {
+
+// `deformray ARGS` started in the background, in a process group of its own as a shell job is,
+// with DEFORMRAY_FFMPEG set to `ffmpeg` and stderr into `err`.
+pid_t spawn_job(const std::vector<std::string>& args, const std::string& ffmpeg,
+                const std::string& err) {
+    std::vector<std::string> argv_text = {DEFORMRAY_BIN};
+    argv_text.insert(argv_text.end(), args.begin(), args.end());
     std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
+    for (std::string& a : argv_text) argv.push_back(a.data());
     argv.push_back(nullptr);
     std::vector<std::string> env_text = {"DEFORMRAY_FFMPEG=" + ffmpeg};
     for (char** e = environ; *e; ++e)
@@ -262,21 +262,49 @@ TEST_CASE("an interrupted encode leaves no movie and no temporary file", "[movie
     posix_spawn_file_actions_t files;
     posix_spawn_file_actions_init(&files);
     posix_spawn_file_actions_addopen(&files, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawnattr_t attr;
+    posix_spawnattr_init(&attr);
+    posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETPGROUP);
+    posix_spawnattr_setpgroup(&attr, 0);
     pid_t pid = -1;
-    REQUIRE(posix_spawn(&pid, DEFORMRAY_BIN, &files, nullptr, argv.data(), env.data()) == 0);
+    const int error = posix_spawn(&pid, DEFORMRAY_BIN, &files, &attr, argv.data(), env.data());
+    posix_spawnattr_destroy(&attr);
     posix_spawn_file_actions_destroy(&files);
-    // Interrupt once the encoder has started writing its temporary file.
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    while (hidden_files(d.path() / "out").empty() && std::chrono::steady_clock::now() < deadline)
-        std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    CHECK(hidden_files(d.path() / "out").size() == 1);
-    REQUIRE(::kill(pid, SIGINT) == 0);
+    REQUIRE(error == 0);
+    return pid;
+}
+
+int wait_exit_status(pid_t pid) {
     int status = 0;
     ::waitpid(pid, &status, 0);
-    INFO("stderr: " << read_text(err));
-    CHECK((WIFEXITED(status) ? WEXITSTATUS(status) : -1) == 130);
-    CHECK_THAT(read_text(err), Catch::Contains("interrupted") && Catch::Contains("no movie"));
-    CHECK(count_lines(read_text(err)) == 1);
-    CHECK(hidden_files(d.path() / "out").empty());
-    CHECK(!fs::exists(d.file("out/m.mp4")));
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+}  // namespace
+
+TEST_CASE("an interrupted encode leaves no movie and no temporary file", "[movie]") {
+    TempDir d;
+    const std::string seq = d.write("s.toml", tiny_sequence(d.file("out/f.####.png"), 40, 30));
+    REQUIRE(run_deformray(d, "render -q " + sq(seq)).code == 0);
+    // Half a movie written, then an encode that goes on: the signal comes in the middle of it.
+    const std::string ffmpeg =
+        fake_ffmpeg(d, "ffmpeg-hangs", "printf 'half a movie' > \"$out\"\nexec sleep 60\n");
+    // SIGINT to deformray alone (kill), and to its process group (Ctrl-C), which ffmpeg is in.
+    for (const bool group : {false, true}) {
+        INFO((group ? "SIGINT to the process group" : "SIGINT to deformray"));
+        const std::string err = d.file(".movie-err");
+        const pid_t pid = spawn_job({"movie", seq, "-o", d.file("out/m.mp4")}, ffmpeg, err);
+        const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+        while (hidden_files(d.path() / "out").empty() &&
+               std::chrono::steady_clock::now() < deadline)
+            std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        CHECK(hidden_files(d.path() / "out").size() == 1);
+        REQUIRE(::kill(group ? -pid : pid, SIGINT) == 0);
+        CHECK(wait_exit_status(pid) == 130);
+        INFO("stderr: " << read_text(err));
+        CHECK_THAT(read_text(err), Catch::Contains("interrupted") && Catch::Contains("no movie"));
+        CHECK(count_lines(read_text(err)) == 1);
+        CHECK(hidden_files(d.path() / "out").empty());
+        CHECK(!fs::exists(d.file("out/m.mp4")));
+    }
 }

@@ -83,7 +83,10 @@ void check_output_dirs(const FramePattern& pattern, const std::vector<int>& fram
 // --resume keeps it: it was renamed into place whole, so it is a finished encode.
 std::optional<MovieSpec> movie_to_encode(const RenderArgs& a, const SequenceSettings& s,
                                          FrameRange range, std::string& ffmpeg) {
-    if (a.movie.empty()) return std::nullopt;
+    if (a.movie.empty()) {
+        if (a.crf != -1) throw InputError("--crf: is the quality of --movie, which is not given");
+        return std::nullopt;
+    }
     if (!a.chunk.empty())
         throw InputError(
             "--movie with --chunk: a chunk is part of the frames; encode them all "

@@ -155,6 +155,9 @@ ChildRun run_captured(const std::vector<std::string>& args,
     }
     if (WIFEXITED(status)) run.status = WEXITSTATUS(status);
     if (WIFSIGNALED(status)) run.signal = WTERMSIG(status);
+    // A Ctrl-C reaches the whole process group: the program may have ended of the same signal
+    // before it was seen here.
+    if (stop_requested && stop_requested()) run.stopped = true;
     return run;
 }
 
