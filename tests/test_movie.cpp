@@ -186,12 +186,14 @@ TEST_CASE("an odd frame size is padded by one pixel for H.264 only", "[movie]") 
         return;
     }
     TempDir d;
-    const std::string seq = d.write("s.toml", tiny_sequence(d.file("f.####.png"), 41, 31));
-    const CliResult r = run_deformray(d, "render " + sq(seq) + " --movie " + sq(d.file("odd.mp4")));
+    const std::string seq = d.write("s.toml", tiny_sequence(d.file("f.####.png"), 40, 30));
+    const CliResult r = run_deformray(
+        d, "render " + sq(seq) + " --resolution 41x31 --movie " + sq(d.file("odd.mp4")));
     INFO("stderr: " << r.err);
     REQUIRE(r.code == 0);
     CHECK_THAT(r.err, Catch::Contains("41x31") && Catch::Contains("42x32"));
     expect_movie(d, d.file("odd.mp4"), kFrames, 42, 32, "12/1");
+    // movie takes the frames' size from the first frame: --resolution need not be repeated.
     REQUIRE(run_deformray(d, "movie -q " + sq(seq) + " -o " + sq(d.file("odd.webm"))).code == 0);
     expect_movie(d, d.file("odd.webm"), kFrames, 41, 31, "12/1");
 }
@@ -206,6 +208,15 @@ TEST_CASE("movie refuses missing frames, naming them, and writes nothing", "[mov
     // Frames 1 and 3 to 4 are missing: named as ranges, and counted.
     CHECK_THAT(r.err, Catch::Contains("1,3:4") && Catch::Contains("3 of 5"));
     CHECK(list_dir(d.path() / "out") == std::vector<std::string>{"f.0000.png", "f.0002.png"});
+
+    // Every frame there, but one of another size than the first.
+    REQUIRE(run_deformray(d, "render -q --resume " + sq(seq)).code == 0);
+    REQUIRE(
+        run_deformray(d, "render -q --overwrite --frames 3 --resolution 20x16 " + sq(seq)).code ==
+        0);
+    const CliResult sized = run_deformray(d, "movie " + sq(seq) + " -o " + sq(d.file("out/m.mp4")));
+    expect_one_line(sized, 5, "not 40x30 3");
+    CHECK(!fs::exists(d.file("out/m.mp4")));
 }
 
 TEST_CASE("a missing or broken ffmpeg is one line before any frame is rendered", "[movie]") {

@@ -87,6 +87,17 @@ int run_movie(const MovieArgs& a) {
     a.settings.apply(s);
     const FrameRange range = parse_frames(a.frames, s);
     const FramePattern pattern(s.pattern);
+    // Frames rendered at a --resolution of their own need not be told it again: the first frame
+    // sets the size every frame must have.
+    if (a.settings.resolution.empty() && path_exists(pattern.path(range.first))) {
+        const FrameSize size = frame_size(pattern.path(range.first));
+        s.width = size.width;
+        s.height = size.height;
+    }
+    if (!pattern.has_frame_field() && range.last > range.first)
+        throw InputError("frames pattern '" + s.pattern +
+                         "' has no frame field (#### or %04d) but " +
+                         std::to_string(range.count()) + " frames are to be encoded");
     MovieSpec spec;
     spec.path = a.output.empty() ? default_movie_path(a.sequence, pattern, range.first) : a.output;
     spec.frames = s.pattern;
@@ -150,7 +161,8 @@ Action add_movie(CLI::App& app) {
     cmd->add_option("-i,--input", a->settings.pattern,
                     "the frames' pattern, as render's -o took it (default: the sequence's)");
     cmd->add_option("--frames", a->frames, "inclusive frame range A:B (default: all)");
-    cmd->add_option("--resolution", a->settings.resolution, "image size WxH the frames must have");
+    cmd->add_option("--resolution", a->settings.resolution,
+                    "image size WxH the frames must have (default: the first frame's)");
     cmd->add_option("--crf", a->crf,
                     "quality, lower is better: .mp4 0-51 (default 18), .webm 0-63 (default 31)");
     cmd->add_flag("--overwrite", a->overwrite, "replace an existing movie");

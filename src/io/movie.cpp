@@ -214,21 +214,6 @@ void check_target(const MovieSpec& spec) {
     fs::remove(probe, ec);
 }
 
-struct FrameSize {
-    int width, height;
-};
-
-FrameSize first_frame_size(const std::string& path) {
-    auto in = OIIO::ImageInput::open(path);
-    if (!in) {
-        const std::string why = OIIO::geterror();
-        throw InputError(path + ": cannot read the frame: " + why.substr(0, why.find('\n')));
-    }
-    const FrameSize size{in->spec().width, in->spec().height};
-    in->close();
-    return size;
-}
-
 // ffmpeg's image2 demuxer reading the frames, as numbered files from the first frame on.
 std::vector<std::string> input_args(const MovieSpec& spec) {
     const FramePattern pattern(spec.frames);
@@ -269,9 +254,10 @@ std::vector<std::string> codec_args(MovieFormat format, int crf, FrameSize size)
         a.insert(a.end(), kBt709.begin(), kBt709.end());
     } else if (format == MovieFormat::webm) {
         // -b:v 0 makes libvpx's crf a constant quality rather than a bitrate cap.
-        a = {"-vf",  kToYuv, "-c:v",    "libvpx-vp9", "-crf",     std::to_string(crf),
-             "-b:v", "0",    "-row-mt", "1",          "-pix_fmt", "yuv420p",
-             "-f",   "webm"};
+        a = {"-vf", kToYuv, "-c:v", "libvpx-vp9", "-crf", std::to_string(crf), "-b:v", "0"};
+        // Row-based threading: libvpx otherwise uses one thread per tile column, few at small
+        // sizes.
+        a.insert(a.end(), {"-row-mt", "1", "-pix_fmt", "yuv420p", "-f", "webm"});
         a.insert(a.end(), kBt709.begin(), kBt709.end());
     } else {
         a = {"-filter_complex", "[0:v]split[a][b];[a]palettegen[p];[b][p]paletteuse", "-f", "gif"};
@@ -324,6 +310,17 @@ int default_crf(MovieFormat format) {
     return -1;
 }
 
+FrameSize frame_size(const std::string& path) {
+    auto in = OIIO::ImageInput::open(path);
+    if (!in) {
+        const std::string why = OIIO::geterror();
+        throw InputError(path + ": cannot read the frame: " + why.substr(0, why.find('\n')));
+    }
+    const FrameSize size{in->spec().width, in->spec().height};
+    in->close();
+    return size;
+}
+
 std::string find_ffmpeg() {
     if (const char* env = std::getenv("DEFORMRAY_FFMPEG"); env && *env) {
         if (!is_executable_file(env))
@@ -358,7 +355,7 @@ MovieResult encode_movie(const MovieSpec& spec, const std::string& ffmpeg,
                          const std::function<bool()>& stop_requested) {
     const MovieFormat format = movie_format(spec.path);
     const int crf = spec.crf >= 0 ? spec.crf : default_crf(format);
-    const FrameSize size = first_frame_size(FramePattern(spec.frames).path(spec.first));
+    const FrameSize size = frame_size(FramePattern(spec.frames).path(spec.first));
     const bool even = format == MovieFormat::mp4;
     MovieResult result{false, size.width, size.height, size.width + (even && size.width % 2),
                        size.height + (even && size.height % 2)};

@@ -37,6 +37,12 @@ std::string find_ffmpeg();
 // Returns the ffmpeg to run; throws InputError.
 std::string check_movie(const MovieSpec& spec);
 
+struct FrameSize {
+    int width = 0, height = 0;
+};
+// A frame's size from its header; InputError naming the path when it does not read.
+FrameSize frame_size(const std::string& path);
+
 struct MovieResult {
     bool stopped = false;                   // stop_requested ended the encode; no movie was written
     int frame_width = 0, frame_height = 0;  // the frames' size
