@@ -218,7 +218,7 @@ void check_target(const MovieSpec& spec) {
 std::vector<std::string> input_args(const MovieSpec& spec) {
     const FramePattern pattern(spec.frames);
     std::vector<std::string> a = {"-f", "image2", "-framerate", decimal(spec.fps)};
-    // EXR and HDR frames hold linear light; the movie wants it sRGB-encoded, as PNG frames are.
+    // EXR frames hold linear light; the movie wants it sRGB-encoded, as PNG frames are.
     const std::string ext = lower_extension(pattern.path(spec.first));
     if (ext == ".exr") a.insert(a.begin(), {"-apply_trc", "iec61966_2_1"});
     if (pattern.has_frame_field()) {
@@ -345,6 +345,9 @@ std::string find_ffmpeg() {
 std::string check_movie(const MovieSpec& spec) {
     const MovieFormat format = movie_format(spec.path);
     check_crf(format, spec.crf);
+    if (lower_extension(spec.frames) == ".hdr")
+        throw InputError(spec.frames +
+                         ": ffmpeg reads no Radiance .hdr frames; render .exr frames for a movie");
     const std::string ffmpeg = find_ffmpeg();
     check_encoder(ffmpeg, format);
     check_target(spec);
