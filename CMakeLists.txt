@@ -118,6 +118,8 @@ add_library(deformray_core
   src/io/keyframe_header.cpp
   src/io/md3_reader.cpp
   src/io/vertex_weld.cpp
+  src/io/aff_reader.cpp
+  src/io/aff_scene.cpp
   src/policy/maintained_tree.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
@@ -137,6 +139,7 @@ add_library(deformray_anim
   anim/procedural.cpp
   anim/skinning.cpp
   anim/keyframes.cpp
+  anim/tpa_deformer.cpp
 )
 target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})

@@ -8,6 +8,7 @@
 #include <map>
 #include <set>
 
+#include "io/aff_scene.h"
 #include "io/deform_spec.h"
 #include "io/frame_pattern.h"
 #include "io/mesh_io.h"
@@ -315,6 +316,7 @@ void read_instances(Fields& root, Scene& scene) {
 }  // namespace
 
 Sequence load_sequence(const std::string& path) {
+    if (lower_extension(path) == ".aff") return load_aff_sequence(path);
     check_readable_file(path, "sequence file");
     toml::table doc;
     try {
@@ -328,6 +330,7 @@ Sequence load_sequence(const std::string& path) {
     read_settings(root, seq.settings);
     // Like mesh files, a relative output pattern is relative to the sequence file.
     seq.settings.pattern = resolve(path, seq.settings.pattern).lexically_normal().string();
+    if (root.has("scene")) return load_aff_from_sequence(root, doc, path, seq.settings);
     read_camera(root.table("camera"), seq.scene.camera);
     Fields render = root.table("render");
     seq.scene.ambient = render.color("ambient", seq.scene.ambient);

@@ -1,0 +1,212 @@
+#include "io/aff_scene.h"
+
+#include <cstdio>
+#include <filesystem>
+
+#include "anim/tpa_deformer.h"
+#include "io/file_checks.h"
+
+namespace dr {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// NFF lights do not fall off with distance; deformray's point lights fall off with its square.
+// A light's intensity is set so that it gives its colour at the centre of the scene's bounds.
+float light_intensity(const glm::vec3& light, const Aabb& world) {
+    const glm::vec3 d = light - world.center();
+    return std::max(glm::dot(d, d), 1e-12f);
+}
+
+// deformray shades colour * (ambient + lights): one colour per mesh. It is the material's
+// diffuse colour, or for a material with none (BART's metals, which are all highlight) its
+// specular colour, so that metal is not black.
+glm::vec3 mesh_color(const aff::Material& m) {
+    return glm::dot(m.diffuse, glm::vec3(1)) > 0 ? m.diffuse : m.specular;
+}
+
+// BART's ambient term is the material's ambient colour times `am`; deformray's is one scene
+// ambient times the mesh colour. The scene's ambient is `am` times the materials' mean ambient
+// (per triangle), at most 0.5, so that a scene lit mostly by `am` (the kitchen's is 2.5) keeps
+// its lights' shading.
+glm::vec3 scene_ambient(const aff::File& f) {
+    glm::dvec3 sum(0);
+    double n = 0;
+    for (const aff::Mesh& m : f.meshes) {
+        sum += glm::dvec3(m.material.ambient) * double(m.triangles.size());
+        n += double(m.triangles.size());
+    }
+    for (const aff::AnimatedMesh& m : f.animated_meshes) {
+        sum += glm::dvec3(m.material.ambient) * double(m.triangles.size());
+        n += double(m.triangles.size());
+    }
+    const glm::vec3 mean = n > 0 ? glm::vec3(sum / n) : glm::vec3(1);
+    return glm::min(f.ambient * mean, glm::vec3(0.5f));
+}
+
+std::string mesh_name(const aff::Location& where) {
+    return fs::path(where.file).filename().string() + ":" + std::to_string(where.line);
+}
+
+MeshObject mesh_object(const aff::Mesh& m) {
+    MeshObject obj;
+    obj.name = mesh_name(m.where);
+    obj.mesh.rest = m.positions;
+    obj.mesh.indices = m.triangles;
+    obj.mesh.current = obj.mesh.rest;
+    obj.color = mesh_color(m.material);
+    obj.smooth = m.smooth;
+    prepare_mesh_object(obj);
+    return obj;
+}
+
+// A mesh of tpa triangles: every triangle owns its three vertices, posed at the scene's time 0.
+MeshObject animated_mesh_object(const aff::AnimatedMesh& m, float time_offset) {
+    anim::TriangleKeys keys;
+    MeshObject obj;
+    obj.name = mesh_name(m.where);
+    for (const aff::AnimatedTriangle& tri : m.triangles) {
+        std::vector<float> times(tri.times);
+        for (float& t : times) t -= time_offset;
+        keys.add(times, tri.corners);
+    }
+    for (size_t i = 0; i < m.triangles.size(); ++i) {
+        const std::array<glm::vec3, 3> c = keys.at(i, 0.f);
+        const uint32_t b = uint32_t(3 * i);
+        obj.mesh.rest.insert(obj.mesh.rest.end(), c.begin(), c.end());
+        obj.mesh.indices.push_back({b, b + 1, b + 2});
+    }
+    obj.mesh.current = obj.mesh.rest;
+    obj.color = mesh_color(m.material);
+    obj.smooth = false;
+    obj.deformers.push_back(anim::make_tpa_deformer(std::move(keys)));
+    prepare_mesh_object(obj);
+    return obj;
+}
+
+void set_settings(const aff::File& f, const AffOverrides& o, SequenceSettings& s) {
+    s = o.settings;
+    if (f.span.given) {
+        if (!o.frame_count) s.frame_count = f.span.frames;
+        if (!o.fps && f.span.frames > 1)
+            s.fps = double(f.span.frames - 1) / double(f.span.end - f.span.start);
+    }
+    if (!o.size && f.view.given) {
+        s.width = f.view.width;
+        s.height = f.view.height;
+    }
+}
+
+void set_camera(const aff::File& f, CameraSpec& cam) {
+    cam.from = f.view.from;
+    cam.at = f.view.at;
+    cam.up = f.view.up;
+    cam.fov_degrees = f.view.angle;
+    cam.aspect = 0;
+}
+
+// The world matrix of every node with keyframed nodes at rest (identity).
+std::vector<glm::mat4> static_worlds(const aff::File& f) {
+    std::vector<glm::mat4> world(f.nodes.size());
+    for (size_t i = 0; i < f.nodes.size(); ++i) {
+        const aff::Node& n = f.nodes[i];
+        const glm::mat4 local = n.animated() ? glm::mat4(1) : n.static_matrix();
+        world[i] = n.parent < 0 ? local : world[size_t(n.parent)] * local;
+    }
+    return world;
+}
+
+void add_instance(Scene& scene, uint32_t mesh, int32_t node, const std::vector<glm::mat4>& world) {
+    Instance inst;
+    inst.mesh = mesh;
+    set_transform(inst, node < 0 ? glm::mat4(1) : world[size_t(node)]);
+    scene.instances.push_back(inst);
+}
+
+void print_warnings(const aff::File& f, const std::string& path) {
+    for (const std::string& w : f.warnings)
+        std::fprintf(stderr, "warning: %s: %s\n", terminal_safe(path).c_str(),
+                     terminal_safe(w).c_str());
+}
+
+}  // namespace
+
+Sequence aff_to_sequence(const aff::File& f, const AffOverrides& o) {
+    Sequence seq;
+    set_settings(f, o, seq.settings);
+    Scene& scene = seq.scene;
+    set_camera(f, scene.camera);
+    scene.background = f.background;
+    scene.ambient = scene_ambient(f);
+    const float time_offset = f.span.given ? f.span.start : 0.f;
+    const std::vector<glm::mat4> world = static_worlds(f);
+    for (const aff::Mesh& m : f.meshes) {
+        if (m.triangles.empty()) continue;
+        add_instance(scene, uint32_t(scene.meshes.size()), m.node, world);
+        scene.meshes.push_back(mesh_object(m));
+    }
+    for (const aff::AnimatedMesh& m : f.animated_meshes) {
+        add_instance(scene, uint32_t(scene.meshes.size()), m.node, world);
+        scene.meshes.push_back(animated_mesh_object(m, time_offset));
+    }
+    Aabb bounds;
+    for (const Instance& inst : scene.instances)
+        for (const glm::vec3& p : scene.meshes[inst.mesh].mesh.rest)
+            bounds.grow(glm::vec3(inst.to_world * glm::vec4(p, 1.f)));
+    for (const aff::PointLight& l : f.lights) {
+        Light light;
+        light.type = Light::Type::point;
+        light.position = l.position;
+        light.color = l.color;
+        light.intensity = light_intensity(l.position, bounds);
+        scene.lights.push_back(light);
+    }
+    scene.scale = std::max(glm::length(bounds.extent()), 1e-6f);
+    return seq;
+}
+
+Sequence load_aff_sequence(const std::string& path, const AffOverrides& o) {
+    const aff::File f = aff::read_aff(path);
+    if (!f.view.given) throw InputError(terminal_safe(path) + ": the scene has no view (v)");
+    print_warnings(f, path);
+    Sequence seq = aff_to_sequence(f, o);
+    if (seq.scene.meshes.empty())
+        throw InputError(terminal_safe(path) + ": the scene has no triangles");
+    seq.path = path;
+    return seq;
+}
+
+Sequence load_aff_sequence(const std::string& path) {
+    AffOverrides o;
+    o.settings.pattern = "out/frame.####.png";
+    return load_aff_sequence(path, o);
+}
+
+Sequence load_aff_from_sequence(Fields& root, const toml::table& doc,
+                                const std::string& sequence_path, const SequenceSettings& s) {
+    const std::string name = root.string("scene", "");
+    fs::path aff(name);
+    if (!aff.is_absolute()) aff = fs::path(sequence_path).parent_path() / aff;
+    const PathLookup l = look_up(aff.string());
+    if (!l.problem.empty()) root.fail("scene", "'" + aff.string() + "': " + l.problem);
+    if (!l.exists()) root.fail("scene", "'" + aff.string() + "' does not exist");
+    if (lower_extension(aff.string()) != ".aff")
+        root.fail("scene", "'" + aff.string() + "': expected an AFF file (.aff)");
+    root.finish();
+    AffOverrides o;
+    o.settings = s;
+    const auto given = [&](const char* table, const char* key) {
+        const toml::table* t = doc[table].as_table();
+        return t && t->contains(key);
+    };
+    o.frame_count = given("frames", "count");
+    o.first_frame = given("frames", "start");
+    o.fps = given("frames", "fps");
+    o.size = given("output", "width") || given("output", "height");
+    Sequence seq = load_aff_sequence(aff.string(), o);
+    seq.path = sequence_path;
+    return seq;
+}
+
+}  // namespace dr
