@@ -140,6 +140,8 @@ add_library(deformray_anim
   anim/skinning.cpp
   anim/keyframes.cpp
   anim/tpa_deformer.cpp
+  anim/curve.cpp
+  anim/motion.cpp
 )
 target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})
