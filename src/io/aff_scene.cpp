@@ -3,6 +3,11 @@
 #include <cstdio>
 #include <filesystem>
 
+#include <algorithm>
+#include <glm/gtc/matrix_transform.hpp>
+#include <map>
+
+#include "anim/motion.h"
 #include "anim/tpa_deformer.h"
 #include "io/file_checks.h"
 
@@ -106,20 +111,122 @@ void set_camera(const aff::File& f, CameraSpec& cam) {
     cam.aspect = 0;
 }
 
-// The world matrix of every node with keyframed nodes at rest (identity).
-std::vector<glm::mat4> static_worlds(const aff::File& f) {
-    std::vector<glm::mat4> world(f.nodes.size());
-    for (size_t i = 0; i < f.nodes.size(); ++i) {
-        const aff::Node& n = f.nodes[i];
-        const glm::mat4 local = n.animated() ? glm::mat4(1) : n.static_matrix();
-        world[i] = n.parent < 0 ? local : world[size_t(n.parent)] * local;
+// One channel of a KeyBlock as the shared Kochanek-Bartels curve, its times moved so that the
+// scene's time 0 is the file's START; [lo, hi] is where BART defines it (keys 1 .. n-2).
+template <class Keys>
+struct Channel {
+    Keys keys;
+    float lo = 0, hi = 0;
+    float clamp(float t) const { return std::clamp(t, lo, hi); }
+};
+
+template <class Keys>
+void set_range(Channel<Keys>& c, const std::vector<aff::TcbKey>& k, float offset) {
+    c.lo = aff::first_used_time(k) - offset;
+    c.hi = aff::last_used_time(k) - offset;
+    c.keys.interpolation = anim::Interpolation::kochanek_bartels;
+    for (const aff::TcbKey& key : k) {
+        c.keys.times.push_back(key.time - offset);
+        c.keys.tcb.push_back({key.tension, key.continuity, key.bias});
     }
-    return world;
+}
+
+Channel<anim::Keys<glm::vec3>> vec_channel(const std::vector<aff::TcbKey>& k, float offset) {
+    Channel<anim::Keys<glm::vec3>> c;
+    if (k.empty()) return c;
+    set_range(c, k, offset);
+    for (const aff::TcbKey& key : k) c.keys.values.push_back(key.value);
+    return c;
+}
+
+Channel<anim::RotationKeys> rot_channel(const std::vector<aff::TcbKey>& k, float offset) {
+    Channel<anim::RotationKeys> c;
+    if (k.empty()) return c;
+    set_range(c, k, offset);
+    for (const aff::TcbKey& key : k)
+        c.keys.values.push_back(
+            glm::angleAxis(glm::radians(key.degrees), glm::normalize(key.value)));
+    return c;
+}
+
+// BART's animated transform: translate * rotate * scale, each channel a Kochanek-Bartels spline
+// held at its value at key 1 before it and at key n-2 after it; a missing channel is identity.
+class BartMotion final : public anim::TransformMotion {
+  public:
+    BartMotion(const aff::KeyBlock& k, float offset, bool with_scale)
+        : t_(vec_channel(k.transl, offset)), r_(rot_channel(k.rot, offset)) {
+        if (with_scale) s_ = vec_channel(k.scale, offset);
+    }
+    glm::mat4 at(float t) const override {
+        const glm::vec3 tr = t_.keys.empty() ? glm::vec3(0) : t_.keys.at(t_.clamp(t));
+        const glm::quat ro = r_.keys.empty() ? glm::quat(1, 0, 0, 0) : r_.keys.at(r_.clamp(t));
+        const glm::vec3 sc = s_.keys.empty() ? glm::vec3(1) : s_.keys.at(s_.clamp(t));
+        return anim::trs_matrix(tr, ro, sc);
+    }
+
+  private:
+    Channel<anim::Keys<glm::vec3>> t_;
+    Channel<anim::RotationKeys> r_;
+    Channel<anim::Keys<glm::vec3>> s_;
+};
+
+class FixedMotion final : public anim::TransformMotion {
+  public:
+    explicit FixedMotion(const glm::mat4& m) : m_(m) {}
+    glm::mat4 at(float) const override { return m_; }
+
+  private:
+    glm::mat4 m_;
+};
+
+const aff::KeyBlock* find_keys(const aff::File& f, const std::string& name) {
+    for (const aff::KeyBlock& k : f.keys)
+        if (k.name == name) return &k;
+    return nullptr;
+}
+
+// One scene node per xs/x block; an x without keyframes stays the identity.
+void add_nodes(const aff::File& f, float offset, Scene& scene) {
+    for (const aff::Node& n : f.nodes) {
+        TransformNode node;
+        node.parent = n.parent;
+        if (!n.animated()) {
+            node.local = n.static_matrix();
+        } else if (const aff::KeyBlock* k = find_keys(f, n.name)) {
+            node.motion = std::make_shared<BartMotion>(*k, offset, true);
+        }
+        scene.nodes.push_back(std::move(node));
+    }
+}
+
+// BART's `k camera`: the viewer at the translation, looking along the rotation's -z with its y
+// up (scale unused). A camera with keyed translation only keeps the view's direction and up;
+// one with rotation only stays at the view's from. The view's angle stays.
+void set_camera_motion(const aff::File& f, float offset, Scene& scene) {
+    const aff::KeyBlock* k = find_keys(f, "camera");
+    if (!k || (k->transl.empty() && k->rot.empty())) return;
+    CameraMotion& m = scene.camera_motion;
+    m.base = scene.camera;
+    m.base.from = glm::vec3(0);
+    if (k->rot.empty()) {
+        m.base.at = f.view.at - f.view.from;
+    } else {
+        m.base.at = glm::vec3(0, 0, -1);
+        m.base.up = glm::vec3(0, 1, 0);
+    }
+    std::shared_ptr<const anim::TransformMotion> rig =
+        std::make_shared<BartMotion>(*k, offset, false);
+    if (k->transl.empty())
+        rig = anim::make_product_motion(
+            std::make_shared<FixedMotion>(glm::translate(glm::mat4(1), f.view.from)), rig);
+    m.rig = rig;
+    scene.camera = camera_at(scene, node_worlds(scene.nodes, 0.f), 0.f);
 }
 
 void add_instance(Scene& scene, uint32_t mesh, int32_t node, const std::vector<glm::mat4>& world) {
     Instance inst;
     inst.mesh = mesh;
+    inst.node = node;
     set_transform(inst, node < 0 ? glm::mat4(1) : world[size_t(node)]);
     scene.instances.push_back(inst);
 }
@@ -140,7 +247,9 @@ Sequence aff_to_sequence(const aff::File& f, const AffOverrides& o) {
     scene.background = f.background;
     scene.ambient = scene_ambient(f);
     const float time_offset = f.span.given ? f.span.start : 0.f;
-    const std::vector<glm::mat4> world = static_worlds(f);
+    add_nodes(f, time_offset, scene);
+    set_camera_motion(f, time_offset, scene);
+    const std::vector<glm::mat4> world = node_worlds(scene.nodes, 0.f);
     for (const aff::Mesh& m : f.meshes) {
         if (m.triangles.empty()) continue;
         add_instance(scene, uint32_t(scene.meshes.size()), m.node, world);
@@ -201,7 +310,6 @@ Sequence load_aff_from_sequence(Fields& root, const toml::table& doc,
         return t && t->contains(key);
     };
     o.frame_count = given("frames", "count");
-    o.first_frame = given("frames", "start");
     o.fps = given("frames", "fps");
     o.size = given("output", "width") || given("output", "height");
     Sequence seq = load_aff_sequence(aff.string(), o);

@@ -16,7 +16,7 @@ namespace dr {
 // What a sequence file naming an AFF scene sets; the rest comes from the AFF file.
 struct AffOverrides {
     SequenceSettings settings;  // the sequence file's settings (defaults where it says nothing)
-    bool frame_count = false, first_frame = false, fps = false, size = false;
+    bool frame_count = false, fps = false, size = false;
 };
 
 // `deformray render scene.aff`: frames, resolution and camera from the file; images go to
