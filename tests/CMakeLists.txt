@@ -35,6 +35,7 @@ add_executable(deformray_tests
   test_image_io.cpp
   test_vertex_weld.cpp
   test_temporal.cpp
+  test_aff.cpp
   test_curves.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
