@@ -10,7 +10,7 @@ seconds="${FUZZ_SECONDS:-60}"
 
 tools/checked-build.sh asan
 mkdir -p build-asan/fuzz-findings
-for target in sequence rays mesh; do
+for target in sequence rays mesh aff; do
   work="build-asan/fuzz-corpus/$target"  # new inputs go here; the seeds stay as committed
   mkdir -p "$work"
   echo "ci-fuzz: $target for $seconds s"

@@ -1,8 +1,8 @@
-# Fuzz targets for the three parsers a user feeds: sequence files, rays files, mesh files.
+# Fuzz targets for the parsers a user feeds: sequence files, rays files, mesh files, AFF scenes.
 # Always: fuzz_replay_<name>, the target with a plain main that replays the seed corpus and every
 # regression input under ctest. With -DDEFORMRAY_FUZZ=ON and clang: fuzz_<name>, the libFuzzer
 # binary (tools/ci-fuzz.sh runs each for a bounded time).
-foreach(name sequence rays mesh)
+foreach(name sequence rays mesh aff)
   add_executable(fuzz_replay_${name} fuzz_${name}.cpp replay.cpp)
   target_compile_options(fuzz_replay_${name} PRIVATE ${DR_WARNINGS})
   target_link_libraries(fuzz_replay_${name} PRIVATE deformray_core)
