@@ -120,6 +120,8 @@ add_library(deformray_core
   src/io/md3_reader.cpp
   src/io/vertex_weld.cpp
   src/io/movie.cpp
+  src/io/aff_reader.cpp
+  src/io/aff_scene.cpp
   src/policy/maintained_tree.cpp
   src/policy/policy.cpp
   src/scene/scene.cpp
@@ -139,6 +141,7 @@ add_library(deformray_anim
   anim/procedural.cpp
   anim/skinning.cpp
   anim/keyframes.cpp
+  anim/tpa_deformer.cpp
   anim/curve.cpp
   anim/motion.cpp
 )

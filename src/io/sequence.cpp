@@ -9,6 +9,7 @@
 #include <map>
 #include <set>
 
+#include "io/aff_scene.h"
 #include "io/deform_spec.h"
 #include "io/frame_pattern.h"
 #include "io/mesh_io.h"
@@ -394,6 +395,7 @@ void read_instances(Fields& root, Scene& scene, const TimeBase& tb, const GroupN
 }  // namespace
 
 Sequence load_sequence(const std::string& path) {
+    if (lower_extension(path) == ".aff") return load_aff_sequence(path);
     check_readable_file(path, "sequence file");
     toml::table doc;
     try {
@@ -407,6 +409,7 @@ Sequence load_sequence(const std::string& path) {
     read_settings(root, seq.settings);
     // Like mesh files, a relative output pattern is relative to the sequence file.
     seq.settings.pattern = resolve(path, seq.settings.pattern).lexically_normal().string();
+    if (root.has("scene")) return load_aff_from_sequence(root, doc, path, seq.settings);
     const TimeBase tb{seq.settings.first_frame, seq.settings.fps};
     const GroupNodes groups = read_groups(root, seq.scene, tb);
     read_camera(root.table("camera"), seq.scene, tb, groups);
