@@ -137,6 +137,7 @@ add_library(deformray_anim
   anim/procedural.cpp
   anim/skinning.cpp
   anim/keyframes.cpp
+  anim/morph.cpp
 )
 target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})

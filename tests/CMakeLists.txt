@@ -35,6 +35,7 @@ add_executable(deformray_tests
   test_image_io.cpp
   test_vertex_weld.cpp
   test_temporal.cpp
+  test_morph.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 # The kernels' probes are compiled as the kernels are, with each instruction set's flags.

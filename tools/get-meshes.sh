@@ -28,5 +28,9 @@ if [ -d "$models" ]; then
   for f in MD2/faerie.md2 MD2/faerie2.bmp MD2/sydney.md2 MD2/sydney.bmp X/Testwuson.X; do
     [ -f "$models/$f" ] && cp -u "$models/$f" assets/anim/
   done
+  morph=glTF2/glTF-Sample-Models/AnimatedMorphCube-glTF
+  for f in AnimatedMorphCube.gltf AnimatedMorphCube.bin; do
+    [ -f "$models/$morph/$f" ] && cp -u "$models/$morph/$f" assets/anim/
+  done
 fi
 echo "get-meshes: $(ls assets/meshes | wc -l) meshes in assets/meshes"

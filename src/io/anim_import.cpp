@@ -47,6 +47,20 @@ bool is_animation_file(const std::string& path) {
                        [&](const char* e) { return ext == e; });
 }
 
+bool has_clip_animation(const ImportedAnimation& imported) {
+    return imported.skin || imported.keyframes || imported.morph;
+}
+
+std::unique_ptr<anim::Deformer> make_clip_deformer(const ImportedAnimation& imported, int clip,
+                                                   const anim::Playback& playback) {
+    const std::vector<glm::vec3>& rest = imported.mesh.rest;
+    if (imported.morph && imported.skin)
+        return anim::make_morph_skinning(imported.morph, imported.skin, clip, playback, rest);
+    if (imported.morph) return anim::make_morph(imported.morph, clip, playback, rest);
+    if (imported.skin) return anim::make_skinning(imported.skin, clip, playback, rest);
+    return anim::make_keyframes(imported.keyframes, playback);
+}
+
 ImportedAnimation import_animation(const std::string& path, float keyframe_fps) {
     if (!(keyframe_fps > 0.f) || !std::isfinite(keyframe_fps))
         throw InputError(path + ": keyframe rate must be a positive number of frames per second");

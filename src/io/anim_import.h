@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "anim/keyframes.h"
+#include "anim/morph.h"
 #include "anim/skinning.h"
 #include "geom/mesh.h"
 
@@ -21,8 +22,19 @@ struct ImportedAnimation {
     std::shared_ptr<const anim::Skin> skin;  // joints, clips, weights; null without bones or
                                              // node animation
     std::shared_ptr<const anim::KeyframeTrack> keyframes;  // per-vertex frames; null without
-    std::vector<std::string> clip_names;                   // skeletal clips, in file order
+    // Shape keys in scene space, offsets from `mesh.rest`; null without. Its clip i and the
+    // skin's clip i are the file's animation i.
+    std::shared_ptr<const anim::Morph> morph;
+    std::vector<std::string> clip_names;  // skeletal or shape-key clips, in file order
 };
+
+// True when the file has animation that `clip` can play.
+bool has_clip_animation(const ImportedAnimation& imported);
+
+// The deformer playing clip `clip` (an index into clip_names; ignored for per-vertex frames):
+// skinning, shape keys, or both (shape keys first, then the skin moves the result).
+std::unique_ptr<anim::Deformer> make_clip_deformer(const ImportedAnimation& imported, int clip,
+                                                   const anim::Playback& playback);
 
 // True for the extensions above: files whose own animation a mesh can play.
 bool is_animation_file(const std::string& path);

@@ -161,9 +161,18 @@ class JointTable {
 
 // ---- Geometry
 
+// One placement of a file's mesh in the merged mesh: its vertices are [first, first + count).
+struct Placed {
+    unsigned mesh;
+    int node;
+    uint32_t first;
+    glm::mat4 place;
+};
+
 struct Merged {
     TriangleMesh mesh;
     std::vector<anim::VertexWeights> weights;  // filled only with a skin
+    std::vector<Placed> placed;
 };
 
 // Appends the mesh's triangles (others were dropped by SortByPType) and its positions, mapped
@@ -316,6 +325,156 @@ anim::Clip read_clip(const aiAnimation& a, size_t index, const Nodes& nodes,
     return clip;
 }
 
+// ---- Shape keys
+
+bool has_morph_targets(const aiScene& scene) {
+    for (unsigned m = 0; m < scene.mNumMeshes; ++m)
+        if (scene.mMeshes[m]->mNumAnimMeshes > 0) return true;
+    return false;
+}
+
+// Shape 0 is the rest pose, then one whole absolute shape per target of every placement, in
+// placement order (Assimp gives targets as absolute positions). Welding compares vertices in
+// every shape, so it joins only vertices that every target moves alike.
+struct TargetShapes {
+    std::vector<std::vector<glm::vec3>> shapes;
+    std::vector<uint32_t> first_target;  // per placement: the index of its first target
+    std::vector<float> default_weights;
+};
+
+std::vector<glm::vec3> target_shape(const aiMesh& m, const aiAnimMesh* am, const Placed& p,
+                                    const std::vector<glm::vec3>& rest, const std::string& path) {
+    std::vector<glm::vec3> shape = rest;
+    if (!am || !am->mVertices) return shape;  // a target of normals only moves no vertex
+    if (am->mNumVertices != m.mNumVertices)
+        throw InputError(path + ": a morph target of mesh '" + m.mName.C_Str() + "' has " +
+                         std::to_string(am->mNumVertices) + " vertices, the mesh has " +
+                         std::to_string(m.mNumVertices));
+    for (unsigned v = 0; v < m.mNumVertices; ++v) {
+        const glm::vec3 q(p.place * glm::vec4(to_glm(am->mVertices[v]), 1.f));
+        if (!finite(q))
+            throw InputError(path + ": a morph target of mesh '" + m.mName.C_Str() +
+                             "' has a non-finite vertex");
+        shape[p.first + v] = q;
+    }
+    return shape;
+}
+
+TargetShapes target_shapes(const aiScene& scene, const Merged& merged, const std::string& path) {
+    TargetShapes out;
+    out.shapes.push_back(merged.mesh.rest);
+    for (const Placed& p : merged.placed) {
+        const aiMesh& m = *scene.mMeshes[p.mesh];
+        out.first_target.push_back(uint32_t(out.default_weights.size()));
+        for (unsigned a = 0; a < m.mNumAnimMeshes; ++a) {
+            const aiAnimMesh* am = m.mAnimMeshes[a];
+            out.shapes.push_back(target_shape(m, am, p, merged.mesh.rest, path));
+            const bool keyed = am && std::isfinite(am->mWeight);
+            out.default_weights.push_back(keyed ? float(am->mWeight) : 0.f);
+        }
+    }
+    return out;
+}
+
+// Each welded target as its offsets from the rest shape, where it has any.
+std::vector<anim::MorphTarget> target_offsets(const std::vector<std::vector<glm::vec3>>& shapes) {
+    std::vector<anim::MorphTarget> out(shapes.size() - 1);
+    for (size_t i = 1; i < shapes.size(); ++i)
+        for (size_t v = 0; v < shapes[0].size(); ++v) {
+            const glm::vec3 d = shapes[i][v] - shapes[0][v];
+            if (d == glm::vec3(0)) continue;
+            out[i - 1].vertices.push_back(uint32_t(v));
+            out[i - 1].offsets.push_back(d);
+        }
+    return out;
+}
+
+// Assimp 5.2 reads a glTF CUBICSPLINE weight sampler of n targets as 3n - 2 values per key,
+// starting one past the key's in-tangents: the key's own weights are values n - 1 ... 2n - 2.
+// Its tangents are partly lost, so such keys interpolate linearly between the key weights.
+bool cubic_layout(const aiMeshMorphAnim& ma, unsigned n) {
+    if (n < 2 || ma.mNumKeys == 0) return false;
+    for (unsigned k = 0; k < ma.mNumKeys; ++k)
+        if (ma.mKeys[k].mNumValuesAndWeights != 3 * n - 2) return false;
+    return true;
+}
+
+// The weights of one placement's n targets, first..first+n-1, as one key-major track. A target
+// a key leaves out keeps its default weight at that key.
+anim::WeightTrack read_weight_track(const aiMeshMorphAnim& ma, uint32_t first, unsigned n,
+                                    const std::vector<float>& defaults, double tps,
+                                    const std::string& where) {
+    anim::WeightTrack track;
+    for (unsigned j = 0; j < n; ++j) track.targets.push_back(first + j);
+    std::vector<unsigned> order(ma.mNumKeys);
+    std::iota(order.begin(), order.end(), 0u);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](unsigned a, unsigned b) { return ma.mKeys[a].mTime < ma.mKeys[b].mTime; });
+    const bool cubic = cubic_layout(ma, n);
+    for (unsigned k : order) {
+        const aiMeshMorphKey& key = ma.mKeys[k];
+        const float t = float(key.mTime / tps);
+        if (!std::isfinite(t)) throw InputError(where + " has a non-finite key time");
+        track.times.push_back(t);
+        const size_t at = track.values.size();
+        track.values.insert(track.values.end(), defaults.begin() + first,
+                            defaults.begin() + first + n);
+        if (!key.mWeights || (!cubic && !key.mValues)) continue;
+        for (unsigned i = 0; i < key.mNumValuesAndWeights; ++i) {
+            if (cubic && (i + 1 < n || i + 1 >= 2 * n)) continue;  // a tangent
+            const unsigned j = cubic ? i + 1 - n : key.mValues[i];
+            if (j >= n) continue;
+            const float w = float(key.mWeights[i]);
+            if (!std::isfinite(w)) throw InputError(where + " has a non-finite weight");
+            track.values[at + j] = w;
+        }
+    }
+    return track;
+}
+
+anim::MorphClip read_morph_clip(const aiAnimation& a, size_t index, const aiScene& scene,
+                                const Nodes& nodes, const std::vector<Placed>& placed,
+                                const TargetShapes& targets, const std::string& path) {
+    anim::MorphClip clip;
+    clip.name = a.mName.length > 0 ? a.mName.C_Str() : std::to_string(index);
+    const double tps =
+        a.mTicksPerSecond > 0 && std::isfinite(a.mTicksPerSecond) ? a.mTicksPerSecond : 25.0;
+    double last = std::isfinite(a.mDuration) ? std::max(0.0, a.mDuration / tps) : 0.0;
+    const std::string where = path + ": clip '" + clip.name + "'";
+    for (unsigned c = 0; c < a.mNumMorphMeshChannels; ++c) {
+        const aiMeshMorphAnim* ma = a.mMorphMeshChannels[c];
+        if (!ma || !ma->mKeys) continue;
+        // The channel names the node whose meshes' weights it keys.
+        for (size_t p = 0; p < placed.size(); ++p) {
+            const unsigned n = scene.mMeshes[placed[p].mesh]->mNumAnimMeshes;
+            if (n == 0 || nodes.node[size_t(placed[p].node)]->mName != ma->mName) continue;
+            clip.tracks.push_back(read_weight_track(*ma, targets.first_target[p], n,
+                                                    targets.default_weights, tps, where));
+            if (!clip.tracks.back().times.empty())
+                last = std::max(last, double(clip.tracks.back().times.back()));
+        }
+    }
+    clip.duration = float(last);
+    return clip;
+}
+
+// Welds the merged mesh with its targets and returns its morph: targets, default weights and one
+// clip per animation of the file (so clip i is animation i, as the skin's clips are).
+std::shared_ptr<anim::Morph> weld_with_targets(const aiScene& scene, Merged& merged,
+                                               const std::string& path) {
+    TargetShapes targets = target_shapes(scene, merged, path);
+    weld_vertices(merged.mesh, merged.weights, &targets.shapes);
+    auto morph = std::make_shared<anim::Morph>();
+    morph->targets = target_offsets(targets.shapes);
+    morph->default_weights = targets.default_weights;
+    const Nodes nodes = flatten(scene, path);
+    for (unsigned a = 0; a < scene.mNumAnimations; ++a)
+        if (scene.mAnimations[a])
+            morph->clips.push_back(read_morph_clip(*scene.mAnimations[a], a, scene, nodes,
+                                                   merged.placed, targets, path));
+    return morph;
+}
+
 // ---- Scenes
 
 constexpr unsigned kBaseFlags = aiProcess_Triangulate | aiProcess_LimitBoneWeights |
@@ -368,8 +527,10 @@ bool needs_skin(const aiScene& scene) {
 Merged bake(const aiScene& scene, const std::string& path) {
     const Nodes nodes = flatten(scene, path);
     Merged out;
-    for (const auto& [m, node] : placements(scene, nodes))
+    for (const auto& [m, node] : placements(scene, nodes)) {
+        out.placed.push_back({m, node, uint32_t(out.mesh.rest.size()), nodes.global[size_t(node)]});
         append_geometry(*scene.mMeshes[m], nodes.global[size_t(node)], out, path);
+    }
     return out;
 }
 
@@ -385,6 +546,7 @@ Merged rig(const aiScene& scene, const std::string& path, anim::Skin& skin) {
         const aiMesh& mesh = *scene.mMeshes[m];
         const glm::mat4 place =
             mesh.HasBones() ? skinned_placement(mesh, nodes, node) : nodes.global[size_t(node)];
+        out.placed.push_back({m, node, uint32_t(out.mesh.rest.size()), place});
         append_geometry(mesh, place, out, path);
         append_weights(mesh, place, node, nodes, joints, out, path);
     }
@@ -400,19 +562,32 @@ Merged rig(const aiScene& scene, const std::string& path, anim::Skin& skin) {
 ImportedAnimation import_with_assimp(const std::string& path) {
     Assimp::Importer importer;
     configure(importer);
-    const aiScene& scene = read_scene(importer, path, kBaseFlags | aiProcess_JoinIdenticalVertices);
+    // Assimp's joining compares only the base positions; with targets, welding below joins.
+    const aiScene* read = &read_scene(importer, path, kBaseFlags);
+    const bool morphs = has_morph_targets(*read);
+    if (!morphs) read = importer.ApplyPostProcessing(aiProcess_JoinIdenticalVertices);
+    if (!read) throw InputError(path + ": Assimp cannot join its vertices");
+    const aiScene& scene = *read;
     ImportedAnimation result;
     Merged merged;
+    std::shared_ptr<anim::Skin> skin;
     if (needs_skin(scene)) {
-        auto skin = std::make_shared<anim::Skin>();
+        skin = std::make_shared<anim::Skin>();
         merged = rig(scene, path, *skin);
-        weld_vertices(merged.mesh, merged.weights);
-        skin->weights = std::move(merged.weights);
-        for (const anim::Clip& c : skin->clips) result.clip_names.push_back(c.name);
-        result.skin = std::move(skin);
     } else {
         merged = bake(scene, path);
+    }
+    if (morphs) {
+        result.morph = weld_with_targets(scene, merged, path);
+        for (const anim::MorphClip& c : result.morph->clips) result.clip_names.push_back(c.name);
+    } else {
         weld_vertices(merged.mesh, merged.weights);
+    }
+    if (skin) {
+        skin->weights = std::move(merged.weights);
+        result.clip_names.clear();
+        for (const anim::Clip& c : skin->clips) result.clip_names.push_back(c.name);
+        result.skin = std::move(skin);
     }
     result.mesh = std::move(merged.mesh);
     return result;

@@ -162,18 +162,13 @@ int clip_index(Fields& f, const ImportedAnimation& imp) {
 
 std::unique_ptr<anim::Deformer> read_clip(Fields& f, const DeformTarget& target) {
     const ImportedAnimation* imp = target.imported;
-    if (!imp || (!imp->skin && !imp->keyframes))
+    if (!imp || !has_clip_animation(*imp))
         f.fail("type", "'clip' plays a mesh file's own animation, and this mesh's file has none");
     const anim::Playback playback = read_playback(f);
-    std::unique_ptr<anim::Deformer> d;
-    if (imp->skin) {
-        if (imp->skin->clips.empty())
-            f.fail("type", "the file has a skeleton but no animation clips");
-        d = anim::make_skinning(imp->skin, clip_index(f, *imp), playback, imp->mesh.rest);
-    } else {
-        d = anim::make_keyframes(imp->keyframes, playback);
-    }
-    return anim::then_transform(std::move(d), target.fit);
+    if (imp->clip_names.empty() && !imp->keyframes)
+        f.fail("type", "the file has a skeleton or shape keys but no animation clips");
+    const int clip = imp->keyframes ? 0 : clip_index(f, *imp);
+    return anim::then_transform(make_clip_deformer(*imp, clip, playback), target.fit);
 }
 
 bool is_explode(const Fields& f) {
