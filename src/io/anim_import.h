@@ -10,6 +10,8 @@
 #include "anim/morph.h"
 #include "anim/skinning.h"
 #include "geom/mesh.h"
+#include "io/toml_fields.h"
+#include "scene/scene.h"
 
 namespace dr {
 
@@ -44,5 +46,13 @@ bool is_animation_file(const std::string& path);
 // their own): keyframe i is at i / keyframe_fps seconds. Clips keep the file's timing (ticks
 // per second, 25 when the file gives none).
 ImportedAnimation import_animation(const std::string& path, float keyframe_fps = 10.f);
+
+// A sequence's [[meshes]] table with `scene = true` names a file (.gltf, .glb, .fbx, .dae, .x)
+// played as a scene of instances: each of its meshes becomes a mesh named "NAME/MESH", each of
+// its nodes a TransformNode (under one root node holding the `size` fit) whose motion is its
+// channel's keys in clip `clip`, and each mesh of a node an instance of that node, so the file's
+// rigid moving parts move as it animates them. Keys: name, file, scene, size, color, normals,
+// clip, rate, loop. Returns false, reading nothing else, for a table without `scene = true`.
+bool read_scene_file(Fields& f, const std::string& sequence_path, Scene& scene);
 
 }  // namespace dr

@@ -593,6 +593,123 @@ ImportedAnimation import_with_assimp(const std::string& path) {
     return result;
 }
 
+namespace {
+
+// ---- Node animation as instances
+
+void check_scene_mesh(const aiMesh& m, const std::string& path) {
+    const std::string name = m.mName.C_Str();
+    if (m.HasBones())
+        throw InputError(path + ": mesh '" + name +
+                         "' has bones; a scene of instances plays node animation only (import "
+                         "the file as one mesh to play its skin)");
+    if (m.mNumAnimMeshes > 0)
+        throw InputError(path + ": mesh '" + name +
+                         "' has shape keys; a scene of instances plays node animation only "
+                         "(import the file as one mesh to play them)");
+}
+
+TriangleMesh scene_mesh(const aiMesh& m, const std::string& path) {
+    check_scene_mesh(m, path);
+    Merged one;
+    append_geometry(m, glm::mat4(1), one, path);
+    weld_vertices(one.mesh, one.weights);
+    one.mesh.current = one.mesh.rest;
+    return std::move(one.mesh);
+}
+
+// The static transform's parts, for the parts a channel leaves unkeyed.
+struct Trs {
+    glm::vec3 translate, scale;
+    glm::quat rotate;
+};
+Trs decompose(const glm::mat4& m) {
+    const glm::vec3 s(glm::length(glm::vec3(m[0])), glm::length(glm::vec3(m[1])),
+                      glm::length(glm::vec3(m[2])));
+    const bool regular = s.x > 0.f && s.y > 0.f && s.z > 0.f;
+    const glm::mat3 r =
+        regular ? glm::mat3(glm::vec3(m[0]) / s.x, glm::vec3(m[1]) / s.y, glm::vec3(m[2]) / s.z)
+                : glm::mat3(1);
+    return {glm::vec3(m[3]), s, glm::normalize(glm::quat_cast(r))};
+}
+
+template <class K, class V>
+void hold(K& keys, const V& value) {
+    keys.times = {0.f};
+    keys.values = {value};
+}
+
+// Assimp 5.2 keeps no sampler interpolation: its keys are the key values (for a glTF
+// CUBICSPLINE sampler too, without the tangents), played as linear and slerp.
+NodeChannel scene_channel(const aiNodeAnim& a, int32_t node, const glm::mat4& local, double tps,
+                          const std::string& where) {
+    const anim::Channel ch = read_channel(a, tps, where);
+    const Trs rest = decompose(local);
+    NodeChannel out;
+    out.node = node;
+    out.translate.times = ch.position_times;
+    out.translate.values = ch.positions;
+    out.scale.times = ch.scale_times;
+    out.scale.values = ch.scales;
+    out.rotate.times = ch.rotation_times;
+    out.rotate.values = ch.rotations;
+    if (out.translate.empty()) hold(out.translate, rest.translate);
+    if (out.scale.empty()) hold(out.scale, rest.scale);
+    if (out.rotate.empty()) hold(out.rotate, rest.rotate);
+    return out;
+}
+
+NodeClip scene_clip(const aiAnimation& a, size_t index, const Nodes& nodes,
+                    const std::string& path) {
+    NodeClip clip;
+    clip.name = a.mName.length > 0 ? a.mName.C_Str() : std::to_string(index);
+    const double tps =
+        a.mTicksPerSecond > 0 && std::isfinite(a.mTicksPerSecond) ? a.mTicksPerSecond : 25.0;
+    double last = std::isfinite(a.mDuration) ? std::max(0.0, a.mDuration / tps) : 0.0;
+    for (unsigned c = 0; c < a.mNumChannels; ++c) {
+        if (!a.mChannels[c]) continue;
+        const auto it = nodes.by_name.find(a.mChannels[c]->mNodeName.C_Str());
+        if (it == nodes.by_name.end()) continue;  // animates nothing that is drawn
+        clip.channels.push_back(scene_channel(
+            *a.mChannels[c], it->second, to_glm(nodes.node[size_t(it->second)]->mTransformation),
+            tps, path + ": clip '" + clip.name + "'"));
+        const NodeChannel& ch = clip.channels.back();
+        for (const auto* times : {&ch.translate.times, &ch.rotate.times, &ch.scale.times})
+            last = std::max(last, double(times->back()));
+    }
+    clip.duration = float(last);
+    return clip;
+}
+
+}  // namespace
+
+ImportedScene import_scene_with_assimp(const std::string& path) {
+    Assimp::Importer importer;
+    configure(importer);
+    const aiScene& scene = read_scene(importer, path, kBaseFlags | aiProcess_JoinIdenticalVertices);
+    const Nodes nodes = flatten(scene, path);
+    ImportedScene out;
+    std::vector<int32_t> mesh_index(scene.mNumMeshes, -1);
+    for (unsigned m = 0; m < scene.mNumMeshes; ++m) {
+        TriangleMesh mesh = scene_mesh(*scene.mMeshes[m], path);
+        if (mesh.indices.empty()) continue;  // points and lines only
+        mesh_index[m] = int32_t(out.meshes.size());
+        out.meshes.push_back(std::move(mesh));
+        const char* name = scene.mMeshes[m]->mName.C_Str();
+        out.mesh_names.push_back(*name ? name : "mesh" + std::to_string(m));
+    }
+    if (out.meshes.empty()) throw InputError(path + ": has no triangles");
+    for (size_t i = 0; i < nodes.node.size(); ++i)
+        out.nodes.push_back({nodes.node[i]->mName.C_Str(), nodes.parent[i],
+                             to_glm(nodes.node[i]->mTransformation)});
+    for (const auto& [m, node] : placements(scene, nodes))
+        if (mesh_index[m] >= 0) out.placements.push_back({uint32_t(mesh_index[m]), node});
+    for (unsigned a = 0; a < scene.mNumAnimations; ++a)
+        if (scene.mAnimations[a])
+            out.clips.push_back(scene_clip(*scene.mAnimations[a], a, nodes, path));
+    return out;
+}
+
 // Without aiProcess_JoinIdenticalVertices: it joins by one keyframe's positions and could join
 // each keyframe differently.
 KeyframeSet read_md2(const std::string& path, int frames) {

@@ -291,6 +291,7 @@ void read_instances(Fields& root, Scene& scene) {
     std::map<std::string, uint32_t> by_name;
     for (uint32_t i = 0; i < scene.meshes.size(); ++i) by_name[scene.meshes[i].name] = i;
     std::vector<bool> placed(scene.meshes.size(), false);
+    for (const Instance& inst : scene.instances) placed[inst.mesh] = true;  // a file's scene
     for (Fields& f : root.tables("instances")) {
         const std::string mesh = f.required_string("mesh");
         auto it = by_name.find(mesh);
@@ -336,6 +337,7 @@ Sequence load_sequence(const std::string& path) {
     for (Fields& l : root.tables("lights")) seq.scene.lights.push_back(read_light(std::move(l)));
     std::set<std::string> names;
     for (Fields& m : root.tables("meshes")) {
+        if (read_scene_file(m, path, seq.scene)) continue;  // scene = true: meshes and instances
         const Fields where = m;
         MeshObject obj = read_mesh(std::move(m), seq.settings, path);
         if (!names.insert(obj.name).second)
