@@ -6,21 +6,6 @@ namespace dr::anim {
 
 namespace {
 
-// Target j's weight on the track at time t.
-float track_weight(const WeightTrack& w, size_t j, float t) {
-    const size_t n = w.targets.size();
-    const KeySpan s = find_span(w.times, t);
-    const float a = w.values[s.i * n + j];
-    if (s.w == 0.f || w.interpolation == WeightInterpolation::step) return a;
-    const float b = w.values[(s.i + 1) * n + j];
-    if (w.interpolation == WeightInterpolation::linear) return a + s.w * (b - a);
-    // glTF's cubic Hermite segment: tangents are per second, so they scale by the key gap.
-    const float dt = w.times[s.i + 1] - w.times[s.i];
-    const float u = s.w, u2 = u * u, u3 = u2 * u;
-    return (2 * u3 - 3 * u2 + 1) * a + dt * (u3 - 2 * u2 + u) * w.out_tangents[s.i * n + j] +
-           (-2 * u3 + 3 * u2) * b + dt * (u3 - u2) * w.in_tangents[(s.i + 1) * n + j];
-}
-
 class MorphDeformer final : public Deformer {
   public:
     MorphDeformer(std::shared_ptr<const Morph> morph, std::shared_ptr<const Skin> skin, int clip,
@@ -65,9 +50,10 @@ class MorphDeformer final : public Deformer {
 std::vector<float> morph_weights(const Morph& morph, const MorphClip& clip, float clip_time) {
     std::vector<float> w = morph.default_weights;
     for (const WeightTrack& track : clip.tracks) {
-        if (track.times.empty()) continue;
-        for (size_t j = 0; j < track.targets.size(); ++j)
-            w[track.targets[j]] = track_weight(track, j, clip_time);
+        if (track.weights.empty()) continue;
+        const std::vector<float> v = track.weights.at(clip_time);
+        for (size_t j = 0; j < track.targets.size() && j < v.size(); ++j)
+            w[track.targets[j]] = v[j];
     }
     return w;
 }

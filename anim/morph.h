@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "anim/curve.h"
 #include "anim/deformer.h"
 #include "anim/playback.h"
 #include "anim/skinning.h"
@@ -19,16 +20,11 @@ struct MorphTarget {
     std::vector<glm::vec3> offsets;  // target - base, one per entry of `vertices`
 };
 
-enum class WeightInterpolation { step, linear, cubic_spline };
-
-// Keyed weights of some targets (those of one mesh of the file), in one clip.
+// Keyed weights of some targets (those of one mesh of the file), in one clip: every key's value
+// holds one weight per entry of `targets`.
 struct WeightTrack {
     std::vector<uint32_t> targets;  // indices into Morph::targets
-    WeightInterpolation interpolation = WeightInterpolation::linear;
-    std::vector<float> times;  // sorted clip seconds
-    // Key-major: values[k * targets.size() + j] is target j's weight at times[k]. The tangents
-    // (cubic_spline only, glTF's CUBICSPLINE) have the same layout, in weight per second.
-    std::vector<float> values, in_tangents, out_tangents;
+    Keys<std::vector<float>> weights;
 };
 
 struct MorphClip {

@@ -141,7 +141,7 @@ void check_triangle(const ImportedAnimation& a, const std::vector<glm::vec3>& go
     }
 }
 
-anim::Morph one_target_morph(anim::WeightInterpolation interpolation) {
+anim::Morph one_target_morph(anim::Interpolation interpolation) {
     anim::Morph m;
     m.targets.push_back({{0}, {glm::vec3(0, 1, 0)}});
     m.default_weights = {0.f};
@@ -149,11 +149,11 @@ anim::Morph one_target_morph(anim::WeightInterpolation interpolation) {
     clip.duration = 2.f;
     anim::WeightTrack track;
     track.targets = {0};
-    track.interpolation = interpolation;
-    track.times = {0.f, 2.f};
-    track.values = {0.f, 1.f};
-    track.in_tangents = {0.f, 0.f};
-    track.out_tangents = {0.f, 0.f};
+    track.weights.interpolation = interpolation;
+    track.weights.times = {0.f, 2.f};
+    track.weights.values = {{0.f}, {1.f}};
+    track.weights.in_tangents = {{0.f}, {0.f}};
+    track.weights.out_tangents = {{0.f}, {0.f}};
     clip.tracks.push_back(track);
     m.clips.push_back(clip);
     return m;
@@ -162,13 +162,13 @@ anim::Morph one_target_morph(anim::WeightInterpolation interpolation) {
 }  // namespace
 
 TEST_CASE("a step weight track holds each key until the next", "[morph]") {
-    const anim::Morph m = one_target_morph(anim::WeightInterpolation::step);
+    const anim::Morph m = one_target_morph(anim::Interpolation::step);
     for (float t : {0.f, 0.5f, 1.99f}) CHECK(anim::morph_weights(m, m.clips[0], t)[0] == 0.f);
     CHECK(anim::morph_weights(m, m.clips[0], 2.f)[0] == 1.f);
 }
 
 TEST_CASE("a cubic weight track with flat tangents is the smoothstep between its keys", "[morph]") {
-    const anim::Morph m = one_target_morph(anim::WeightInterpolation::cubic_spline);
+    const anim::Morph m = one_target_morph(anim::Interpolation::cubic_spline);
     for (float t : {0.f, 0.3f, 1.f, 1.7f, 2.f}) {
         const float u = t / 2.f;
         CHECK(anim::morph_weights(m, m.clips[0], t)[0] ==
@@ -177,7 +177,7 @@ TEST_CASE("a cubic weight track with flat tangents is the smoothstep between its
 }
 
 TEST_CASE("a track leaves the targets it does not key at their default weights", "[morph]") {
-    anim::Morph m = one_target_morph(anim::WeightInterpolation::linear);
+    anim::Morph m = one_target_morph(anim::Interpolation::linear);
     m.targets.push_back({{1}, {glm::vec3(1, 0, 0)}});
     m.default_weights.push_back(0.25f);
     const std::vector<glm::vec3> rest{glm::vec3(0), glm::vec3(5, 0, 0)};
@@ -188,7 +188,7 @@ TEST_CASE("a track leaves the targets it does not key at their default weights",
 }
 
 TEST_CASE("shape keys come before skinning", "[morph]") {
-    auto morph = std::make_shared<anim::Morph>(one_target_morph(anim::WeightInterpolation::linear));
+    auto morph = std::make_shared<anim::Morph>(one_target_morph(anim::Interpolation::linear));
     auto skin = std::make_shared<anim::Skin>();
     anim::Joint j;
     j.name = "root";

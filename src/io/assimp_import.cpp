@@ -415,19 +415,18 @@ anim::WeightTrack read_weight_track(const aiMeshMorphAnim& ma, uint32_t first, u
         const aiMeshMorphKey& key = ma.mKeys[k];
         const float t = float(key.mTime / tps);
         if (!std::isfinite(t)) throw InputError(where + " has a non-finite key time");
-        track.times.push_back(t);
-        const size_t at = track.values.size();
-        track.values.insert(track.values.end(), defaults.begin() + first,
-                            defaults.begin() + first + n);
-        if (!key.mWeights || (!cubic && !key.mValues)) continue;
-        for (unsigned i = 0; i < key.mNumValuesAndWeights; ++i) {
+        std::vector<float> value(defaults.begin() + first, defaults.begin() + first + n);
+        for (unsigned i = 0; key.mWeights && (cubic || key.mValues) && i < key.mNumValuesAndWeights;
+             ++i) {
             if (cubic && (i + 1 < n || i + 1 >= 2 * n)) continue;  // a tangent
             const unsigned j = cubic ? i + 1 - n : key.mValues[i];
             if (j >= n) continue;
             const float w = float(key.mWeights[i]);
             if (!std::isfinite(w)) throw InputError(where + " has a non-finite weight");
-            track.values[at + j] = w;
+            value[j] = w;
         }
+        track.weights.times.push_back(t);
+        track.weights.values.push_back(std::move(value));
     }
     return track;
 }
@@ -450,8 +449,8 @@ anim::MorphClip read_morph_clip(const aiAnimation& a, size_t index, const aiScen
             if (n == 0 || nodes.node[size_t(placed[p].node)]->mName != ma->mName) continue;
             clip.tracks.push_back(read_weight_track(*ma, targets.first_target[p], n,
                                                     targets.default_weights, tps, where));
-            if (!clip.tracks.back().times.empty())
-                last = std::max(last, double(clip.tracks.back().times.back()));
+            const std::vector<float>& times = clip.tracks.back().weights.times;
+            if (!times.empty()) last = std::max(last, double(times.back()));
         }
     }
     clip.duration = float(last);
