@@ -13,4 +13,6 @@ bake cloth-coarse cloth "$out/cloth.####.obj" "$out/cloth.0023.obj"
 bake cloth-fine cloth "$out/cloth.####.obj" "$out/cloth.0047.obj"
 bake armadillo-twisted armadillo "$out/armadillo-twisted.obj" "$out/armadillo-twisted.obj"
 bake armadillo-bent armadillo "$out/armadillo-bent.obj" "$out/armadillo-bent.obj"
+# The shape-key scene is generated whole by its source, a glTF writer.
+[ -s "$out/shapekeys.gltf" ] || python3 sequences/sources/shapekeys.py "$out/shapekeys.gltf"
 echo "bake-assets: $(ls "$out" | wc -l) files in $out"
