@@ -229,13 +229,37 @@ TEST_CASE("a glTF file's linear weight keys play its two targets", "[morph]") {
     check_triangle(a, played(a, 7.f, false), two_target_pose(0.5f, 1));
 }
 
-TEST_CASE("a glTF file's cubic-spline weight keys give the key weights at the keys", "[morph]") {
+TEST_CASE("a glTF file's step weight keys hold until the next key", "[morph]") {
+    drtest::TempDir dir;
+    const ImportedAnimation a = import_animation(write_two_targets(dir, "STEP"));
+    REQUIRE(a.morph);
+    check_triangle(a, played(a, 0.5f, false), two_target_pose(0, 0));
+    check_triangle(a, played(a, 1.f, false), two_target_pose(1, 0));
+    check_triangle(a, played(a, 1.99f, false), two_target_pose(1, 0));
+    check_triangle(a, played(a, 2.f, false), two_target_pose(0.5f, 1));
+}
+
+// glTF's cubic Hermite between keys k and k + 1, one second apart: the written in-tangents are
+// (0.25, -0.5) and out-tangents (0.75, -1.5) at every key.
+float hermite_weight(const std::vector<float>& keyed, int target, float t) {
+    const int k = std::min(int(t), 1);
+    const float s = t - float(k);
+    const float in = target == 0 ? 0.25f : -0.5f, out = target == 0 ? 0.75f : -1.5f;
+    const float p0 = keyed[size_t(2 * k + target)], p1 = keyed[size_t(2 * k + 2 + target)];
+    return (2 * s * s * s - 3 * s * s + 1) * p0 + (s * s * s - 2 * s * s + s) * out +
+           (-2 * s * s * s + 3 * s * s) * p1 + (s * s * s - s * s) * in;
+}
+
+TEST_CASE("a glTF file's cubic-spline weight keys follow the file's tangents", "[morph]") {
     drtest::TempDir dir;
     const ImportedAnimation a = import_animation(write_two_targets(dir, "CUBICSPLINE"));
     REQUIRE(a.morph);
-    check_triangle(a, played(a, 0.f, false), two_target_pose(0, 0));
-    check_triangle(a, played(a, 1.f, false), two_target_pose(1, 0));
-    check_triangle(a, played(a, 2.f, false), two_target_pose(0.5f, 1));
+    const std::vector<float> keyed{0, 0, 1, 0, 0.5f, 1};
+    for (float t : {0.f, 0.3f, 0.5f, 1.f, 1.25f, 1.5f, 1.9f, 2.f}) {
+        INFO("t = " << t);
+        check_triangle(a, played(a, t, false),
+                       two_target_pose(hermite_weight(keyed, 0, t), hermite_weight(keyed, 1, t)));
+    }
 }
 
 TEST_CASE("a glTF file with shape keys but no animation has no clip to play", "[morph]") {

@@ -13,12 +13,15 @@ namespace {
 
 // One triangle used by two nodes: "mover" translates from the origin to (4, 0, 0) over 2 s;
 // its child "spinner" sits at (0, 2, 0) in it and turns a quarter about z over the first second.
-std::string write_two_nodes(const drtest::TempDir& dir) {
+// `mover` is the mover's sampler interpolation; a cubic spline's tangents are all (1, 0, 0).
+std::string write_two_nodes(const drtest::TempDir& dir, const std::string& mover = "LINEAR") {
     drtest::GltfWriter w;
     const int pos = w.floats({1, 0, 0, 0, 1, 0, 0, 0, 1}, 3);
     const int idx = w.indices({0, 1, 2});
     const int move_t = w.floats({0, 2}, 1);
-    const int move_v = w.floats({0, 0, 0, 4, 0, 0}, 3);
+    const int move_v = mover == "CUBICSPLINE"
+                           ? w.floats({1, 0, 0, 0, 0, 0, 1, 0, 0, 1, 0, 0, 4, 0, 0, 1, 0, 0}, 3)
+                           : w.floats({0, 0, 0, 4, 0, 0}, 3);
     const int spin_t = w.floats({0, 1}, 1);
     const float h = std::sqrt(0.5f);
     const int spin_v = w.floats({0, 0, 0, 1, 0, 0, h, h}, 4);
@@ -35,8 +38,8 @@ std::string write_two_nodes(const drtest::TempDir& dir) {
                 "{\"sampler\":0,\"target\":{\"node\":0,\"path\":\"translation\"}},"
                 "{\"sampler\":1,\"target\":{\"node\":1,\"path\":\"rotation\"}}],"
                 "\"samplers\":[{\"input\":" +
-                s(move_t) + ",\"output\":" + s(move_v) + "},{\"input\":" + s(spin_t) +
-                ",\"output\":" + s(spin_v) + "}]}]");
+                s(move_t) + ",\"output\":" + s(move_v) + ",\"interpolation\":\"" + mover +
+                "\"},{\"input\":" + s(spin_t) + ",\"output\":" + s(spin_v) + "}]}]");
     return path;
 }
 
@@ -116,6 +119,34 @@ TEST_CASE("a glTF scene's node keys move its meshes as instances", "[node_anim]"
             for (int c = 0; c < 3; ++c) {
                 INFO("instance " << i << " corner " << c);
                 CHECK(glm::length(got[i][size_t(c)] - want[size_t(c)]) <= 1e-5f);
+            }
+        }
+    }
+}
+
+// The mover's x at t under its sampler: STEP holds 0 until 2 s; CUBICSPLINE is the Hermite from
+// 0 to 4 over 2 s with tangents of 1 per second, held after.
+float mover_x(const std::string& interpolation, float t) {
+    if (interpolation == "STEP") return t < 2.f ? 0.f : 4.f;
+    const float s = std::min(t, 2.f) / 2.f, dt = 2.f;
+    return (s * s * s - 2 * s * s + s) * dt + (-2 * s * s * s + 3 * s * s) * 4.f +
+           (s * s * s - s * s) * dt;
+}
+
+TEST_CASE("a glTF scene's step and cubic-spline node keys play as the file says", "[node_anim]") {
+    for (const std::string mode : {"STEP", "CUBICSPLINE"}) {
+        INFO(mode);
+        drtest::TempDir dir;
+        write_two_nodes(dir, mode);
+        const Sequence seq = load_sequence(dir.write("s.toml", sequence_text("loop = false\n")));
+        const std::vector<glm::mat4> rest = node_worlds(seq.scene.nodes, 0.f);
+        for (float t : {0.f, 0.5f, 1.f, 1.5f, 1.99f, 2.f, 3.f}) {
+            INFO("t = " << t);
+            const std::vector<glm::mat4> w = node_worlds(seq.scene.nodes, t);
+            // Every instance moves with the mover: its origin's x shift is the mover's.
+            for (const Instance& inst : seq.scene.instances) {
+                const float dx = w[size_t(inst.node)][3].x - rest[size_t(inst.node)][3].x;
+                CHECK(dx == Approx(mover_x(mode, t)).margin(1e-5));
             }
         }
     }

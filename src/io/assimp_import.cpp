@@ -12,6 +12,7 @@
 #include <optional>
 #include <unordered_map>
 
+#include "io/gltf_samplers.h"
 #include "io/vertex_weld.h"
 
 namespace dr {
@@ -433,7 +434,8 @@ anim::WeightTrack read_weight_track(const aiMeshMorphAnim& ma, uint32_t first, u
 
 anim::MorphClip read_morph_clip(const aiAnimation& a, size_t index, const aiScene& scene,
                                 const Nodes& nodes, const std::vector<Placed>& placed,
-                                const TargetShapes& targets, const std::string& path) {
+                                const TargetShapes& targets, const std::vector<GltfAnimation>& gltf,
+                                const std::string& path) {
     anim::MorphClip clip;
     clip.name = a.mName.length > 0 ? a.mName.C_Str() : std::to_string(index);
     const double tps =
@@ -449,6 +451,9 @@ anim::MorphClip read_morph_clip(const aiAnimation& a, size_t index, const aiScen
             if (n == 0 || nodes.node[size_t(placed[p].node)]->mName != ma->mName) continue;
             clip.tracks.push_back(read_weight_track(*ma, targets.first_target[p], n,
                                                     targets.default_weights, tps, where));
+            // A glTF file's own sampler, with its interpolation and tangents, where it has one.
+            const GltfChannel* g = find_gltf_channel(gltf, index, ma->mName.C_Str(), "weights");
+            if (g && g->width == int(n)) clip.tracks.back().weights = weight_keys(*g);
             const std::vector<float>& times = clip.tracks.back().weights.times;
             if (!times.empty()) last = std::max(last, double(times.back()));
         }
@@ -467,10 +472,11 @@ std::shared_ptr<anim::Morph> weld_with_targets(const aiScene& scene, Merged& mer
     morph->targets = target_offsets(targets.shapes);
     morph->default_weights = targets.default_weights;
     const Nodes nodes = flatten(scene, path);
+    const std::vector<GltfAnimation> gltf = read_gltf_animations(path);
     for (unsigned a = 0; a < scene.mNumAnimations; ++a)
         if (scene.mAnimations[a])
             morph->clips.push_back(read_morph_clip(*scene.mAnimations[a], a, scene, nodes,
-                                                   merged.placed, targets, path));
+                                                   merged.placed, targets, gltf, path));
     return morph;
 }
 
@@ -639,7 +645,8 @@ void hold(K& keys, const V& value) {
 }
 
 // Assimp 5.2 keeps no sampler interpolation: its keys are the key values (for a glTF
-// CUBICSPLINE sampler too, without the tangents), played as linear and slerp.
+// CUBICSPLINE sampler too, without the tangents), played as linear and slerp unless the glTF
+// file's own samplers replace them (use_gltf_samplers).
 NodeChannel scene_channel(const aiNodeAnim& a, int32_t node, const glm::mat4& local, double tps,
                           const std::string& where) {
     const anim::Channel ch = read_channel(a, tps, where);
@@ -658,8 +665,20 @@ NodeChannel scene_channel(const aiNodeAnim& a, int32_t node, const glm::mat4& lo
     return out;
 }
 
+// A glTF file's own samplers replace Assimp's keys where it has them: they keep their
+// interpolation and tangents.
+void use_gltf_samplers(NodeChannel& ch, const std::vector<GltfAnimation>& gltf, size_t index,
+                       const std::string& node) {
+    if (const GltfChannel* g = find_gltf_channel(gltf, index, node, "translation"))
+        if (g->width == 3) ch.translate = vec3_keys(*g);
+    if (const GltfChannel* g = find_gltf_channel(gltf, index, node, "scale"))
+        if (g->width == 3) ch.scale = vec3_keys(*g);
+    if (const GltfChannel* g = find_gltf_channel(gltf, index, node, "rotation"))
+        if (g->width == 4) ch.rotate = rotation_keys(*g);
+}
+
 NodeClip scene_clip(const aiAnimation& a, size_t index, const Nodes& nodes,
-                    const std::string& path) {
+                    const std::vector<GltfAnimation>& gltf, const std::string& path) {
     NodeClip clip;
     clip.name = a.mName.length > 0 ? a.mName.C_Str() : std::to_string(index);
     const double tps =
@@ -672,6 +691,7 @@ NodeClip scene_clip(const aiAnimation& a, size_t index, const Nodes& nodes,
         clip.channels.push_back(scene_channel(
             *a.mChannels[c], it->second, to_glm(nodes.node[size_t(it->second)]->mTransformation),
             tps, path + ": clip '" + clip.name + "'"));
+        use_gltf_samplers(clip.channels.back(), gltf, index, a.mChannels[c]->mNodeName.C_Str());
         const NodeChannel& ch = clip.channels.back();
         for (const auto* times : {&ch.translate.times, &ch.rotate.times, &ch.scale.times})
             last = std::max(last, double(times->back()));
@@ -703,9 +723,10 @@ ImportedScene import_scene_with_assimp(const std::string& path) {
                              to_glm(nodes.node[i]->mTransformation)});
     for (const auto& [m, node] : placements(scene, nodes))
         if (mesh_index[m] >= 0) out.placements.push_back({uint32_t(mesh_index[m]), node});
+    const std::vector<GltfAnimation> gltf = read_gltf_animations(path);
     for (unsigned a = 0; a < scene.mNumAnimations; ++a)
         if (scene.mAnimations[a])
-            out.clips.push_back(scene_clip(*scene.mAnimations[a], a, nodes, path));
+            out.clips.push_back(scene_clip(*scene.mAnimations[a], a, nodes, gltf, path));
     return out;
 }
 
