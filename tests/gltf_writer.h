@@ -42,6 +42,28 @@ class GltfWriter {
         std::ofstream(path, std::ios::binary) << json;
     }
 
+    // The same as a binary .glb: the JSON chunk, then the buffer as the binary chunk.
+    void write_glb(const std::string& path, const std::string& members) const {
+        std::string json = "{\"asset\":{\"version\":\"2.0\"}," + members +
+                           ",\"buffers\":[{\"byteLength\":" + std::to_string(bytes_.size()) +
+                           "}],\"bufferViews\":[" + join(views_) + "],\"accessors\":[" +
+                           join(accessors_) + "]}";
+        while (json.size() % 4) json += ' ';
+        std::string bin = bytes_;
+        while (bin.size() % 4) bin.push_back('\0');
+        std::string out = "glTF";
+        const auto u32 = [&](uint32_t v) { out.append(reinterpret_cast<const char*>(&v), 4); };
+        u32(2);
+        u32(uint32_t(12 + 8 + json.size() + 8 + bin.size()));
+        u32(uint32_t(json.size()));
+        u32(0x4E4F534Au);
+        out += json;
+        u32(uint32_t(bin.size()));
+        u32(0x004E4942u);
+        out += bin;
+        std::ofstream(path, std::ios::binary) << out;
+    }
+
   private:
     int append(const void* data, size_t n) {
         while (bytes_.size() % 4) bytes_.push_back('\0');

@@ -91,7 +91,8 @@ void check_faces(const aiMesh& m, const std::vector<glm::vec3>& expected,
 // Two targets on a triangle: target 0 lifts corner 0 by (0, 0, 1), target 1 corner 1 by
 // (0, 0, 2); keys at 0, 1, 2 s of weights (0, 0), (1, 0), (0.5, 1). The node is moved by
 // (3, 0, 0).
-std::string write_two_targets(const drtest::TempDir& dir, const std::string& interpolation) {
+std::string write_two_targets(const drtest::TempDir& dir, const std::string& interpolation,
+                              bool binary = false) {
     drtest::GltfWriter w;
     const int pos = w.floats({0, 0, 0, 1, 0, 0, 0, 1, 0}, 3);
     const int t0 = w.floats({0, 0, 1, 0, 0, 0, 0, 0, 0}, 3);
@@ -109,19 +110,23 @@ std::string write_two_targets(const drtest::TempDir& dir, const std::string& int
     }
     const int out = w.floats(weights, 1);
     const int idx = w.indices({0, 1, 2});
-    const std::string path = dir.file("two-targets-" + interpolation + ".gltf");
-    w.write(path,
-            "\"scene\":0,\"scenes\":[{\"nodes\":[0]}],"
-            "\"nodes\":[{\"mesh\":0,\"name\":\"lift\",\"translation\":[3,0,0]}],"
-            "\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":" +
-                std::to_string(pos) + "},\"indices\":" + std::to_string(idx) +
-                ",\"targets\":[{\"POSITION\":" + std::to_string(t0) +
-                "},{\"POSITION\":" + std::to_string(t1) +
-                "}]}]}],"
-                "\"animations\":[{\"name\":\"lift\",\"channels\":[{\"sampler\":0,\"target\":"
-                "{\"node\":0,\"path\":\"weights\"}}],\"samplers\":[{\"input\":" +
-                std::to_string(times) + ",\"output\":" + std::to_string(out) +
-                ",\"interpolation\":\"" + interpolation + "\"}]}]");
+    const std::string path = dir.file("two-targets-" + interpolation + (binary ? ".glb" : ".gltf"));
+    const std::string members =
+        "\"scene\":0,\"scenes\":[{\"nodes\":[0]}],"
+        "\"nodes\":[{\"mesh\":0,\"name\":\"lift\",\"translation\":[3,0,0]}],"
+        "\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":" +
+        std::to_string(pos) + "},\"indices\":" + std::to_string(idx) +
+        ",\"targets\":[{\"POSITION\":" + std::to_string(t0) +
+        "},{\"POSITION\":" + std::to_string(t1) +
+        "}]}]}],"
+        "\"animations\":[{\"name\":\"lift\",\"channels\":[{\"sampler\":0,\"target\":"
+        "{\"node\":0,\"path\":\"weights\"}}],\"samplers\":[{\"input\":" +
+        std::to_string(times) + ",\"output\":" + std::to_string(out) + ",\"interpolation\":\"" +
+        interpolation + "\"}]}]";
+    if (binary)
+        w.write_glb(path, members);
+    else
+        w.write(path, members);
     return path;
 }
 
@@ -231,7 +236,9 @@ TEST_CASE("a glTF file's linear weight keys play its two targets", "[morph]") {
 
 TEST_CASE("a glTF file's step weight keys hold until the next key", "[morph]") {
     drtest::TempDir dir;
-    const ImportedAnimation a = import_animation(write_two_targets(dir, "STEP"));
+    const bool binary = GENERATE(false, true);
+    INFO((binary ? ".glb" : ".gltf"));
+    const ImportedAnimation a = import_animation(write_two_targets(dir, "STEP", binary));
     REQUIRE(a.morph);
     check_triangle(a, played(a, 0.5f, false), two_target_pose(0, 0));
     check_triangle(a, played(a, 1.f, false), two_target_pose(1, 0));
@@ -277,6 +284,26 @@ TEST_CASE("a glTF file with shape keys but no animation has no clip to play", "[
     REQUIRE(a.morph);
     CHECK(a.clip_names.empty());
     CHECK(a.morph->default_weights == std::vector<float>{0.5f});
+}
+
+TEST_CASE("a glTF file whose animation reaches past its buffer is refused in one line", "[morph]") {
+    drtest::TempDir dir;
+    const std::string path = write_two_targets(dir, "STEP");
+    std::string text = drtest::read_text(path);
+    // The key times' accessor (index 3) claims more keys than its view holds.
+    const std::string key = "\"count\":3,\"type\":\"SCALAR\",\"min\"";
+    const size_t at = text.find(key);
+    REQUIRE(at != std::string::npos);
+    text.replace(at, key.size(), "\"count\":300,\"type\":\"SCALAR\",\"min\"");
+    const std::string bad = dir.write("bad.gltf", text);
+    try {
+        (void)import_animation(bad);
+        FAIL("accepted");
+    } catch (const InputError& e) {
+        const std::string what = e.what();
+        CHECK(what.find(bad) != std::string::npos);
+        CHECK(what.find('\n') == std::string::npos);
+    }
 }
 
 TEST_CASE("AnimatedMorphCube plays its file's targets and weights", "[morph]") {

@@ -453,8 +453,10 @@ std::vector<GltfAnimation> read_gltf_animations(const std::string& path) {
     GltfFile file;
     if (bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0)
         file = split_glb(bytes, path);
-    else
-        file.json = JsonParser(bytes, path).document();
+    else  // past a byte-order mark, which Assimp also skips
+        file.json =
+            JsonParser(bytes.compare(0, 3, "\xEF\xBB\xBF") == 0 ? bytes.substr(3) : bytes, path)
+                .document();
     const Json* asset = file.json.get("asset");
     const Json* version = asset ? asset->get("version") : nullptr;
     if (!version || version->text.rfind("2", 0) != 0) return {};
