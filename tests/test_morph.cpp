@@ -91,8 +91,9 @@ void check_faces(const aiMesh& m, const std::vector<glm::vec3>& expected,
 // Two targets on a triangle: target 0 lifts corner 0 by (0, 0, 1), target 1 corner 1 by
 // (0, 0, 2); keys at 0, 1, 2 s of weights (0, 0), (1, 0), (0.5, 1). The node is moved by
 // (3, 0, 0).
+// With `moving`, a second channel moves the node from (3, 0, 0) to (3, 0, 4) over 2 s.
 std::string write_two_targets(const drtest::TempDir& dir, const std::string& interpolation,
-                              bool binary = false) {
+                              bool binary = false, bool moving = false) {
     drtest::GltfWriter w;
     const int pos = w.floats({0, 0, 0, 1, 0, 0, 0, 1, 0}, 3);
     const int t0 = w.floats({0, 0, 1, 0, 0, 0, 0, 0, 0}, 3);
@@ -110,7 +111,15 @@ std::string write_two_targets(const drtest::TempDir& dir, const std::string& int
     }
     const int out = w.floats(weights, 1);
     const int idx = w.indices({0, 1, 2});
-    const std::string path = dir.file("two-targets-" + interpolation + (binary ? ".glb" : ".gltf"));
+    const int move_t = w.floats({0, 2}, 1);
+    const int move_v = w.floats({3, 0, 0, 3, 0, 4}, 3);
+    const std::string move_channel =
+        moving ? ",{\"sampler\":1,\"target\":{\"node\":0,\"path\":\"translation\"}}" : "";
+    const std::string move_sampler = moving ? ",{\"input\":" + std::to_string(move_t) +
+                                                  ",\"output\":" + std::to_string(move_v) + "}"
+                                            : "";
+    const std::string path = dir.file("two-targets-" + interpolation + (moving ? "-moving" : "") +
+                                      (binary ? ".glb" : ".gltf"));
     const std::string members =
         "\"scene\":0,\"scenes\":[{\"nodes\":[0]}],"
         "\"nodes\":[{\"mesh\":0,\"name\":\"lift\",\"translation\":[3,0,0]}],"
@@ -120,9 +129,10 @@ std::string write_two_targets(const drtest::TempDir& dir, const std::string& int
         "},{\"POSITION\":" + std::to_string(t1) +
         "}]}]}],"
         "\"animations\":[{\"name\":\"lift\",\"channels\":[{\"sampler\":0,\"target\":"
-        "{\"node\":0,\"path\":\"weights\"}}],\"samplers\":[{\"input\":" +
-        std::to_string(times) + ",\"output\":" + std::to_string(out) + ",\"interpolation\":\"" +
-        interpolation + "\"}]}]";
+        "{\"node\":0,\"path\":\"weights\"}}" +
+        move_channel + "],\"samplers\":[{\"input\":" + std::to_string(times) +
+        ",\"output\":" + std::to_string(out) + ",\"interpolation\":\"" + interpolation + "\"}" +
+        move_sampler + "]}]";
     if (binary)
         w.write_glb(path, members);
     else
@@ -266,6 +276,20 @@ TEST_CASE("a glTF file's cubic-spline weight keys follow the file's tangents", "
         INFO("t = " << t);
         check_triangle(a, played(a, t, false),
                        two_target_pose(hermite_weight(keyed, 0, t), hermite_weight(keyed, 1, t)));
+    }
+}
+
+TEST_CASE("a glTF file's shape keys and node motion combine, shape keys first", "[morph]") {
+    drtest::TempDir dir;
+    const ImportedAnimation a = import_animation(write_two_targets(dir, "LINEAR", false, true));
+    REQUIRE(a.morph);
+    REQUIRE(a.skin);  // the node's motion, played as a rigid joint
+    for (float t : {0.f, 0.5f, 1.f, 1.5f, 2.f}) {
+        INFO("t = " << t);
+        const float w0 = t <= 1.f ? t : 1.f - 0.5f * (t - 1.f), w1 = t <= 1.f ? 0.f : t - 1.f;
+        std::vector<glm::vec3> want = two_target_pose(w0, w1);
+        for (glm::vec3& p : want) p.z += 2.f * t;
+        check_triangle(a, played(a, t, false), want);
     }
 }
 
