@@ -145,6 +145,53 @@ ImportedAnimation import_animation(const std::string& path, float keyframe_fps) 
     }
 }
 
+namespace {
+
+ImportedScene import_scene_file(Fields& f, const std::string& sequence_path) {
+    std::filesystem::path path(f.string("file", ""));
+    if (path.is_relative()) path = std::filesystem::path(sequence_path).parent_path() / path;
+    try {
+        check_readable_file(path.string(), "scene file");
+        return import_scene_with_assimp(path.string());
+    } catch (const InputError& e) {
+        f.fail("file", e.what());
+    } catch (const std::bad_alloc&) {
+        f.fail("file", path.string() + ": too large to import (out of memory)");
+    }
+}
+
+// The file's meshes as "NAME/MESH", meshes of one name told apart by number.
+void add_scene_meshes(ImportedScene& imported, const std::string& name, const glm::vec3& color,
+                      bool smooth, Scene& scene) {
+    for (size_t m = 0; m < imported.meshes.size(); ++m) {
+        MeshObject obj;
+        obj.name = name + "/" + imported.mesh_names[m];
+        if (std::find(imported.mesh_names.begin(), imported.mesh_names.begin() + ptrdiff_t(m),
+                      imported.mesh_names[m]) != imported.mesh_names.begin() + ptrdiff_t(m))
+            obj.name += "#" + std::to_string(m);
+        obj.mesh = std::move(imported.meshes[m]);
+        obj.color = color;
+        obj.smooth = smooth;
+        prepare_mesh_object(obj);
+        scene.meshes.push_back(std::move(obj));
+    }
+}
+
+// One instance per mesh of a node, placed where the nodes are at t = 0.
+void add_scene_instances(const ImportedScene& imported, uint32_t mesh_base, int32_t node_base,
+                         Scene& scene) {
+    const std::vector<glm::mat4> worlds = node_worlds(scene.nodes, 0.f);
+    for (const auto& [mesh, node] : imported.placements) {
+        Instance inst;
+        inst.mesh = mesh_base + mesh;
+        inst.node = node_base + 1 + node;
+        set_transform(inst, worlds[size_t(inst.node)]);
+        scene.instances.push_back(inst);
+    }
+}
+
+}  // namespace
+
 bool read_scene_file(Fields& f, const std::string& sequence_path, Scene& scene) {
     if (!f.has("scene") || !f.boolean("scene", false)) return false;
     const std::string name = f.required_string("name");
@@ -152,17 +199,7 @@ bool read_scene_file(Fields& f, const std::string& sequence_path, Scene& scene) 
     for (const char* key :
          {"deform", "subdivide", "box", "icosphere", "torus", "plane", "sequence"})
         if (f.has(key)) f.fail(key, "cannot be used with scene = true");
-    std::filesystem::path path(f.string("file", ""));
-    if (path.is_relative()) path = std::filesystem::path(sequence_path).parent_path() / path;
-    ImportedScene imported;
-    try {
-        check_readable_file(path.string(), "scene file");
-        imported = import_scene_with_assimp(path.string());
-    } catch (const InputError& e) {
-        f.fail("file", e.what());
-    } catch (const std::bad_alloc&) {
-        f.fail("file", path.string() + ": too large to import (out of memory)");
-    }
+    ImportedScene imported = import_scene_file(f, sequence_path);
     anim::Playback playback;
     playback.rate = float(f.number("rate", 1, -kBig, kBig));
     playback.loop = f.boolean("loop", true);
@@ -174,37 +211,17 @@ bool read_scene_file(Fields& f, const std::string& sequence_path, Scene& scene) 
         fit = fit_scene(imported, {first.begin() + 1, first.end()},
                         float(f.number("size", 1, 1e-9, kBig)));
     }
-    const int32_t base = int32_t(scene.nodes.size());
-    const std::vector<TransformNode> nodes = scene_nodes(imported, clip, playback, fit, base);
     const glm::vec3 color = f.color("color", glm::vec3(0.8f));
     const std::string normals = f.string("normals", "smooth");
     if (normals != "smooth" && normals != "face")
         f.fail("normals", "expected \"smooth\" or \"face\"");
     f.finish();
+    const int32_t node_base = int32_t(scene.nodes.size());
+    const std::vector<TransformNode> nodes = scene_nodes(imported, clip, playback, fit, node_base);
     scene.nodes.insert(scene.nodes.end(), nodes.begin(), nodes.end());
-    const std::vector<glm::mat4> worlds = node_worlds(scene.nodes, 0.f);
     const uint32_t mesh_base = uint32_t(scene.meshes.size());
-    for (size_t m = 0; m < imported.meshes.size(); ++m) {
-        MeshObject obj;
-        obj.name = name + "/" + imported.mesh_names[m];
-        for (size_t k = 0; k < m; ++k)  // meshes of one name are told apart by number
-            if (imported.mesh_names[k] == imported.mesh_names[m]) {
-                obj.name += "#" + std::to_string(m);
-                break;
-            }
-        obj.mesh = std::move(imported.meshes[m]);
-        obj.color = color;
-        obj.smooth = normals == "smooth";
-        prepare_mesh_object(obj);
-        scene.meshes.push_back(std::move(obj));
-    }
-    for (const auto& [mesh, node] : imported.placements) {
-        Instance inst;
-        inst.mesh = mesh_base + mesh;
-        inst.node = base + 1 + node;
-        set_transform(inst, worlds[size_t(inst.node)]);
-        scene.instances.push_back(inst);
-    }
+    add_scene_meshes(imported, name, color, normals == "smooth", scene);
+    add_scene_instances(imported, mesh_base, node_base, scene);
     return true;
 }
 

@@ -1,7 +1,8 @@
 #pragma once
-// Recorded animation: skinned characters with skeletal clips (.x, .fbx, .gltf, .glb, .dae) and
-// per-vertex keyframed characters (.md2, .md3). Assimp reads all but MD3 (io/assimp_import.h),
-// which has a reader of its own (io/md3_reader.h); both kinds are welded (io/vertex_weld.h).
+// Recorded animation: skinned characters with skeletal clips and shape keys (.x, .fbx, .gltf,
+// .glb, .dae), per-vertex keyframed characters (.md2, .md3), and scenes of rigid parts moved by
+// their nodes. Assimp reads all but MD3 (io/assimp_import.h), which has a reader of its own
+// (io/md3_reader.h); both kinds are welded (io/vertex_weld.h).
 #include <memory>
 #include <string>
 #include <vector>

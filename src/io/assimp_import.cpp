@@ -162,7 +162,7 @@ class JointTable {
 
 // ---- Geometry
 
-// One placement of a file's mesh in the merged mesh: its vertices are [first, first + count).
+// One placement of a file's mesh in the merged mesh: its vertices start at `first`, in order.
 struct Placed {
     unsigned mesh;
     int node;
@@ -370,8 +370,8 @@ TargetShapes target_shapes(const aiScene& scene, const Merged& merged, const std
         for (unsigned a = 0; a < m.mNumAnimMeshes; ++a) {
             const aiAnimMesh* am = m.mAnimMeshes[a];
             out.shapes.push_back(target_shape(m, am, p, merged.mesh.rest, path));
-            const bool keyed = am && std::isfinite(am->mWeight);
-            out.default_weights.push_back(keyed ? float(am->mWeight) : 0.f);
+            const bool usable = am && std::isfinite(am->mWeight);
+            out.default_weights.push_back(usable ? float(am->mWeight) : 0.f);
         }
     }
     return out;
@@ -392,7 +392,8 @@ std::vector<anim::MorphTarget> target_offsets(const std::vector<std::vector<glm:
 
 // Assimp 5.2 reads a glTF CUBICSPLINE weight sampler of n targets as 3n - 2 values per key,
 // starting one past the key's in-tangents: the key's own weights are values n - 1 ... 2n - 2.
-// Its tangents are partly lost, so such keys interpolate linearly between the key weights.
+// Its tangents are partly lost, so where the file's own sampler cannot be read (gltf_samplers.h)
+// such keys interpolate linearly between the key weights.
 bool cubic_layout(const aiMeshMorphAnim& ma, unsigned n) {
     if (n < 2 || ma.mNumKeys == 0) return false;
     for (unsigned k = 0; k < ma.mNumKeys; ++k)
@@ -400,8 +401,8 @@ bool cubic_layout(const aiMeshMorphAnim& ma, unsigned n) {
     return true;
 }
 
-// The weights of one placement's n targets, first..first+n-1, as one key-major track. A target
-// a key leaves out keeps its default weight at that key.
+// The weights of one placement's n targets, first..first+n-1, as one track of weight vectors. A
+// target a key leaves out keeps its default weight at that key.
 anim::WeightTrack read_weight_track(const aiMeshMorphAnim& ma, uint32_t first, unsigned n,
                                     const std::vector<float>& defaults, double tps,
                                     const std::string& where) {
