@@ -116,6 +116,7 @@ add_library(deformray_core
   src/io/stats.cpp
   src/io/anim_import.cpp
   src/io/assimp_import.cpp
+  src/io/gltf_samplers.cpp
   src/io/keyframe_header.cpp
   src/io/md3_reader.cpp
   src/io/vertex_weld.cpp
@@ -144,6 +145,7 @@ add_library(deformray_anim
   anim/tpa_deformer.cpp
   anim/curve.cpp
   anim/motion.cpp
+  anim/morph.cpp
 )
 target_include_directories(deformray_anim PUBLIC .)
 target_compile_options(deformray_anim PRIVATE ${DR_WARNINGS})

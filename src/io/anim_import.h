@@ -1,14 +1,18 @@
 #pragma once
-// Recorded animation: skinned characters with skeletal clips (.x, .fbx, .gltf, .glb, .dae) and
-// per-vertex keyframed characters (.md2, .md3). Assimp reads all but MD3 (io/assimp_import.h),
-// which has a reader of its own (io/md3_reader.h); both kinds are welded (io/vertex_weld.h).
+// Recorded animation: skinned characters with skeletal clips and shape keys (.x, .fbx, .gltf,
+// .glb, .dae), per-vertex keyframed characters (.md2, .md3), and scenes of rigid parts moved by
+// their nodes. Assimp reads all but MD3 (io/assimp_import.h), which has a reader of its own
+// (io/md3_reader.h); both kinds are welded (io/vertex_weld.h).
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "anim/keyframes.h"
+#include "anim/morph.h"
 #include "anim/skinning.h"
 #include "geom/mesh.h"
+#include "io/toml_fields.h"
+#include "scene/scene.h"
 
 namespace dr {
 
@@ -21,8 +25,19 @@ struct ImportedAnimation {
     std::shared_ptr<const anim::Skin> skin;  // joints, clips, weights; null without bones or
                                              // node animation
     std::shared_ptr<const anim::KeyframeTrack> keyframes;  // per-vertex frames; null without
-    std::vector<std::string> clip_names;                   // skeletal clips, in file order
+    // Shape keys in scene space, offsets from `mesh.rest`; null without. Its clip i and the
+    // skin's clip i are the file's animation i.
+    std::shared_ptr<const anim::Morph> morph;
+    std::vector<std::string> clip_names;  // skeletal or shape-key clips, in file order
 };
+
+// True when the file has animation that `clip` can play.
+bool has_clip_animation(const ImportedAnimation& imported);
+
+// The deformer playing clip `clip` (an index into clip_names; ignored for per-vertex frames):
+// skinning, shape keys, or both (shape keys first, then the skin moves the result).
+std::unique_ptr<anim::Deformer> make_clip_deformer(const ImportedAnimation& imported, int clip,
+                                                   const anim::Playback& playback);
 
 // True for the extensions above: files whose own animation a mesh can play.
 bool is_animation_file(const std::string& path);
@@ -32,5 +47,13 @@ bool is_animation_file(const std::string& path);
 // their own): keyframe i is at i / keyframe_fps seconds. Clips keep the file's timing (ticks
 // per second, 25 when the file gives none).
 ImportedAnimation import_animation(const std::string& path, float keyframe_fps = 10.f);
+
+// A sequence's [[meshes]] table with `scene = true` names a file (.gltf, .glb, .fbx, .dae, .x)
+// played as a scene of instances: each of its meshes becomes a mesh named "NAME/MESH", each of
+// its nodes a TransformNode (under one root node holding the `size` fit) whose motion is its
+// channel's keys in clip `clip`, and each mesh of a node an instance of that node, so the file's
+// rigid moving parts move as it animates them. Keys: name, file, scene, size, color, normals,
+// clip, rate, loop. Returns false, reading nothing else, for a table without `scene = true`.
+bool read_scene_file(Fields& f, const std::string& sequence_path, Scene& scene);
 
 }  // namespace dr
