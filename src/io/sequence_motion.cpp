@@ -8,6 +8,9 @@ namespace dr {
 
 namespace {
 
+// Key times are kept as float seconds; beyond this their differences lose the frames.
+constexpr double kMaxKeyTime = 1e7;
+
 [[noreturn]] void fail_at(const Fields& f, const toml::node& n, const std::string& name,
                           const std::string& what) {
     throw InputError(location(f.file(), n.source()) + ": " + name + ": " + what);
@@ -97,7 +100,10 @@ KeyTable read_key_table(Fields& f, const std::string& key, const TimeBase& tb,
         const std::optional<double> when =
             pair && pair->size() == 2 ? number_of((*pair)[0]) : std::nullopt;
         if (!when) fail_at(f, e, name, "expected [time, " + shape + "]");
-        const float t = unit == "frames" ? float((*when - tb.first_frame) / tb.fps) : float(*when);
+        const double seconds = unit == "frames" ? (*when - tb.first_frame) / tb.fps : *when;
+        if (std::abs(seconds) > kMaxKeyTime)
+            fail_at(f, e, name, "key time " + std::to_string(*when) + " is out of range");
+        const float t = float(seconds);
         if (!out.times.empty() && t < out.times.back())
             fail_at(f, e, name,
                     "key time " + std::to_string(*when) +
