@@ -100,7 +100,7 @@ int run_movie(const MovieArgs& a) {
                          std::to_string(range.count()) + " frames are to be encoded");
     MovieSpec spec;
     spec.path = a.output.empty() ? default_movie_path(a.sequence, pattern, range.first) : a.output;
-    spec.frames = s.pattern;
+    spec.frames_pattern = s.pattern;
     spec.first = range.first;
     spec.count = range.count();
     spec.fps = s.fps;
@@ -132,9 +132,9 @@ int encode_frames(const MovieSpec& spec, const std::string& ffmpeg, bool quiet) 
     }
     if (quiet) return 0;
     const MovieFormat format = movie_format(spec.path);
-    std::fprintf(stderr, "movie: %s: %d frames at %g fps, %dx%d, %s",
-                 terminal_safe(spec.path).c_str(), spec.count, spec.fps, r.width, r.height,
-                 codec_name(format));
+    std::fprintf(stderr, "movie: %s: %d frame%s at %g fps, %dx%d, %s",
+                 terminal_safe(spec.path).c_str(), spec.count, spec.count == 1 ? "" : "s", spec.fps,
+                 r.width, r.height, codec_name(format));
     if (format != MovieFormat::gif)
         std::fprintf(stderr, " crf %d", spec.crf >= 0 ? spec.crf : default_crf(format));
     if (r.padded())

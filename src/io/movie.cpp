@@ -216,7 +216,7 @@ void check_target(const MovieSpec& spec) {
 
 // ffmpeg's image2 demuxer reading the frames, as numbered files from the first frame on.
 std::vector<std::string> input_args(const MovieSpec& spec) {
-    const FramePattern pattern(spec.frames);
+    const FramePattern pattern(spec.frames_pattern);
     std::vector<std::string> a = {"-f", "image2", "-framerate", decimal(spec.fps)};
     // EXR frames hold linear light; the movie wants it sRGB-encoded, as PNG frames are.
     const std::string ext = lower_extension(pattern.path(spec.first));
@@ -345,8 +345,8 @@ std::string find_ffmpeg() {
 std::string check_movie(const MovieSpec& spec) {
     const MovieFormat format = movie_format(spec.path);
     check_crf(format, spec.crf);
-    if (lower_extension(spec.frames) == ".hdr")
-        throw InputError(spec.frames +
+    if (lower_extension(spec.frames_pattern) == ".hdr")
+        throw InputError(spec.frames_pattern +
                          ": ffmpeg reads no Radiance .hdr frames; render .exr frames for a movie");
     const std::string ffmpeg = find_ffmpeg();
     check_encoder(ffmpeg, format);
@@ -358,7 +358,7 @@ MovieResult encode_movie(const MovieSpec& spec, const std::string& ffmpeg,
                          const std::function<bool()>& stop_requested) {
     const MovieFormat format = movie_format(spec.path);
     const int crf = spec.crf >= 0 ? spec.crf : default_crf(format);
-    const FrameSize size = frame_size(FramePattern(spec.frames).path(spec.first));
+    const FrameSize size = frame_size(FramePattern(spec.frames_pattern).path(spec.first));
     const bool even = format == MovieFormat::mp4;
     MovieResult result{false, size.width, size.height, size.width + (even && size.width % 2),
                        size.height + (even && size.height % 2)};

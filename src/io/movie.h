@@ -19,12 +19,12 @@ MovieFormat movie_format(const std::string& path);
 int default_crf(MovieFormat format);
 
 struct MovieSpec {
-    std::string path;          // the movie file
-    std::string frames;        // the frames' pattern, as FramePattern spells it
-    int first = 0, count = 1;  // the frames first .. first + count - 1
-    double fps = 24;           // the sequence's frame rate
-    int crf = -1;              // -1: default_crf
-    bool overwrite = false;    // replace an existing movie
+    std::string path;            // the movie file
+    std::string frames_pattern;  // the frames' pattern, as FramePattern spells it
+    int first = 0, count = 1;    // the frames first .. first + count - 1
+    double fps = 24;             // the sequence's frame rate
+    int crf = -1;                // -1: default_crf
+    bool overwrite = false;      // replace an existing movie
 };
 
 // The ffmpeg to run: $DEFORMRAY_FFMPEG when it is set, else the first `ffmpeg` on PATH. When
