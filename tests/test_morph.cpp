@@ -352,3 +352,25 @@ TEST_CASE("AnimatedMorphCube plays its file's targets and weights", "[morph]") {
         check_faces(*s->mMeshes[0], file_pose(*s, t), a.mesh, played(a, float(t)), 1e-5f * size);
     }
 }
+
+TEST_CASE("the shipped shape-key scene's shape keys move its sphere", "[morph]") {
+    const std::string root = DEFORMRAY_SOURCE_DIR;
+    const std::string file = root + "/assets/baked/shapekeys.gltf";
+    if (!std::filesystem::exists(file)) {
+        WARN("skipped: " << file << " is missing (run tools/bake-assets.sh)");
+        return;
+    }
+    const ImportedAnimation a = import_animation(file);
+    REQUIRE(a.morph);
+    REQUIRE(a.morph->targets.size() == 4);
+    REQUIRE(a.clip_names == std::vector<std::string>{"bounce"});
+    // The sphere's lowest point stays on the ground while it touches it (squash and stretch
+    // scale about that point), and the node lifts it in between.
+    const auto lowest = [&](float t) {
+        float y = 1e30f;
+        for (const glm::vec3& p : played(a, t)) y = std::min(y, p.y);
+        return y;
+    };
+    CHECK(lowest(0.f) == Approx(0.f).margin(1e-5));
+    CHECK(lowest(0.5f) > 0.3f);
+}
