@@ -36,6 +36,7 @@ add_executable(deformray_tests
   test_vertex_weld.cpp
   test_temporal.cpp
   test_curves.cpp
+  test_scene_motion.cpp
   test_morph.cpp
   test_node_anim.cpp
 )
