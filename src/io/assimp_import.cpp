@@ -446,10 +446,13 @@ anim::MorphClip read_morph_clip(const aiAnimation& a, size_t index, const aiScen
     for (unsigned c = 0; c < a.mNumMorphMeshChannels; ++c) {
         const aiMeshMorphAnim* ma = a.mMorphMeshChannels[c];
         if (!ma || !ma->mKeys) continue;
-        // The channel names the node whose meshes' weights it keys.
+        // The channel names the node whose meshes' weights it keys (glTF), or the mesh itself.
         for (size_t p = 0; p < placed.size(); ++p) {
-            const unsigned n = scene.mMeshes[placed[p].mesh]->mNumAnimMeshes;
-            if (n == 0 || nodes.node[size_t(placed[p].node)]->mName != ma->mName) continue;
+            const aiMesh& mesh = *scene.mMeshes[placed[p].mesh];
+            const unsigned n = mesh.mNumAnimMeshes;
+            const bool named =
+                nodes.node[size_t(placed[p].node)]->mName == ma->mName || mesh.mName == ma->mName;
+            if (n == 0 || !named) continue;
             clip.tracks.push_back(read_weight_track(*ma, targets.first_target[p], n,
                                                     targets.default_weights, tps, where));
             // A glTF file's own sampler, with its interpolation and tangents, where it has one.
