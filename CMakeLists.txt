@@ -117,6 +117,7 @@ add_library(deformray_core
   src/io/anim_import.cpp
   src/io/assimp_import.cpp
   src/io/gltf_samplers.cpp
+  src/io/json.cpp
   src/io/keyframe_header.cpp
   src/io/md3_reader.cpp
   src/io/vertex_weld.cpp

@@ -11,190 +11,16 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "io/json.h"
 #include "render_support.h"
 
 using namespace drtest;
+using dr::Json;
 
 namespace {
 
-// ---- a small strict JSON reader (RFC 8259 grammar), enough to check the sweep's file ----
-
-struct Json {
-    enum class Type { null, boolean, number, string, array, object };
-    Type type = Type::null;
-    bool b = false;
-    double n = 0;
-    std::string s;
-    std::vector<Json> items;  // array
-    // An object, in file order, as two lists: a pair holding the incomplete Json does not compile
-    // under clang's libstdc++ checks (the sanitizer builds).
-    std::vector<std::string> keys;
-    std::vector<Json> values;
-
-    const Json& at(const std::string& key) const {
-        for (size_t i = 0; i < keys.size(); ++i)
-            if (keys[i] == key) return values[i];
-        throw std::runtime_error("no key '" + key + "'");
-    }
-};
-
-class JsonReader {
-  public:
-    explicit JsonReader(const std::string& text) : t_(text) {}
-    Json parse() {
-        Json v = value();
-        space();
-        if (i_ != t_.size()) fail("text after the value");
-        return v;
-    }
-
-  private:
-    const std::string& t_;
-    size_t i_ = 0;
-
-    [[noreturn]] void fail(const std::string& what) const {
-        throw std::runtime_error("JSON: " + what + " at offset " + std::to_string(i_));
-    }
-    void space() {
-        while (i_ < t_.size() &&
-               (t_[i_] == ' ' || t_[i_] == '\n' || t_[i_] == '\r' || t_[i_] == '\t'))
-            ++i_;
-    }
-    bool eat(char c) {
-        space();
-        if (i_ < t_.size() && t_[i_] == c) {
-            ++i_;
-            return true;
-        }
-        return false;
-    }
-    void expect(char c) {
-        if (!eat(c)) fail(std::string("expected '") + c + "'");
-    }
-    bool word(const char* w) {
-        const size_t n = std::strlen(w);
-        if (t_.compare(i_, n, w) != 0) return false;
-        i_ += n;
-        return true;
-    }
-    std::string string_body() {
-        expect('"');
-        std::string out;
-        for (;;) {
-            if (i_ >= t_.size()) fail("unterminated string");
-            const char c = t_[i_++];
-            if (c == '"') return out;
-            if (static_cast<unsigned char>(c) < 0x20) fail("control character in a string");
-            if (c != '\\') {
-                out += c;
-                continue;
-            }
-            if (i_ >= t_.size()) fail("unterminated escape");
-            const char e = t_[i_++];
-            switch (e) {
-                case '"':
-                    out += '"';
-                    break;
-                case '\\':
-                    out += '\\';
-                    break;
-                case '/':
-                    out += '/';
-                    break;
-                case 'b':
-                    out += '\b';
-                    break;
-                case 'f':
-                    out += '\f';
-                    break;
-                case 'n':
-                    out += '\n';
-                    break;
-                case 'r':
-                    out += '\r';
-                    break;
-                case 't':
-                    out += '\t';
-                    break;
-                case 'u':
-                    for (int k = 0; k < 4; ++k)
-                        if (i_ >= t_.size() || !std::isxdigit(static_cast<unsigned char>(t_[i_++])))
-                            fail("bad \\u escape");
-                    out += '?';
-                    break;
-                default:
-                    fail(std::string("bad escape \\") + e);
-            }
-        }
-    }
-    double number() {
-        const size_t start = i_;
-        auto digits = [&] {
-            const size_t from = i_;
-            while (i_ < t_.size() && std::isdigit(static_cast<unsigned char>(t_[i_]))) ++i_;
-            return i_ - from;
-        };
-        if (i_ < t_.size() && t_[i_] == '-') ++i_;
-        if (i_ < t_.size() && t_[i_] == '0')
-            ++i_;
-        else if (digits() == 0)
-            fail("bad number");
-        if (i_ < t_.size() && t_[i_] == '.') {
-            ++i_;
-            if (digits() == 0) fail("bad fraction");
-        }
-        if (i_ < t_.size() && (t_[i_] == 'e' || t_[i_] == 'E')) {
-            ++i_;
-            if (i_ < t_.size() && (t_[i_] == '+' || t_[i_] == '-')) ++i_;
-            if (digits() == 0) fail("bad exponent");
-        }
-        return std::strtod(t_.substr(start, i_ - start).c_str(), nullptr);
-    }
-    Json value() {
-        space();
-        if (i_ >= t_.size()) fail("expected a value");
-        Json v;
-        const char c = t_[i_];
-        if (c == '{') {
-            v.type = Json::Type::object;
-            ++i_;
-            if (eat('}')) return v;
-            do {
-                space();
-                std::string key = string_body();
-                expect(':');
-                v.keys.push_back(std::move(key));
-                v.values.push_back(value());
-            } while (eat(','));
-            expect('}');
-        } else if (c == '[') {
-            v.type = Json::Type::array;
-            ++i_;
-            if (eat(']')) return v;
-            do v.items.push_back(value());
-            while (eat(','));
-            expect(']');
-        } else if (c == '"') {
-            v.type = Json::Type::string;
-            v.s = string_body();
-        } else if (word("true")) {
-            v.type = Json::Type::boolean;
-            v.b = true;
-        } else if (word("false")) {
-            v.type = Json::Type::boolean;
-        } else if (word("null")) {
-            v.type = Json::Type::null;
-        } else {
-            v.type = Json::Type::number;
-            v.n = number();
-        }
-        return v;
-    }
-};
-
 Json parse_json_file(const std::string& path) {
-    const std::string text = read_text(path);
-    return JsonReader(text).parse();
+    return dr::parse_json(read_text(path));
 }
 
 // ---- the table on stdout ----
@@ -336,21 +162,21 @@ TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agre
     Json doc;
     REQUIRE_NOTHROW(doc = parse_json_file(json));
     REQUIRE(doc.type == Json::Type::object);
-    CHECK(doc.at("sequence").s == seq);
-    CHECK(doc.at("repeat").n == 1);
+    CHECK(doc.at("sequence").text == seq);
+    CHECK(doc.at("repeat").number == 1);
     const Json& list = doc.at("policies");
     REQUIRE(list.type == Json::Type::array);
     REQUIRE(list.items.size() == policies.size() + 1);
-    CHECK(list.items.back().at("policy").s == "ideal");
+    CHECK(list.items.back().at("policy").text == "ideal");
     std::vector<std::vector<std::string>> hashes(policies.size());
     int json_best = 0;
     for (size_t p = 0; p < policies.size(); ++p) {
         const Json& pol = list.items[p];
         INFO("policy " << policies[p]);
-        CHECK(pol.at("policy").s == policies[p]);
-        CHECK(pol.at("rebuilds").n == double(count.at(policies[p])));
+        CHECK(pol.at("policy").text == policies[p]);
+        CHECK(pol.at("rebuilds").number == double(count.at(policies[p])));
         REQUIRE(pol.at("best").type == Json::Type::boolean);
-        if (pol.at("best").b) {
+        if (pol.at("best").boolean) {
             ++json_best;
             CHECK(int(p) == best_index);
         }
@@ -360,14 +186,14 @@ TEST_CASE("sweep: six policies on an animated sequence, table, JSON and CSV agre
         for (int f = 0; f < frames; ++f) {
             const Json& row = fr.items[f];
             INFO("frame " << f);
-            CHECK(row.at("frame").n == f);
-            const std::string action = row.at("action").s;
+            CHECK(row.at("frame").number == f);
+            const std::string action = row.at("action").text;
             CHECK((action == "build" || action == "refit"));
             if (f == 0 || policies[p] == "rebuild") CHECK(action == "build");
             if (f > 0 && policies[p] == "refit") CHECK(action == "refit");
             if (policies[p] == "every:2") CHECK(action == (f % 2 == 0 ? "build" : "refit"));
-            CHECK(is_hex16(row.at("image_hash").s));
-            hashes[p].push_back(row.at("image_hash").s);
+            CHECK(is_hex16(row.at("image_hash").text));
+            hashes[p].push_back(row.at("image_hash").text);
         }
     }
     CHECK(json_best == 1);
@@ -500,8 +326,8 @@ TEST_CASE("sweep: --repeat 3 runs each policy three times, interleaved and rotat
     }
     Json doc;
     REQUIRE_NOTHROW(doc = parse_json_file(json));
-    CHECK(doc.at("repeat").n == 3);
-    CHECK(doc.at("clock").s == "cpu");
+    CHECK(doc.at("repeat").number == 3);
+    CHECK(doc.at("clock").text == "cpu");
     REQUIRE(doc.at("policies").items.size() == 3);
     for (const Json& p : doc.at("policies").items) CHECK(p.at("frames").items.size() == 3);
 }
@@ -553,14 +379,14 @@ TEST_CASE("sweep: the JSON file stays valid for a sequence path with a quote or 
     Json doc;
     INFO("json:\n" << read_text(json));
     REQUIRE_NOTHROW(doc = parse_json_file(json));
-    CHECK(doc.at("sequence").s == seq);
+    CHECK(doc.at("sequence").text == seq);
 }
 
 namespace {
 
 const Json& entry(const Json& doc, const std::string& policy) {
     for (const Json& p : doc.at("policies").items)
-        if (p.at("policy").s == policy) return p;
+        if (p.at("policy").text == policy) return p;
     throw std::runtime_error("no policy " + policy);
 }
 
@@ -572,9 +398,9 @@ constexpr double kFrameRound = 0.5e-4, kTotalRound = 0.5e-6;
 double ideal_ms_from_rows(const Json& doc) {
     const auto& refit = entry(doc, "refit").at("frames").items;
     const auto& rebuild = entry(doc, "rebuild").at("frames").items;
-    double ms = std::min(refit[0].at("build_ms").n, rebuild[0].at("build_ms").n);
-    for (size_t i = 1; i < refit.size(); ++i) ms += refit[i].at("refit_ms").n;
-    for (const Json& row : rebuild) ms += row.at("render_ms").n;
+    double ms = std::min(refit[0].at("build_ms").number, rebuild[0].at("build_ms").number);
+    for (size_t i = 1; i < refit.size(); ++i) ms += refit[i].at("refit_ms").number;
+    for (const Json& row : rebuild) ms += row.at("render_ms").number;
     return ms;
 }
 
@@ -605,9 +431,9 @@ TEST_CASE("sweep: the ideal row is the defined sum of the refit and rebuild fram
     Json doc;
     REQUIRE_NOTHROW(doc = parse_json_file(json));
     const Json& ideal = entry(doc, "ideal");
-    CHECK(doc.at("policies").items.back().at("policy").s == "ideal");
-    CHECK_FALSE(ideal.at("best").b);
-    CHECK(ideal.at("ratio_to_ideal").n == 1);
+    CHECK(doc.at("policies").items.back().at("policy").text == "ideal");
+    CHECK_FALSE(ideal.at("best").boolean);
+    CHECK(ideal.at("ratio_to_ideal").number == 1);
 
     // Its total, recomputed from the policies' per-frame rows and from its own.
     const auto& rows = ideal.at("frames").items;
@@ -615,9 +441,10 @@ TEST_CASE("sweep: the ideal row is the defined sum of the refit and rebuild fram
     double own_ms = 0;
     for (const Json& row : rows) {
         CHECK(row.at("image_hash").type == Json::Type::null);  // it renders nothing
-        own_ms += row.at("build_ms").n + row.at("refit_ms").n + row.at("render_ms").n;
+        own_ms +=
+            row.at("build_ms").number + row.at("refit_ms").number + row.at("render_ms").number;
     }
-    const double total_ms = ideal.at("total_s").n * 1e3;
+    const double total_ms = ideal.at("total_s").number * 1e3;
     const double tol_ms = 3 * frames * kFrameRound + kTotalRound * 1e3;
     CHECK(std::abs(total_ms - ideal_ms_from_rows(doc)) <= tol_ms);
     CHECK(std::abs(total_ms - own_ms) <= tol_ms);
@@ -637,8 +464,8 @@ TEST_CASE("sweep: the ideal row is the defined sum of the refit and rebuild fram
     for (size_t p = 0; p < policies.size(); ++p) {
         INFO(policies[p]);
         const Json& e = entry(doc, policies[p]);
-        const double q = e.at("ratio_to_ideal").n;
-        check_ratio(q, e.at("total_s").n, ideal.at("total_s").n);
+        const double q = e.at("ratio_to_ideal").number;
+        check_ratio(q, e.at("total_s").number, ideal.at("total_s").number);
         CHECK(std::abs(std::stod(csv_rows[p + 1][c_ratio]) - q) <= 1e-12);
         CHECK(table[p].policy == policies[p]);
         CHECK(std::abs(std::stod(table[p].ratio) - q) <= 0.5e-3 + 1e-9);
@@ -661,12 +488,13 @@ TEST_CASE("sweep: the ideal row is the defined sum of the refit and rebuild fram
     // Its total against either policy's is a measurement, so it is not asserted.
     const Json& refit = entry(doc, "refit");
     const Json& rebuild = entry(doc, "rebuild");
-    const double build_s = ideal.at("build_s").n;
-    CHECK(build_s <= refit.at("build_s").n + 2 * kTotalRound);
-    CHECK(build_s <= rebuild.at("build_s").n + 2 * kTotalRound);
+    const double build_s = ideal.at("build_s").number;
+    CHECK(build_s <= refit.at("build_s").number + 2 * kTotalRound);
+    CHECK(build_s <= rebuild.at("build_s").number + 2 * kTotalRound);
     if (repeat == 1) {
-        CHECK(std::abs(ideal.at("render_s").n - rebuild.at("render_s").n) <= 2 * kTotalRound);
-        CHECK(ideal.at("refit_s").n <= refit.at("refit_s").n + 2 * kTotalRound);
+        CHECK(std::abs(ideal.at("render_s").number - rebuild.at("render_s").number) <=
+              2 * kTotalRound);
+        CHECK(ideal.at("refit_s").number <= refit.at("refit_s").number + 2 * kTotalRound);
     }
 }
 

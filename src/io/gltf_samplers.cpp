@@ -11,195 +11,11 @@
 
 #include "geom/mesh.h"
 #include "io/file_checks.h"
+#include "io/json.h"
 
 namespace dr {
 
 namespace {
-
-// ---- A small JSON reader: enough of RFC 8259 for glTF, with a depth limit for hostile files.
-
-struct Json {
-    enum class Type { null, boolean, number, string, array, object } type = Type::null;
-    double number = 0;
-    std::string text;
-    std::vector<Json> items;
-    std::map<std::string, Json> members;  // a repeated key keeps its first value
-
-    const Json* get(const std::string& key) const {
-        const auto it = members.find(key);
-        return type == Type::object && it != members.end() ? &it->second : nullptr;
-    }
-};
-
-class JsonParser {
-  public:
-    JsonParser(const std::string& text, const std::string& path) : s_(text), path_(path) {}
-
-    Json document() {
-        Json v = value(0);
-        space();
-        if (i_ != s_.size()) fail("text after the JSON value");
-        return v;
-    }
-
-  private:
-    [[noreturn]] void fail(const std::string& what) const {
-        throw InputError(path_ + ": malformed glTF JSON at byte " + std::to_string(i_) + ": " +
-                         what);
-    }
-
-    void space() {
-        while (i_ < s_.size() &&
-               (s_[i_] == ' ' || s_[i_] == '\t' || s_[i_] == '\n' || s_[i_] == '\r'))
-            ++i_;
-    }
-
-    bool take(char c) {
-        space();
-        if (i_ < s_.size() && s_[i_] == c) {
-            ++i_;
-            return true;
-        }
-        return false;
-    }
-
-    void expect(char c) {
-        if (!take(c)) fail(std::string("expected '") + c + "'");
-    }
-
-    bool word(const char* w) {
-        const size_t n = std::strlen(w);
-        if (s_.compare(i_, n, w) != 0) return false;
-        i_ += n;
-        return true;
-    }
-
-    Json value(int depth) {
-        constexpr int kMaxDepth = 64;
-        if (depth > kMaxDepth) fail("nested too deeply");
-        space();
-        if (i_ >= s_.size()) fail("unexpected end");
-        Json v;
-        const char c = s_[i_];
-        if (c == '{') return object(depth);
-        if (c == '[') return array(depth);
-        if (c == '"') {
-            v.type = Json::Type::string;
-            v.text = string();
-        } else if (word("true")) {
-            v.type = Json::Type::boolean;
-            v.number = 1;
-        } else if (word("false")) {
-            v.type = Json::Type::boolean;
-        } else if (word("null")) {
-        } else {
-            v.type = Json::Type::number;
-            v.number = number();
-        }
-        return v;
-    }
-
-    Json object(int depth) {
-        Json v;
-        v.type = Json::Type::object;
-        expect('{');
-        if (take('}')) return v;
-        do {
-            space();
-            if (i_ >= s_.size() || s_[i_] != '"') fail("expected a member name");
-            std::string key = string();
-            expect(':');
-            Json member = value(depth + 1);
-            v.members.emplace(std::move(key), std::move(member));
-        } while (take(','));
-        expect('}');
-        return v;
-    }
-
-    Json array(int depth) {
-        Json v;
-        v.type = Json::Type::array;
-        expect('[');
-        if (take(']')) return v;
-        do v.items.push_back(value(depth + 1));
-        while (take(','));
-        expect(']');
-        return v;
-    }
-
-    double number() {
-        const size_t start = i_;
-        while (i_ < s_.size() && std::strchr("+-0123456789.eE", s_[i_]) && s_[i_] != '\0') ++i_;
-        if (i_ == start) fail("expected a value");
-        const std::string t = s_.substr(start, i_ - start);
-        char* end = nullptr;
-        const double d = std::strtod(t.c_str(), &end);
-        if (end != t.c_str() + t.size()) fail("bad number '" + t + "'");
-        return d;
-    }
-
-    std::string string() {
-        ++i_;  // the opening quote
-        std::string out;
-        while (true) {
-            if (i_ >= s_.size()) fail("unterminated string");
-            const char c = s_[i_++];
-            if (c == '"') return out;
-            if (c != '\\') {
-                out += c;
-                continue;
-            }
-            if (i_ >= s_.size()) fail("unterminated string");
-            const char e = s_[i_++];
-            switch (e) {
-                case 'n':
-                    out += '\n';
-                    break;
-                case 't':
-                    out += '\t';
-                    break;
-                case 'r':
-                    out += '\r';
-                    break;
-                case 'b':
-                    out += '\b';
-                    break;
-                case 'f':
-                    out += '\f';
-                    break;
-                case 'u':
-                    out += code_point();
-                    break;
-                default:
-                    out += e;  // \" \\ \/
-            }
-        }
-    }
-
-    // The UTF-8 of one \uXXXX unit; names only need to compare equal to Assimp's, which reads
-    // the same bytes.
-    std::string code_point() {
-        if (i_ + 4 > s_.size()) fail("short \\u escape");
-        const unsigned long u = std::strtoul(s_.substr(i_, 4).c_str(), nullptr, 16);
-        i_ += 4;
-        std::string out;
-        if (u < 0x80) {
-            out += char(u);
-        } else if (u < 0x800) {
-            out += char(0xC0 | (u >> 6));
-            out += char(0x80 | (u & 0x3F));
-        } else {
-            out += char(0xE0 | (u >> 12));
-            out += char(0x80 | ((u >> 6) & 0x3F));
-            out += char(0x80 | (u & 0x3F));
-        }
-        return out;
-    }
-
-    const std::string& s_;
-    const std::string& path_;
-    size_t i_ = 0;
-};
 
 // ---- The file: JSON and binary buffers.
 
@@ -222,6 +38,15 @@ struct GltfFile {
     std::string bin;  // a .glb's binary chunk
 };
 
+// The file's JSON, or an InputError naming the file.
+Json gltf_json(std::string_view text, const std::string& path) {
+    try {
+        return parse_json(text);
+    } catch (const JsonError& e) {
+        throw InputError(path + ": malformed glTF JSON " + e.what());
+    }
+}
+
 GltfFile split_glb(const std::string& bytes, const std::string& path) {
     if (bytes.size() < 20 || le32(bytes, 4) != 2)
         throw InputError(path + ": not a glTF 2 binary file");
@@ -229,7 +54,7 @@ GltfFile split_glb(const std::string& bytes, const std::string& path) {
     if (le32(bytes, 16) != 0x4E4F534Au || json_length > bytes.size() - 20)
         throw InputError(path + ": the glTF binary file's JSON chunk is malformed");
     GltfFile f;
-    f.json = JsonParser(bytes.substr(20, json_length), path).document();
+    f.json = gltf_json(std::string_view(bytes).substr(20, json_length), path);
     size_t at = 20 + size_t(json_length);
     at = (at + 3) & ~size_t(3);
     if (at + 8 <= bytes.size() && le32(bytes, at + 4) == 0x004E4942u) {
@@ -454,9 +279,8 @@ std::vector<GltfAnimation> read_gltf_animations(const std::string& path) {
     if (bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0)
         file = split_glb(bytes, path);
     else  // past a byte-order mark, which Assimp also skips
-        file.json =
-            JsonParser(bytes.compare(0, 3, "\xEF\xBB\xBF") == 0 ? bytes.substr(3) : bytes, path)
-                .document();
+        file.json = gltf_json(
+            std::string_view(bytes).substr(bytes.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0), path);
     const Json* asset = file.json.get("asset");
     const Json* version = asset ? asset->get("version") : nullptr;
     if (!version || version->text.rfind("2", 0) != 0) return {};
