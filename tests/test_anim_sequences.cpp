@@ -17,9 +17,11 @@
 #include "io/sequence.h"
 #include "policy/policy.h"
 #include "scene/frame_update.h"
+#include "sequence_support.h"
 #include "test_support.h"
 
 using namespace dr;
+using drtest::load_error;
 
 namespace {
 
@@ -46,15 +48,6 @@ Points deformed(const MeshObject& obj, float t) {
     Points out(obj.mesh.rest.size());
     anim::deform(obj.mesh.rest, obj.rest_info, obj.deformers, t, out);
     return out;
-}
-
-std::string load_error(const std::string& path) {
-    try {
-        load_sequence(path);
-    } catch (const InputError& e) {
-        return e.what();
-    }
-    return "<no error>";
 }
 
 // Every node's box equals the box recomputed over its subtree, and the validator agrees.

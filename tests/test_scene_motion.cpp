@@ -18,9 +18,11 @@
 #include "policy/policy.h"
 #include "render/render.h"
 #include "scene/frame_update.h"
+#include "sequence_support.h"
 #include "test_support.h"
 
 using namespace dr;
+using drtest::load_error;
 
 namespace {
 
@@ -31,15 +33,6 @@ Image render_at(Sequence& seq, int frame, const std::string& policy = "refit") {
                  seq.settings.build);
     RenderCounters counters;
     return render_frame(seq.scene, {64, 48, 1, uint32_t(frame)}, counters);
-}
-
-std::string load_error(const std::string& path) {
-    try {
-        load_sequence(path);
-    } catch (const InputError& e) {
-        return e.what();
-    }
-    return "<no error>";
 }
 
 bool near(const glm::mat4& a, const glm::mat4& b, float tol = 1e-5f) {

@@ -9,8 +9,10 @@
 
 #include "io/sequence.h"
 #include "render_support.h"
+#include "sequence_support.h"
 
 using namespace dr;
+using drtest::load_error;
 
 namespace {
 
@@ -25,15 +27,6 @@ std::string toml_message(const std::string& path, const std::string& text) {
                std::to_string(e.source().begin.column) + ": " + std::string(e.description());
     }
     return "<the text parses>";
-}
-
-std::string load_error(const std::string& path) {
-    try {
-        load_sequence(path);
-    } catch (const InputError& e) {
-        return e.what();
-    }
-    return "<no error>";
 }
 
 struct BadCase {
