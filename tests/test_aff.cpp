@@ -9,6 +9,7 @@
 #include "io/aff_reader.h"
 #include "io/aff_scene.h"
 #include "io/sequence.h"
+#include "render_support.h"
 #include "test_support.h"
 
 using namespace dr;
@@ -348,4 +349,30 @@ TEST_CASE("aff: a sequence file naming an AFF scene sets frames and output", "[a
     CHECK_THROWS_AS(load_sequence(dir.file("bad.toml")), InputError);
     dir.write("none.toml", "scene = \"nowhere.aff\"\n");
     CHECK_THROWS_AS(load_sequence(dir.file("none.toml")), InputError);
+}
+
+TEST_CASE("aff: deformray render takes an AFF file", "[aff]") {
+    drtest::TempDir dir;
+    dir.write("tiny.aff", std::string(kView) +
+                              "a 0 1 2\nl 0 0 4\nc 0 0 0 1 0 1 0 1\nc 0 0 0 1 0 1 0 1\n"
+                              "x move\n{\np 3\n-1 -1 0\n1 -1 0\n0 1 0\n}\n"
+                              "k move\n{\ntransl 4\n0 0 0 0 0 0 0\n0 0 0 0 0 0 0\n"
+                              "1 1 0 0 0 0 0\n1 1 0 0 0 0 0\n}\n");
+    const drtest::CliResult ok = drtest::run_deformray(dir, "render tiny.aff -q", dir.path());
+    INFO(ok.err);
+    CHECK(ok.code == 0);
+    CHECK(drtest::count_lines(ok.err) == 1);  // one warning for the two cones
+    const drtest::Pixels first = drtest::read_pixels(dir.file("out/frame.0000.png"));
+    const drtest::Pixels last = drtest::read_pixels(dir.file("out/frame.0001.png"));
+    REQUIRE(first.ok);
+    REQUIRE(last.ok);
+    CHECK(first.width == 64);
+    CHECK(first.height == 48);
+    CHECK(!drtest::same_pixels(first, last));  // the triangle moved
+
+    dir.write("bad.aff", "b 0 0 0\nfrobnicate\n");
+    const drtest::CliResult bad = drtest::run_deformray(dir, "render bad.aff", dir.path());
+    CHECK(bad.code == 2);
+    CHECK(drtest::count_lines(bad.err) == 1);
+    CHECK(bad.err.find("bad.aff:2: unknown command 'frobnicate'") != std::string::npos);
 }
