@@ -304,6 +304,7 @@ TEST_CASE("aff: includes and nested xs blocks compose as hand-multiplied matrice
     Sequence seq = load_sequence(path);
     REQUIRE(seq.scene.instances.size() == 1);
     const Instance& inst = seq.scene.instances[0];
+    CHECK(inst.node == -1);  // static blocks only: placed once, never posed
     const std::vector<glm::vec3>& rest = seq.scene.meshes[inst.mesh].mesh.rest;
     // (1,0,0): inner translate -> (1,0,1); 90 degrees about z -> (0,1,1); scale 2 -> (0,2,2);
     // translate (10,0,0) -> (10,2,2). (0,1,0) -> (0,1,1) -> (-1,0,1) -> (-2,0,2) -> (8,0,2).

@@ -1,9 +1,8 @@
 #include "io/aff_scene.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
-
-#include <algorithm>
 #include <glm/gtc/matrix_transform.hpp>
 #include <map>
 
@@ -50,13 +49,17 @@ glm::vec3 scene_ambient(const aff::File& f) {
     return glm::min(f.ambient * mean, glm::vec3(0.5f));
 }
 
-std::string mesh_name(const aff::Location& where) {
-    return fs::path(where.file).filename().string() + ":" + std::to_string(where.line);
+// "file:line" of the mesh's command; a file included more than once adds "#2", "#3", ...
+std::string mesh_name(const aff::Location& where, std::map<std::string, int>& seen) {
+    const std::string name =
+        fs::path(where.file).filename().string() + ":" + std::to_string(where.line);
+    const int n = ++seen[name];
+    return n == 1 ? name : name + "#" + std::to_string(n);
 }
 
-MeshObject mesh_object(const aff::Mesh& m) {
+MeshObject mesh_object(const aff::Mesh& m, std::map<std::string, int>& names) {
     MeshObject obj;
-    obj.name = mesh_name(m.where);
+    obj.name = mesh_name(m.where, names);
     obj.mesh.rest = m.positions;
     obj.mesh.indices = m.triangles;
     obj.mesh.current = obj.mesh.rest;
@@ -67,10 +70,11 @@ MeshObject mesh_object(const aff::Mesh& m) {
 }
 
 // A mesh of tpa triangles: every triangle owns its three vertices, posed at the scene's time 0.
-MeshObject animated_mesh_object(const aff::AnimatedMesh& m, float time_offset) {
+MeshObject animated_mesh_object(const aff::AnimatedMesh& m, float time_offset,
+                                std::map<std::string, int>& names) {
     anim::TriangleKeys keys;
     MeshObject obj;
-    obj.name = mesh_name(m.where);
+    obj.name = mesh_name(m.where, names);
     for (const aff::AnimatedTriangle& tri : m.triangles) {
         std::vector<float> times(tri.times);
         for (float& t : times) t -= time_offset;
@@ -223,10 +227,20 @@ void set_camera_motion(const aff::File& f, float offset, Scene& scene) {
     scene.camera = camera_at(scene, node_worlds(scene.nodes, 0.f), 0.f);
 }
 
-void add_instance(Scene& scene, uint32_t mesh, int32_t node, const std::vector<glm::mat4>& world) {
+// Whether each node moves: it or one of its ancestors has keyframes.
+std::vector<bool> moving_nodes(const std::vector<TransformNode>& nodes) {
+    std::vector<bool> moves(nodes.size());
+    for (size_t i = 0; i < nodes.size(); ++i)
+        moves[i] = nodes[i].motion || (nodes[i].parent >= 0 && moves[size_t(nodes[i].parent)]);
+    return moves;
+}
+
+// An instance under nodes that never move keeps its matrix and is not posed each frame.
+void add_instance(Scene& scene, uint32_t mesh, int32_t node, const std::vector<glm::mat4>& world,
+                  const std::vector<bool>& moves) {
     Instance inst;
     inst.mesh = mesh;
-    inst.node = node;
+    inst.node = node >= 0 && moves[size_t(node)] ? node : -1;
     set_transform(inst, node < 0 ? glm::mat4(1) : world[size_t(node)]);
     scene.instances.push_back(inst);
 }
@@ -250,14 +264,16 @@ Sequence aff_to_sequence(const aff::File& f, const AffOverrides& o) {
     add_nodes(f, time_offset, scene);
     set_camera_motion(f, time_offset, scene);
     const std::vector<glm::mat4> world = node_worlds(scene.nodes, 0.f);
+    const std::vector<bool> moves = moving_nodes(scene.nodes);
+    std::map<std::string, int> names;
     for (const aff::Mesh& m : f.meshes) {
         if (m.triangles.empty()) continue;
-        add_instance(scene, uint32_t(scene.meshes.size()), m.node, world);
-        scene.meshes.push_back(mesh_object(m));
+        add_instance(scene, uint32_t(scene.meshes.size()), m.node, world, moves);
+        scene.meshes.push_back(mesh_object(m, names));
     }
     for (const aff::AnimatedMesh& m : f.animated_meshes) {
-        add_instance(scene, uint32_t(scene.meshes.size()), m.node, world);
-        scene.meshes.push_back(animated_mesh_object(m, time_offset));
+        add_instance(scene, uint32_t(scene.meshes.size()), m.node, world, moves);
+        scene.meshes.push_back(animated_mesh_object(m, time_offset, names));
     }
     Aabb bounds;
     for (const Instance& inst : scene.instances)
