@@ -377,3 +377,47 @@ TEST_CASE("aff: deformray render takes an AFF file", "[aff]") {
     CHECK(drtest::count_lines(bad.err) == 1);
     CHECK(bad.err.find("bad.aff:2: unknown command 'frobnicate'") != std::string::npos);
 }
+
+TEST_CASE("aff: keyframed translation between keys is BART's Kochanek-Bartels cubic", "[aff]") {
+    // Unevenly spaced keys with tension, continuity and bias; the oracle is the cubic BART's
+    // spline builds per segment, written out here: Hermite in u = (t - t1) / (t2 - t1) from key
+    // 1 to key 2, with tangents from the neighbouring keys scaled for the uneven spacing.
+    struct Key {
+        float t;
+        glm::vec3 p;
+        float tension, continuity, bias;
+    };
+    const Key k[5] = {{-1, {0, 0, 0}, 0, 0, 0},
+                      {0, {1, 0, 2}, 0.2f, -0.3f, 0.1f},
+                      {1.5f, {2, 3, 1}, -0.1f, 0.4f, -0.2f},
+                      {2, {0, 1, -1}, 0.3f, 0.1f, 0.5f},
+                      {4, {5, 5, 5}, 0, 0, 0}};
+    std::string text = std::string(kView) + "a 0 2 3\nx m\n{\np 3\n0 0 0\n1 0 0\n0 1 0\n}\n" +
+                       "k m\n{\ntransl 5\n";
+    for (const Key& key : k)
+        text += std::to_string(key.t) + " " + std::to_string(key.p.x) + " " +
+                std::to_string(key.p.y) + " " + std::to_string(key.p.z) + " " +
+                std::to_string(key.tension) + " " + std::to_string(key.continuity) + " " +
+                std::to_string(key.bias) + "\n";
+    text += "}\n";
+    drtest::TempDir dir;
+    Sequence seq = load_sequence(dir.write("kb.aff", text));
+    const anim::TransformMotion& motion = *seq.scene.nodes[0].motion;
+    const auto oracle = [&](int i, float t) {
+        const Key &k0 = k[i - 1], &k1 = k[i], &k2 = k[i + 1], &k3 = k[i + 2];
+        const glm::vec3 dp = k2.p - k1.p;
+        const float adj0 = 2 * (k2.t - k1.t) / (k2.t - k0.t);
+        const float adj1 = 2 * (k2.t - k1.t) / (k3.t - k1.t);
+        const float a0 = 0.5f * adj0 * (1 - k1.tension), a1 = 0.5f * adj1 * (1 - k2.tension);
+        const glm::vec3 out = a0 * (1 + k1.continuity) * (1 + k1.bias) * (k1.p - k0.p) +
+                              a0 * (1 - k1.continuity) * (1 - k1.bias) * dp;
+        const glm::vec3 in = a1 * (1 - k2.continuity) * (1 + k2.bias) * dp +
+                             a1 * (1 + k2.continuity) * (1 - k2.bias) * (k3.p - k2.p);
+        const float u = (t - k1.t) / (k2.t - k1.t), u2 = u * u, u3 = u2 * u;
+        return (2 * u3 - 3 * u2 + 1) * k1.p + (u3 - 2 * u2 + u) * out + (-2 * u3 + 3 * u2) * k2.p +
+               (u3 - u2) * in;
+    };
+    for (float t : {0.3f, 0.75f, 1.2f})
+        CHECK(near(glm::vec3(motion.at(t)[3]), oracle(1, t), 1e-4f));
+    for (float t : {1.6f, 1.9f}) CHECK(near(glm::vec3(motion.at(t)[3]), oracle(2, t), 1e-4f));
+}
