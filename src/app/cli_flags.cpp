@@ -1,5 +1,6 @@
 #include "app/cli_flags.h"
 
+#include <cmath>
 #include <cstdio>
 
 #include "base/chunks.h"
@@ -80,6 +81,25 @@ void SettingsFlags::apply(SequenceSettings& s) const {
     if (!policy.empty()) s.policy = policy;
     if (samples > 0) s.samples = samples;
     apply_resolution(resolution, s);
+}
+
+void SettingsFlags::apply_shutter(Sequence& seq) const {
+    Shutter& sh = seq.scene.shutter;
+    if (motion_steps > 0) sh.steps = motion_steps;
+    if (!shutter.empty()) {
+        double open = 0, close = 0;
+        char comma = 0, extra = 0;
+        if (std::sscanf(shutter.c_str(), "%lf%c%lf%c", &open, &comma, &close, &extra) != 3 ||
+            comma != ',' || !std::isfinite(open) || !std::isfinite(close) ||
+            std::abs(open) > kMaxShutterFrames || std::abs(close) > kMaxShutterFrames)
+            throw InputError("--shutter " + shutter +
+                             ": expected OPEN,CLOSE in frames from -1 to 1, e.g. -0.25,0.25");
+        if (close < open)
+            throw InputError("--shutter " + shutter + ": close must not come before open");
+        sh.open = float(open);
+        sh.close = float(close);
+    }
+    check_shutter(seq, "--shutter");
 }
 
 void apply_resolution(const std::string& text, SequenceSettings& s) {

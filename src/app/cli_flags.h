@@ -36,7 +36,11 @@ void apply_resolution(const std::string& text, SequenceSettings& s);
 struct SettingsFlags {
     std::string pattern, policy, resolution;  // -o, --policy, --resolution WxH
     int samples = 0;                          // --samples; 0 keeps the file's
+    std::string shutter;                      // --shutter OPEN,CLOSE; empty keeps the file's
+    int motion_steps = 0;                     // --motion-steps; 0 keeps the file's
     void apply(SequenceSettings& s) const;    // throws InputError for a bad --resolution
+    // --shutter and --motion-steps into the sequence's shutter; throws InputError naming the flag.
+    void apply_shutter(Sequence& seq) const;
 };
 
 // --builder, --leaf-size and --bins, shared by every command that builds a tree.

@@ -107,6 +107,7 @@ int run_render(const RenderArgs& a) {
     Sequence seq = load_sequence(a.sequence);
     SequenceSettings& s = seq.settings;
     a.settings.apply(s);
+    a.settings.apply_shutter(seq);
     const RebuildPolicy policy = RebuildPolicy::parse(s.policy);
     FrameRange range = parse_frames(a.frames, s);
     if (!a.chunk.empty()) range = parse_chunk(a.chunk, range);
@@ -168,6 +169,12 @@ Action add_render(CLI::App& app) {
     cmd->add_option("--resolution", a->settings.resolution, "image size WxH");
     cmd->add_option("--samples", a->settings.samples, "samples per pixel")
         ->check(CLI::Range(1, 65536));
+    cmd->add_option("--shutter", a->settings.shutter,
+                    "exposure OPEN,CLOSE in frames from the frame's time, e.g. -0.25,0.25 "
+                    "(overrides camera.shutter)");
+    cmd->add_option("--motion-steps", a->settings.motion_steps,
+                    "deformer evaluations across the shutter (overrides camera.motion_steps)")
+        ->check(CLI::Range(2, kMaxMotionSteps));
     cmd->add_option("--threads", a->threads, "at most this many threads (default: all cores)")
         ->check(CLI::Range(1, 4096));
     cmd->add_option("--stats", a->stats, "per-frame statistics file (.csv or .json)");

@@ -316,6 +316,28 @@ void read_camera_vec3(Fields& c, const std::string& key, const TimeBase& tb, glm
     value = keys.values[0];
 }
 
+// camera.shutter = [open, close] in frames relative to the frame's time, and camera.motion_steps.
+void read_shutter(Fields& c, Shutter& shutter) {
+    shutter.steps = c.integer("motion_steps", shutter.steps, 2, kMaxMotionSteps);
+    const toml::node* n = c.node("shutter");
+    if (!n) return;
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 2) c.fail("shutter", "expected [open, close], an array of 2 numbers");
+    double v[2];
+    for (size_t i = 0; i < 2; ++i) {
+        const std::optional<double> x = (*a)[i].value<double>();
+        if (!x || !std::isfinite(*x)) c.fail("shutter", "expected [open, close], 2 finite numbers");
+        if (std::abs(*x) > kMaxShutterFrames)
+            c.fail("shutter", "open and close are in frames from the frame's time, from -" +
+                                  std::to_string(kMaxShutterFrames) + " to " +
+                                  std::to_string(kMaxShutterFrames));
+        v[i] = *x;
+    }
+    if (v[1] < v[0]) c.fail("shutter", "close must not come before open");
+    shutter.open = float(v[0]);
+    shutter.close = float(v[1]);
+}
+
 void read_camera(Fields c, Scene& scene, const TimeBase& tb, const GroupNodes& groups) {
     CameraSpec& cam = scene.camera;
     CameraMotion& m = scene.camera_motion;
@@ -333,6 +355,7 @@ void read_camera(Fields c, Scene& scene, const TimeBase& tb, const GroupNodes& g
         c.fail("orbit", "cannot be used with camera.parent (give the group a spin instead)");
     if (c.has("orbit")) m.rig = read_spin(c, "orbit");
     if (c.has("parent")) m.rig_node = groups.find(c, "parent");
+    read_shutter(c, scene.shutter);
     m.base = cam;
     if (!m.moves()) {
         if (glm::length(cam.at - cam.from) == 0) c.fail("at", "must differ from camera.from");
@@ -414,6 +437,7 @@ Sequence load_sequence(const std::string& path) {
     const TimeBase tb{seq.settings.first_frame, seq.settings.fps};
     const GroupNodes groups = read_groups(root, seq.scene, tb);
     read_camera(root.table("camera"), seq.scene, tb, groups);
+    seq.scene.shutter.fps = seq.settings.fps;
     Fields render = root.table("render");
     seq.scene.ambient = render.color("ambient", seq.scene.ambient);
     seq.scene.background = render.color("background", seq.scene.background);
@@ -438,6 +462,9 @@ Sequence load_sequence(const std::string& path) {
     read_instances(root, seq.scene, tb, groups);
     root.finish();
     check_camera_motion(root, seq.scene, seq.settings);
+    check_shutter(seq, location(path, root.raw().get("camera") ? root.raw().get("camera")->source()
+                                                               : doc.source()) +
+                           ": camera.shutter");
     pose_scene(seq.scene, seq.settings.time_of(seq.settings.first_frame));
     Aabb world;
     for (const Instance& inst : seq.scene.instances)
@@ -445,6 +472,16 @@ Sequence load_sequence(const std::string& path) {
             world.grow(glm::vec3(inst.to_world * glm::vec4(p, 1.f)));
     seq.scene.scale = std::max(glm::length(world.extent()), 1e-6f);
     return seq;
+}
+
+// Mesh sequences are refused under a shutter: their files are frames, with nothing between them
+// to blur over, and a file of another topology within a shutter would leave no motion to blur.
+void check_shutter(const Sequence& seq, const std::string& where) {
+    if (!seq.scene.shutter.blurs()) return;
+    for (const MeshObject& obj : seq.scene.meshes)
+        if (obj.frame_source)
+            throw InputError(where + ": motion blur needs deformers, but mesh '" + obj.name +
+                             "' is a mesh sequence, whose files hold only whole frames");
 }
 
 }  // namespace dr

@@ -32,4 +32,8 @@ struct Sequence {
 // Loads and checks a sequence file and every mesh it names. Throws InputError.
 Sequence load_sequence(const std::string& path);
 
+// Throws InputError, naming `where`, when the sequence's shutter blurs but a mesh cannot be
+// blurred (a mesh sequence, whose files hold only whole frames).
+void check_shutter(const Sequence& seq, const std::string& where);
+
 }  // namespace dr

@@ -187,6 +187,35 @@ glm::vec2 sample_offset(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint
             std::min((float(k / cols) + jy) / float(rows), below_one)};
 }
 
+namespace {
+
+// A bijection of [0, n) chosen by seed: a bijection of the smallest power-of-two range holding n
+// (xor, odd multiplies and xor-shifts, each invertible on w bits), walked until it lands in range.
+uint32_t shuffle(uint32_t i, uint32_t n, uint32_t seed) {
+    if (n <= 1) return 0;
+    const uint32_t mask = ~0u >> __builtin_clz(n - 1);
+    do {
+        i = (i ^ seed) & mask;
+        i = (i * 0x9e3779b1u) & mask;
+        i ^= i >> 3;
+        i = (i * 0x85ebca6bu + (seed >> 11)) & mask;
+        i ^= i >> 7;
+        i = (i * 0xc2b2ae35u) & mask;
+        i ^= i >> 5;
+    } while (i >= n);
+    return i;
+}
+
+}  // namespace
+
+float sample_time(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint32_t n) {
+    const uint32_t pixel = hash32(hash32(hash32(x) ^ y) ^ frame);
+    const uint32_t stratum = shuffle(k, n, hash32(pixel ^ 0x5bd1e995u));
+    const float jitter = hash_unit(hash32(hash32(hash32(pixel ^ k))));
+    const float below_one = std::nextafter(1.f, 0.f);
+    return std::min((float(stratum) + jitter) / float(n), below_one);
+}
+
 Image render_frame(const Scene& scene, const RenderSettings& s, RenderCounters& counters,
                    std::vector<float>* cost) {
     Image img;

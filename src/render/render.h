@@ -51,4 +51,10 @@ Image cost_heat_map(const std::vector<float>& cost, int width, int height);
 // (x, y, frame, k). Exposed for tests.
 glm::vec2 sample_offset(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint32_t n);
 
+// The time of sample k of n within the shutter, in [0, 1): one sample in each of n equal strata,
+// the strata dealt to the samples in an order shuffled per (x, y, frame) so that a sample's time
+// does not follow its cell of sample_offset's grid, with a jitter hashed from (x, y, frame, k).
+// Exposed for tests.
+float sample_time(uint32_t x, uint32_t y, uint32_t frame, uint32_t k, uint32_t n);
+
 }  // namespace dr

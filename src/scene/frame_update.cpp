@@ -69,6 +69,19 @@ const FutureBoxes* future_of(const MeshObject& obj, int64_t frame, FramesAhead* 
 
 }  // namespace
 
+void move_mesh_steps(MeshObject& obj, float t, const Shutter& shutter) {
+    const size_t steps = size_t(shutter.steps);
+    obj.step_positions.resize(steps);
+    obj.step_normals.resize(steps);
+    for (size_t s = 0; s < steps; ++s) {
+        std::vector<glm::vec3>& p = obj.step_positions[s];
+        p.resize(obj.mesh.rest.size());
+        anim::deform(obj.mesh.rest, obj.rest_info, obj.deformers, shutter.step_time(t, int(s)), p);
+        compute_normals(obj, p, obj.step_normals[s]);
+    }
+    obj.mesh.current = obj.step_positions[0];
+}
+
 void record_render_cost(Scene& scene, double render_ms, const FrameWork& frame) {
     const double rays = double(std::max<uint64_t>(frame.rays, 1));
     const double frame_work = double(frame.tests) / rays;

@@ -71,9 +71,9 @@ void prepare_mesh_object(MeshObject& obj) {
     obj.normals.resize(m.vertex_count());
 }
 
-static glm::vec3 face_cross(const TriangleMesh& m, uint32_t f) {
+static glm::vec3 face_cross(const TriangleMesh& m, std::span<const glm::vec3> p, uint32_t f) {
     const glm::uvec3 t = m.indices[f];
-    return glm::cross(m.current[t.y] - m.current[t.x], m.current[t.z] - m.current[t.x]);
+    return glm::cross(p[t.y] - p[t.x], p[t.z] - p[t.x]);
 }
 
 static glm::vec3 safe_normalize(glm::vec3 n) {
@@ -82,19 +82,25 @@ static glm::vec3 safe_normalize(glm::vec3 n) {
 }
 
 void update_normals(MeshObject& obj) {
+    compute_normals(obj, obj.mesh.current, obj.normals);
+}
+
+void compute_normals(const MeshObject& obj, std::span<const glm::vec3> p,
+                     std::vector<glm::vec3>& out) {
     const TriangleMesh& m = obj.mesh;
     const size_t n = obj.normals.size();
+    out.resize(n);
     tbb::parallel_for(
         tbb::blocked_range<size_t>(0, n, 2048), [&](const tbb::blocked_range<size_t>& r) {
             for (size_t i = r.begin(); i < r.end(); ++i) {
                 if (!obj.smooth) {
-                    obj.normals[i] = safe_normalize(face_cross(m, uint32_t(i)));
+                    out[i] = safe_normalize(face_cross(m, p, uint32_t(i)));
                     continue;
                 }
                 glm::vec3 sum(0);
                 for (uint32_t k = obj.vertex_faces.start[i]; k < obj.vertex_faces.start[i + 1]; ++k)
-                    sum += face_cross(m, obj.vertex_faces.faces[k]);
-                obj.normals[i] = safe_normalize(sum);
+                    sum += face_cross(m, p, obj.vertex_faces.faces[k]);
+                out[i] = safe_normalize(sum);
             }
         });
 }

@@ -6,6 +6,7 @@
 #include <functional>
 #include <glm/glm.hpp>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,31 @@ struct VertexFaces {
     std::vector<uint32_t> faces;
 };
 
+// A frame's exposure: from open to close, in frames relative to the frame's time. A frame whose
+// shutter has length is blurred: each animated mesh is evaluated at `steps` evenly spaced times
+// across it (step s at open + s / (steps - 1) * (close - open)), each vertex moving linearly
+// between consecutive steps, and each sample traces at its own time in [0, 1] over the shutter.
+// The bounds a sequence and the CLI check: a shutter reaches at most one frame either side of the
+// frame's time, and more steps than this buy nothing over a frame's worth of motion.
+inline constexpr int kMaxMotionSteps = 64;
+inline constexpr int kMaxShutterFrames = 1;
+
+struct Shutter {
+    float open = 0.f, close = 0.f;
+    int steps = 2;
+    double fps = 24;  // the sequence's, to turn frames into seconds
+    bool blurs() const { return close > open; }
+    // The time of step s, in seconds, for a frame at time t.
+    float step_time(float t, int s) const {
+        const double f = double(s) / double(steps - 1);
+        return float(double(t) + (double(open) + f * double(close - open)) / fps);
+    }
+};
+
+// A blurred frame's per-step normals (the mesh's motion positions are its tree's), indexed
+// [step][vertex] (smooth) or [step][triangle] (faceted).
+using StepNormals = std::vector<std::vector<glm::vec3>>;
+
 struct MeshObject {
     std::string name;
     TriangleMesh mesh;
@@ -43,6 +69,10 @@ struct MeshObject {
     bool smooth = true;
     VertexFaces vertex_faces;
     std::vector<glm::vec3> normals;  // per vertex (smooth) or per triangle (faceted)
+    // Set on a blurred frame (Shutter::blurs) for an animated mesh: its positions at each step
+    // of the shutter, and its normals recomputed from each step's positions. Empty otherwise.
+    std::vector<std::vector<glm::vec3>> step_positions;
+    StepNormals step_normals;
     // Mesh sequences: the mesh of a frame (its rest pose; deformers still apply on top). A
     // frame that is not the same topology as the last one (TriangleMesh::same_topology: other
     // faces or another vertex count) forces a rebuild.
@@ -50,6 +80,7 @@ struct MeshObject {
     MaintainedTree tree;  // over the mesh's triangles, with the trace tree rays walk
 
     bool animated() const { return !deformers.empty() || frame_source; }
+    bool blurred() const { return !step_positions.empty(); }
 };
 
 // A transform in a hierarchy: world(node, t) = world(parent, t) * local(t), where local(t) is
@@ -103,6 +134,7 @@ struct Scene {
     std::vector<TransformNode> nodes;  // parents before children
     CameraMotion camera_motion;        // when it moves, camera is set from it each frame
     std::vector<LightMotion> light_motions;
+    Shutter shutter;
 };
 
 // Fills in an instance's derived matrices from to_world.
@@ -118,5 +150,8 @@ void prepare_mesh_object(MeshObject& obj);
 // Recomputes normals from current positions: area-weighted face normals summed per vertex in a
 // fixed order, so the result is the same for any thread count.
 void update_normals(MeshObject& obj);
+// The same normals of `positions` (one per vertex of obj.mesh) into `out`, sized as obj.normals.
+void compute_normals(const MeshObject& obj, std::span<const glm::vec3> positions,
+                     std::vector<glm::vec3>& out);
 
 }  // namespace dr
