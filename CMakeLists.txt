@@ -103,6 +103,7 @@ add_library(deformray_core
   src/bvh/mesh_bvh.cpp
   src/bvh/rotate.cpp
   src/bvh/subtree_rebuild.cpp
+  src/trace/motion_trace_tree.cpp
   src/io/mesh_io.cpp
   src/io/rays_file.cpp
   src/io/sequence.cpp

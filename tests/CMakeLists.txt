@@ -41,6 +41,7 @@ add_executable(deformray_tests
   test_movie.cpp
   test_morph.cpp
   test_node_anim.cpp
+  test_motion_trace.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 # The kernels' probes are compiled as the kernels are, with each instruction set's flags.

@@ -9,6 +9,7 @@
 #include "geom/ray.h"
 #include "trace/hit.h"
 #include "trace/mesh_trace_tree.h"
+#include "trace/motion_trace_tree.h"
 #include "trace/simd_isa.h"
 
 namespace dr {
@@ -35,6 +36,19 @@ struct TraceKernels {
     // would leave it. Returns how many walked together (n or 0).
     int (*any_packet)(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
                       TraceCounters* counters, OccluderCache* cache);
+    // `closest` and `any` of a ray at `time` in [0, 1] across the shutter (geom/motion_time.h),
+    // against the triangles interpolated to that time; HitLane points at the hit's packet at its
+    // segment's first step (the next step's is the packet after it).
+    void (*closest_at)(const MotionTraceTree& tree, const Ray& ray, float time, uint32_t inst,
+                       SceneHit& best, HitLane& at, TraceCounters& counters);
+    bool (*any_at)(const MotionTraceTree& tree, const Ray& ray, float time,
+                   TraceCounters& counters);
+    // Rays with their own times; returns how many walked together (n or 0).
+    int (*closest_packet_at)(const MotionTraceTree& tree, const Ray* rays, const float* times,
+                             int n, uint32_t inst, SceneHit* best, HitLane* at,
+                             TraceCounters* counters);
+    int (*any_packet_at)(const MotionTraceTree& tree, const Ray* rays, const float* times, int n,
+                         bool* blocked, TraceCounters* counters);
 };
 
 extern const TraceKernels kSse2Kernels;

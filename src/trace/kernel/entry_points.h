@@ -12,6 +12,7 @@
 #include "bvh/traverse.h"
 #include "geom/triangle.h"
 #include "trace/hit.h"
+#include "trace/kernel/motion_walk.h"
 #include "trace/kernel/triangle_filter.h"
 #include "trace/kernel/walk.h"
 #include "trace/kernels.h"
@@ -104,7 +105,15 @@ int any_packet(const MeshTraceTree& tree, const Ray* rays, int n, bool* blocked,
 
 template <class Isa>
 constexpr TraceKernels kernels_of() {
-    return {Isa::kIsa, &closest<Isa>, &any<Isa>, &closest_packet<Isa>, &any_packet<Isa>};
+    return {Isa::kIsa,
+            &closest<Isa>,
+            &any<Isa>,
+            &closest_packet<Isa>,
+            &any_packet<Isa>,
+            &motion_closest<Isa>,
+            &motion_any<Isa>,
+            &motion_closest_packet<Isa>,
+            &motion_any_packet<Isa>};
 }
 
 }  // namespace
