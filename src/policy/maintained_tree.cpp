@@ -86,13 +86,37 @@ TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool
             remake_trace_tree(trace_, bvh_, mesh);
     };
     return step(
-        frame, policy, force, build, [&] { refit(mesh); }, repair_mesh_tree,
+        frame, policy, force || blurred(), build, [&] { refit(mesh); }, repair_mesh_tree,
         [&](const BuildOptions& options) {
             if (const uint32_t k = policy.rebuild_window(history(frame)))
                 rebuild_temporal(frame, k, policy.temporal_window() > 0, *future, mesh, options,
                                  workspace);
             else
                 rebuild(frame, mesh, options, workspace);
+        });
+}
+
+TreeStep MaintainedTree::update(int64_t frame, const RebuildPolicy& policy, bool force,
+                                const MotionMesh& mesh, const BuildOptions& build,
+                                BuildWorkspace& workspace) {
+    sees_ahead_ = false;
+    render_end_ = -1;
+    const bool other_kind = motion_.steps != mesh.steps() || !trace_.empty();
+    auto repair_motion_tree = [&](TreeStep& s) {
+        Stopwatch clock;
+        if (policy.partial_growth(history(frame)) > 0) prim_boxes_ = motion_triangle_boxes(mesh);
+        if (repair(frame, policy, prim_boxes_, clock.ms(), build, workspace, s))
+            remake_motion_tree(motion_, bvh_, mesh);
+    };
+    return step(
+        frame, policy, force || other_kind, build, [&] { refit_motion_tree(bvh_, motion_, mesh); },
+        repair_motion_tree,
+        [&](const BuildOptions& options) {
+            window_end_ = -1;
+            Stopwatch clock;
+            trace_ = MeshTraceTree{};
+            build_motion_tree(bvh_, motion_, mesh, options, workspace);
+            after_build(frame, clock.ms(), options.strategy);
         });
 }
 
@@ -177,6 +201,7 @@ void MaintainedTree::rebuild(int64_t frame, const TriangleMesh& mesh, const Buil
                              BuildWorkspace& workspace) {
     window_end_ = -1;
     Stopwatch clock;
+    motion_ = MotionTraceTree{};
     rebuild_mesh_tree(bvh_, trace_, mesh, build, workspace);
     after_build(frame, clock.ms(), build.strategy);
 }
@@ -206,6 +231,7 @@ void MaintainedTree::rebuild_temporal(int64_t frame, uint32_t k, bool aligned,
     }
     if (boxes.empty()) return rebuild(frame, mesh, build, workspace);
     build_temporal_bvh(boxes, build, workspace, bvh_);
+    motion_ = MotionTraceTree{};
     remake_trace_tree(trace_, bvh_, mesh);
     window_end_ = end;
     after_build(start, clock.ms(), build.strategy);

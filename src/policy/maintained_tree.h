@@ -17,6 +17,7 @@
 #include "geom/mesh.h"
 #include "policy/policy.h"
 #include "trace/mesh_trace_tree.h"
+#include "trace/motion_trace_tree.h"
 
 namespace dr {
 
@@ -53,6 +54,12 @@ class MaintainedTree {
     TreeStep update(int64_t frame, const RebuildPolicy& policy, bool force,
                     const TriangleMesh& mesh, const BuildOptions& build, BuildWorkspace& workspace,
                     const FutureBoxes* future = nullptr);
+    // A blurred mesh's tree over the shutter: the binary tree over each triangle's box united
+    // over the steps, with the motion trace tree rays walk at their times. The policy judges the
+    // union-box tree (docs/design.md), whose repairs remake the motion tree; it makes no
+    // temporal builds. A tree that was sharp, or of another step count, is rebuilt.
+    TreeStep update(int64_t frame, const RebuildPolicy& policy, bool force, const MotionMesh& mesh,
+                    const BuildOptions& build, BuildWorkspace& workspace);
     // The top tree over `boxes` (one per instance, by instance id); it has no trace tree.
     TreeStep update(int64_t frame, const RebuildPolicy& policy, std::span<const Aabb> boxes,
                     const BuildOptions& build);
@@ -91,6 +98,9 @@ class MaintainedTree {
     bool built_ahead() const { return window_end_ >= 0; }  // for the frames ahead
     const Bvh& bvh() const { return bvh_; }
     const MeshTraceTree& trace() const { return trace_; }
+    // A blurred mesh's: non-empty once update has been given a MotionMesh.
+    const MotionTraceTree& motion() const { return motion_; }
+    bool blurred() const { return !motion_.empty(); }
     // For damaging the tree on purpose (the sweep's self-check); nothing else writes it.
     MeshTraceTree& trace() { return trace_; }
 
@@ -109,7 +119,8 @@ class MaintainedTree {
     void after_build(int64_t frame, double build_ms, SplitStrategy builder);
 
     Bvh bvh_;
-    MeshTraceTree trace_;  // derived from bvh_ after every build and refit: what rays walk
+    MeshTraceTree trace_;     // derived from bvh_ after every build and refit: what rays walk
+    MotionTraceTree motion_;  // instead of trace_ for a blurred mesh
     TreeMetrics metrics_at_build_;
     int64_t built_frame_ = -1;
     int64_t window_end_ = -1;  // a temporal tree's last frame; -1 for any other tree

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "base/hash.h"
+#include "geom/motion_time.h"
 #include "scene/trace.h"
 #include "trace/kernels.h"
 
@@ -48,16 +49,25 @@ struct ShadingPoint {
     glm::vec3 position, normal;
 };
 
-ShadingPoint shading_point(const Scene& scene, const Ray& ray, const SceneHit& hit) {
+// Normal i of a mesh: at the frame, or for a blurred mesh between the steps around `time`, as
+// its positions are (geom/motion_time.h).
+glm::vec3 normal_at(const MeshObject& obj, uint32_t i, float time) {
+    if (!obj.blurred()) return obj.normals[i];
+    const StepTime st = step_time(time, int(obj.step_normals.size()));
+    return lerp_step(obj.step_normals[size_t(st.segment)][i],
+                     obj.step_normals[size_t(st.segment) + 1][i], st.f);
+}
+
+ShadingPoint shading_point(const Scene& scene, const Ray& ray, const SceneHit& hit, float time) {
     const Instance& inst = scene.instances[hit.inst];
     const MeshObject& obj = scene.meshes[inst.mesh];
     glm::vec3 n;
     if (obj.smooth) {
         const glm::uvec3 t = obj.mesh.indices[hit.prim];
-        n = (1.f - hit.u - hit.v) * obj.normals[t.x] + hit.u * obj.normals[t.y] +
-            hit.v * obj.normals[t.z];
+        n = (1.f - hit.u - hit.v) * normal_at(obj, t.x, time) + hit.u * normal_at(obj, t.y, time) +
+            hit.v * normal_at(obj, t.z, time);
     } else {
-        n = obj.normals[hit.prim];
+        n = normal_at(obj, hit.prim, time);
     }
     n = glm::normalize(inst.normal_to_world * n);
     // Two-sided: shade the side the ray sees.
@@ -92,13 +102,13 @@ bool shadow_ray(const Light& light, const glm::vec3& origin, const glm::vec3& no
 // pixel's shadow-ray work added to `work`. For each light in turn, the shadow rays of the block's
 // lit pixels are traced as packets (occluded_packet), in pixel order with the light's cache; each
 // pixel adds its lights in their order, as one pixel at a time would.
-void shade_block(const Scene& scene, const Ray* rays, const SceneHit* hits, int n,
-                 RenderCounters& c, std::span<OccluderCache> caches, glm::vec3* colour,
+void shade_block(const Scene& scene, const Ray* rays, const float* times, const SceneHit* hits,
+                 int n, RenderCounters& c, std::span<OccluderCache> caches, glm::vec3* colour,
                  uint64_t* work) {
     glm::vec3 origin[kTile], normal[kTile], light_sum[kTile];
     for (int i = 0; i < n; ++i) {
         if (!hits[i].found()) continue;
-        const ShadingPoint sp = shading_point(scene, rays[i], hits[i]);
+        const ShadingPoint sp = shading_point(scene, rays[i], hits[i], times ? times[i] : 0.f);
         // Offsetting along the normal keeps a shadow ray from hitting its own triangle.
         origin[i] = sp.position + sp.normal * (1e-4f * scene.scale);
         normal[i] = sp.normal;
@@ -107,14 +117,18 @@ void shade_block(const Scene& scene, const Ray* rays, const SceneHit* hits, int 
     for (size_t l = 0; l < scene.lights.size(); ++l) {
         Ray shadow[kTile];
         glm::vec3 contribution[kTile];
+        float shadow_time[kTile];
         int pixel[kTile], m = 0;
         for (int i = 0; i < n; ++i)
             if (hits[i].found() &&
-                shadow_ray(scene.lights[l], origin[i], normal[i], shadow[m], contribution[m]))
+                shadow_ray(scene.lights[l], origin[i], normal[i], shadow[m], contribution[m])) {
+                shadow_time[m] = times ? times[i] : 0.f;
                 pixel[m++] = i;
+            }
         bool blocked[kTile];
         TraceCounters tests[kTile];
-        occluded_packet(scene, shadow, m, blocked, tests, &caches[l], c.mesh_work.data());
+        occluded_packet(scene, shadow, m, blocked, tests, &caches[l], c.mesh_work.data(),
+                        times ? shadow_time : nullptr);
         c.shadow_rays += uint64_t(m);
         for (int j = 0; j < m; ++j) {
             c.shadow += tests[j];
@@ -138,24 +152,28 @@ void render_block(const Scene& scene, const Camera& cam, const RenderSettings& s
     const int n = b.n;
     glm::vec3 sum[kTile] = {};
     uint64_t work[kTile] = {};
+    const bool blur = scene.shutter.blurs();
     for (uint32_t k = 0; k < samples; ++k) {
         Ray rays[kTile];
+        float times[kTile];
         for (int i = 0; i < n; ++i) {
             const uint32_t x = uint32_t(b.x[i]), y = uint32_t(b.y[i]);
             const glm::vec2 o =
                 samples == 1 ? glm::vec2(0.5f) : sample_offset(x, y, s.frame, k, samples);
             rays[i] = cam.ray(float(x) + o.x, float(y) + o.y);
+            if (blur) times[i] = sample_time(x, y, s.frame, k, samples);
         }
+        const float* t = blur ? times : nullptr;
         SceneHit hits[kTile];
         TraceCounters primary[kTile];
-        trace_scene_packet(scene, rays, n, hits, primary, nullptr, c.mesh_work.data());
+        trace_scene_packet(scene, rays, n, hits, primary, nullptr, c.mesh_work.data(), t);
         c.primary_rays += uint64_t(n);
         for (int i = 0; i < n; ++i) {
             c.primary += primary[i];
             work[i] += primary[i].box_tests + primary[i].tri_tests;
         }
         glm::vec3 colour[kTile];
-        shade_block(scene, rays, hits, n, c, caches, colour, work);
+        shade_block(scene, rays, t, hits, n, c, caches, colour, work);
         for (int i = 0; i < n; ++i) sum[i] += colour[i];
     }
     for (int i = 0; i < n; ++i) {

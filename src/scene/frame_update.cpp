@@ -67,19 +67,39 @@ const FutureBoxes* future_of(const MeshObject& obj, int64_t frame, FramesAhead* 
     return &future;
 }
 
+// A mesh's step of the frame: moved across the shutter into its motion tree when the frame is
+// blurred and the mesh animated, else moved to t into its sharp tree.
+TreeStep update_mesh(Scene& scene, MeshObject& obj, int64_t frame, float t,
+                     const RebuildPolicy& policy, const BuildOptions& build, FramesAhead* ahead,
+                     TreeFrameStats& stats) {
+    if (scene.shutter.blurs() && obj.animated()) {
+        Stopwatch deform_clock;
+        move_mesh_steps(obj, t, scene.shutter);
+        stats.deform_ms += deform_clock.ms();
+        return obj.tree.update(frame, policy, false, obj.motion, build, scene.build_workspace);
+    }
+    obj.motion = MotionMesh{};
+    obj.step_normals.clear();
+    FutureBoxes future;
+    const bool new_topology = move_mesh(obj, frame, t, stats);
+    return obj.tree.update(frame, policy, new_topology, obj.mesh, build, scene.build_workspace,
+                           future_of(obj, frame, ahead, future));
+}
+
 }  // namespace
 
 void move_mesh_steps(MeshObject& obj, float t, const Shutter& shutter) {
     const size_t steps = size_t(shutter.steps);
-    obj.step_positions.resize(steps);
+    if (obj.motion.indices.size() != obj.mesh.indices.size()) obj.motion.indices = obj.mesh.indices;
+    obj.motion.positions.resize(steps);
     obj.step_normals.resize(steps);
     for (size_t s = 0; s < steps; ++s) {
-        std::vector<glm::vec3>& p = obj.step_positions[s];
+        std::vector<glm::vec3>& p = obj.motion.positions[s];
         p.resize(obj.mesh.rest.size());
         anim::deform(obj.mesh.rest, obj.rest_info, obj.deformers, shutter.step_time(t, int(s)), p);
         compute_normals(obj, p, obj.step_normals[s]);
     }
-    obj.mesh.current = obj.step_positions[0];
+    obj.mesh.current = obj.motion.positions[0];
 }
 
 void record_render_cost(Scene& scene, double render_ms, const FrameWork& frame) {
@@ -111,14 +131,10 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
                             const BuildOptions& build, FramesAhead* ahead) {
     TreeFrameStats stats;
     pose_scene(scene, t);
-    FutureBoxes future;
     double sah_at_build = 0, volume_at_build = 0;
     for (MeshObject& obj : scene.meshes) {
         if (!obj.animated() && obj.tree.built()) continue;
-        const bool new_topology = move_mesh(obj, frame, t, stats);
-        const TreeStep step =
-            obj.tree.update(frame, policy, new_topology, obj.mesh, build, scene.build_workspace,
-                            future_of(obj, frame, ahead, future));
+        const TreeStep step = update_mesh(scene, obj, frame, t, policy, build, ahead, stats);
         count(stats, step);
         if (!obj.animated()) continue;
         stats.sah_cost += step.metrics.sah_cost;

@@ -28,7 +28,7 @@ TreeFrameStats update_scene(Scene& scene, int64_t frame, float t, const RebuildP
                             const BuildOptions& build, FramesAhead* ahead = nullptr);
 
 // Moves an animated mesh across the shutter of the frame at time t: its positions and normals at
-// each of shutter.steps steps (MeshObject::step_positions, step_normals). The deformers run once
+// each of shutter.steps steps (MeshObject::motion, step_normals). The deformers run once
 // per step, each a pure function of its step's time; mesh.current is left at the first step.
 void move_mesh_steps(MeshObject& obj, float t, const Shutter& shutter);
 

@@ -17,6 +17,7 @@
 #include "policy/maintained_tree.h"
 #include "scene/camera.h"
 #include "trace/mesh_trace_tree.h"
+#include "trace/motion_trace_tree.h"
 
 namespace dr {
 
@@ -56,8 +57,8 @@ struct Shutter {
     }
 };
 
-// A blurred frame's per-step normals (the mesh's motion positions are its tree's), indexed
-// [step][vertex] (smooth) or [step][triangle] (faceted).
+// A blurred frame's per-step normals, indexed [step][vertex] (smooth) or [step][triangle]
+// (faceted).
 using StepNormals = std::vector<std::vector<glm::vec3>>;
 
 struct MeshObject {
@@ -71,7 +72,7 @@ struct MeshObject {
     std::vector<glm::vec3> normals;  // per vertex (smooth) or per triangle (faceted)
     // Set on a blurred frame (Shutter::blurs) for an animated mesh: its positions at each step
     // of the shutter, and its normals recomputed from each step's positions. Empty otherwise.
-    std::vector<std::vector<glm::vec3>> step_positions;
+    MotionMesh motion;
     StepNormals step_normals;
     // Mesh sequences: the mesh of a frame (its rest pose; deformers still apply on top). A
     // frame that is not the same topology as the last one (TriangleMesh::same_topology: other
@@ -80,7 +81,7 @@ struct MeshObject {
     MaintainedTree tree;  // over the mesh's triangles, with the trace tree rays walk
 
     bool animated() const { return !deformers.empty() || frame_source; }
-    bool blurred() const { return !step_positions.empty(); }
+    bool blurred() const { return !motion.positions.empty(); }
 };
 
 // A transform in a hierarchy: world(node, t) = world(parent, t) * local(t), where local(t) is

@@ -4,6 +4,7 @@
 
 #include "bvh/traverse.h"
 #include "trace/kernels.h"
+#include "trace/trace.h"
 
 namespace dr {
 
@@ -16,8 +17,8 @@ Ray to_object(const Instance& inst, const Ray& r) {
     return local;
 }
 
-const MeshTraceTree& trace_tree_of(const Scene& scene, uint32_t inst) {
-    return scene.meshes[scene.instances[inst].mesh].tree.trace();
+const MaintainedTree& tree_of(const Scene& scene, uint32_t inst) {
+    return scene.meshes[scene.instances[inst].mesh].tree;
 }
 
 // Adds `tests` to instance inst's mesh in mesh_work, if there is one.
@@ -25,10 +26,15 @@ void add_mesh_work(const Scene& scene, uint32_t inst, uint64_t tests, uint64_t* 
     if (mesh_work) mesh_work[scene.instances[inst].mesh] += tests;
 }
 
-// A hit's world-space geometric normal, when asked for (trace_scene).
-void world_normal(const Scene& scene, const SceneHit& h, const HitLane& at, glm::vec3* normal) {
-    if (h.found() && normal)
-        *normal = scene.instances[h.inst].normal_to_world * at.packet->geometric_normal(at.lane);
+// A hit's world-space geometric normal, when asked for (trace_scene); a blurred mesh's at the
+// ray's time.
+void world_normal(const Scene& scene, const SceneHit& h, const HitLane& at, float time,
+                  glm::vec3* normal) {
+    if (!h.found() || !normal) return;
+    const MaintainedTree& tree = tree_of(scene, h.inst);
+    const glm::vec3 n = tree.blurred() ? motion_normal(tree.motion(), at, time)
+                                       : at.packet->geometric_normal(at.lane);
+    *normal = scene.instances[h.inst].normal_to_world * n;
 }
 
 // The rays of a packet, a lane each, walking the binary top-level tree together: a node is
@@ -115,20 +121,26 @@ int gather(const Instance& inst, const Ray* rays, int lanes, Ray* local, int* of
 }
 
 // trace_scene_packet for at most kRaysPerPacket rays.
-void closest_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits, HitLane* at,
-                    TraceCounters* work, uint64_t* mesh_work) {
+void closest_packet(const Scene& scene, const Ray* rays, const float* times, int n, SceneHit* hits,
+                    HitLane* at, TraceCounters* work, uint64_t* mesh_work) {
     auto on_instance = [&](uint32_t inst, int lanes) {
         Ray local[kRaysPerPacket];
         int of[kRaysPerPacket];
         SceneHit best[kRaysPerPacket];
         HitLane where[kRaysPerPacket];
         TraceCounters tests[kRaysPerPacket];
+        float time[kRaysPerPacket];
         const int k = gather(scene.instances[inst], rays, lanes, local, of);
         for (int j = 0; j < k; ++j) {
             best[j] = hits[of[j]];
             where[j] = at[of[j]];
+            time[j] = times ? times[of[j]] : 0.f;
         }
-        kernels().closest_packet(trace_tree_of(scene, inst), local, k, inst, best, where, tests);
+        const MaintainedTree& tree = tree_of(scene, inst);
+        if (tree.blurred())
+            kernels().closest_packet_at(tree.motion(), local, time, k, inst, best, where, tests);
+        else
+            kernels().closest_packet(tree.trace(), local, k, inst, best, where, tests);
         add_mesh_work(scene, inst, tests_of(tests, k), mesh_work);
         for (int j = 0; j < k; ++j) {
             hits[of[j]] = best[j];
@@ -142,8 +154,8 @@ void closest_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits, 
 }
 
 // occluded_packet for at most kRaysPerPacket rays.
-void any_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, TraceCounters* work,
-                OccluderCache* cache, uint64_t* mesh_work) {
+void any_packet(const Scene& scene, const Ray* rays, const float* times, int n, bool* blocked,
+                TraceCounters* work, OccluderCache* cache, uint64_t* mesh_work) {
     int open = (1 << n) - 1;
     auto on_instance = [&](uint32_t inst, int lanes) {
         Ray local[kRaysPerPacket];
@@ -151,7 +163,14 @@ void any_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, Trace
         bool hit[kRaysPerPacket];
         TraceCounters tests[kRaysPerPacket];
         const int k = gather(scene.instances[inst], rays, lanes, local, of);
-        kernels().any_packet(trace_tree_of(scene, inst), local, k, hit, tests, cache);
+        const MaintainedTree& tree = tree_of(scene, inst);
+        if (tree.blurred()) {
+            float time[kRaysPerPacket];
+            for (int j = 0; j < k; ++j) time[j] = times ? times[of[j]] : 0.f;
+            kernels().any_packet_at(tree.motion(), local, time, k, hit, tests);
+        } else {
+            kernels().any_packet(tree.trace(), local, k, hit, tests, cache);
+        }
         add_mesh_work(scene, inst, tests_of(tests, k), mesh_work);
         for (int j = 0; j < k; ++j) {
             work[of[j]] += tests[j];
@@ -167,7 +186,7 @@ void any_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, Trace
 }  // namespace
 
 SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters, glm::vec3* normal,
-                     uint64_t* mesh_work) {
+                     uint64_t* mesh_work, float time) {
     SceneHit best;
     best.t = ray.tmax;
     HitLane at{};
@@ -175,18 +194,23 @@ SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters
         scene.top.bvh(), ray, best,
         [&](uint32_t i, SceneHit& h) {
             const uint64_t before = tests_of(&counters);
-            kernels().closest(trace_tree_of(scene, i), to_object(scene.instances[i], ray), i, h, at,
-                              counters);
+            const MaintainedTree& tree = tree_of(scene, i);
+            const Ray local = to_object(scene.instances[i], ray);
+            if (tree.blurred())
+                kernels().closest_at(tree.motion(), local, time, i, h, at, counters);
+            else
+                kernels().closest(tree.trace(), local, i, h, at, counters);
             add_mesh_work(scene, i, tests_of(&counters) - before, mesh_work);
         },
         counters);
     if (!best.found()) best.t = std::numeric_limits<float>::infinity();
-    world_normal(scene, best, at, normal);
+    world_normal(scene, best, at, time, normal);
     return best;
 }
 
 void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits,
-                        TraceCounters* work, glm::vec3* normals, uint64_t* mesh_work) {
+                        TraceCounters* work, glm::vec3* normals, uint64_t* mesh_work,
+                        const float* times) {
     for (int at = 0; at < n; at += kRaysPerPacket) {
         const int m = std::min(kRaysPerPacket, n - at);
         HitLane where[kRaysPerPacket] = {};
@@ -194,23 +218,27 @@ void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hi
             hits[at + i] = SceneHit{};
             hits[at + i].t = rays[at + i].tmax;
         }
-        closest_packet(scene, rays + at, m, hits + at, where, work + at, mesh_work);
+        closest_packet(scene, rays + at, times ? times + at : nullptr, m, hits + at, where,
+                       work + at, mesh_work);
         for (int i = 0; i < m; ++i) {
             SceneHit& h = hits[at + i];
             if (!h.found()) h.t = std::numeric_limits<float>::infinity();
-            world_normal(scene, h, where[i], normals ? normals + at + i : nullptr);
+            world_normal(scene, h, where[i], times ? times[at + i] : 0.f,
+                         normals ? normals + at + i : nullptr);
         }
     }
 }
 
 bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters, OccluderCache* cache,
-              uint64_t* mesh_work) {
+              uint64_t* mesh_work, float time) {
     return any_hit(
         scene.top.bvh(), ray,
         [&](uint32_t i) {
             const uint64_t before = tests_of(&counters);
-            const bool hit = kernels().any(trace_tree_of(scene, i),
-                                           to_object(scene.instances[i], ray), counters, cache);
+            const MaintainedTree& tree = tree_of(scene, i);
+            const Ray local = to_object(scene.instances[i], ray);
+            const bool hit = tree.blurred() ? kernels().any_at(tree.motion(), local, time, counters)
+                                            : kernels().any(tree.trace(), local, counters, cache);
             add_mesh_work(scene, i, tests_of(&counters) - before, mesh_work);
             return hit;
         },
@@ -218,10 +246,10 @@ bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters, Occlu
 }
 
 void occluded_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, TraceCounters* work,
-                     OccluderCache* cache, uint64_t* mesh_work) {
+                     OccluderCache* cache, uint64_t* mesh_work, const float* times) {
     for (int at = 0; at < n; at += kRaysPerPacket)
-        any_packet(scene, rays + at, std::min(kRaysPerPacket, n - at), blocked + at, work + at,
-                   cache, mesh_work);
+        any_packet(scene, rays + at, times ? times + at : nullptr, std::min(kRaysPerPacket, n - at),
+                   blocked + at, work + at, cache, mesh_work);
 }
 
 }  // namespace dr

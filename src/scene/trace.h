@@ -12,6 +12,10 @@
 
 namespace dr {
 
+// A blurred mesh (MaintainedTree::blurred) is traced through its motion trace tree at each ray's
+// time in [0, 1] across the shutter: `time`, or times[i] for ray i (no times: 0, the shutter's
+// opening). Other meshes ignore the time.
+
 // Every call below takes an optional `mesh_work` array, by mesh id, to which it adds the box and
 // triangle tests spent inside each mesh's trace tree, for the auto policy's share of each tree
 // (the top tree's are the rest of the counters' tests).
@@ -29,7 +33,7 @@ inline uint64_t tests_of(const TraceCounters* c, int n = 1) {
 // a shadow ray's offset needs it there). Not normalised; under a mirroring to_world it points
 // against the world-space cross product of the triangle's edges.
 SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters,
-                     glm::vec3* normal = nullptr, uint64_t* mesh_work = nullptr);
+                     glm::vec3* normal = nullptr, uint64_t* mesh_work = nullptr, float time = 0);
 
 // trace_scene for the rays of a camera's neighbouring pixels: hits[i] (and normals[i], when
 // normals is not null) as trace_scene(scene, rays[i]) gives it, work[i] the tests of ray i. They
@@ -37,18 +41,19 @@ SceneHit trace_scene(const Scene& scene, const Ray& ray, TraceCounters& counters
 // Ties go to the same (instance, primitive) as there, whatever the order instances are met in.
 void trace_scene_packet(const Scene& scene, const Ray* rays, int n, SceneHit* hits,
                         TraceCounters* work, glm::vec3* normals = nullptr,
-                        uint64_t* mesh_work = nullptr);
+                        uint64_t* mesh_work = nullptr, const float* times = nullptr);
 
 // Whether anything blocks the ray within ray.tmax. With a cache (OccluderCache), each instance's
 // mesh tree tests the cached leaf first when it is that tree's: a triangle of the instance's own
-// mesh, so the answer stays exact.
+// mesh, so the answer stays exact. Blurred meshes do not use the cache.
 bool occluded(const Scene& scene, const Ray& ray, TraceCounters& counters,
-              OccluderCache* cache = nullptr, uint64_t* mesh_work = nullptr);
+              OccluderCache* cache = nullptr, uint64_t* mesh_work = nullptr, float time = 0);
 
 // occluded for shadow rays of neighbouring pixels: blocked[i] as occluded(scene, rays[i]) gives
 // it, work[i] the tests of ray i. They walk the top-level tree together, and each instance's mesh
 // tree with the rays that reach it and are not yet blocked.
 void occluded_packet(const Scene& scene, const Ray* rays, int n, bool* blocked, TraceCounters* work,
-                     OccluderCache* cache = nullptr, uint64_t* mesh_work = nullptr);
+                     OccluderCache* cache = nullptr, uint64_t* mesh_work = nullptr,
+                     const float* times = nullptr);
 
 }  // namespace dr
