@@ -484,3 +484,38 @@ TEST_CASE("a shutter over a mesh sequence, and bad --shutter flags, are one-line
     CHECK(ok.code == 0);
     CHECK(drtest::fs::exists(dir.file("f.0000.png")));
 }
+
+TEST_CASE("the CLI renders a blurred sequence to the same files split, threaded or by ISA",
+          "[motion_blur]") {
+    drtest::TempDir dir;
+    const std::string seq = drtest::sq(dir.write("blur.toml", kBlurScene));
+    const std::string flags = " -q --resolution 40x30 --samples 2 --frames 0:3";
+    // sweep hashes every frame of every policy and exits 3 if two differ.
+    const drtest::CliResult sweep = drtest::run_deformray(
+        dir, "sweep " + seq +
+                 " -q --resolution 40x30 --samples 2 --frames 0:3 "
+                 "--policies refit,rebuild,auto,rotate,partial:1.2,temporal:2 -o " +
+                 drtest::sq(dir.file("sweep")));
+    CHECK(sweep.code == 0);
+    INFO(sweep.err);
+    auto render = [&](const std::string& name, const std::string& extra) {
+        const drtest::CliResult r =
+            drtest::run_deformray(dir, "render " + seq + flags + " -o " +
+                                           drtest::sq(dir.file(name + ".####.png")) + extra);
+        CHECK(r.code == 0);
+        INFO(r.err);
+    };
+    render("whole", "");
+    render("split", " --chunk 0/2");
+    render("split", " --chunk 1/2");
+    render("one", " --threads 1");
+    render("sse2", " --simd sse2");
+    for (int f = 0; f < 4; ++f) {
+        const std::string n = ".000" + std::to_string(f) + ".png";
+        const std::string whole = drtest::read_text(dir.file("whole" + n));
+        REQUIRE(!whole.empty());
+        CHECK(drtest::read_text(dir.file("split" + n)) == whole);
+        CHECK(drtest::read_text(dir.file("one" + n)) == whole);
+        CHECK(drtest::read_text(dir.file("sse2" + n)) == whole);
+    }
+}
