@@ -411,3 +411,50 @@ TEST_CASE("A motion mesh with a bad step is refused", "[motion]") {
     m.indices.push_back({0, 1, 3});
     CHECK_THROWS_AS(check_motion_mesh(m), InputError);
 }
+
+// lerp_step is not monotone in its first operand: with Y = 2^30 + 256, Y - 64 rounds up (a tie,
+// to even) and Y - (64 + 2^-17) down, so at f = 1/2 the vertex that starts at 64 + 2^-17 lands a
+// unit (64) below the one that starts at 64, and the box interpolated from the bounds (64 at step
+// 0, Y at step 1) lies wholly above that vertex: unwidened, the triangle's interpolated box is
+// empty. Rays through the interpolated triangle find it only if the widening is sound.
+TEST_CASE("A box whose interpolation rounds past its triangle is widened to hold it", "[motion]") {
+    const float y = 0x1p30f + 256.f, lo = 64.f, up = 64.f + 0x1p-17f;
+    MotionMesh m;
+    m.positions.assign(2, {});
+    for (int k = 0; k < 24; ++k) {
+        const float z = 40.f * float(k);
+        const glm::vec3 off(0, float(k % 3), z);
+        const uint32_t v = uint32_t(m.positions[0].size());
+        // a, b, d: a starts lowest in x, b and d one float above it; all end at Y.
+        m.positions[0].insert(
+            m.positions[0].end(),
+            {glm::vec3(lo, 0, 5) + off, glm::vec3(up, 0, 0) + off, glm::vec3(up, 0, 10) + off});
+        m.positions[1].insert(
+            m.positions[1].end(),
+            {glm::vec3(y, 0, 5) + off, glm::vec3(y, 0, 0) + off, glm::vec3(y, 0, 10) + off});
+        m.indices.push_back({v, v + 1, v + 2});
+    }
+    const float time = 0.5f;
+    const TriangleMesh now = at_time(m, time);
+    REQUIRE(now.current[1].x < lerp_step(lo, y, 0.5f));  // the rounding this case is about
+    Bvh bvh;
+    const MotionTraceTree tree = built(bvh, m, 1);
+    std::mt19937 rng(4);
+    std::uniform_real_distribution<float> u01(0.f, 1.f);
+    std::vector<Ray> rays;
+    for (const glm::uvec3& t : now.indices)
+        for (int i = 0; i < 40; ++i) {
+            float a = u01(rng), b = u01(rng);
+            if (a + b > 1.f) a = 1.f - a, b = 1.f - b;
+            const glm::dvec3 p0 = now.current[t.x], p1 = now.current[t.y], p2 = now.current[t.z];
+            const glm::vec3 target(p0 + double(a) * (p1 - p0) + double(b) * (p2 - p0));
+            Ray r;
+            r.dir = glm::normalize(glm::vec3(u01(rng) - 0.5f, 1.f, u01(rng) - 0.5f));
+            r.origin = target - r.dir * 3.f;
+            rays.push_back(r);
+        }
+    Disagreements d;
+    compare_at(tree, m, rays, time, d);
+    CHECK(d.bad == 0);
+    CHECK(d.hits > d.rays / 4);
+}
