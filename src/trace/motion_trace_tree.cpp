@@ -3,11 +3,15 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <immintrin.h>
+
 #include <atomic>
 #include <cassert>
+#include <limits>
 #include <span>
 #include <string>
 
+#include "base/prefetch.h"
 #include "bvh/refit.h"
 #include "geom/mesh.h"
 
@@ -20,20 +24,66 @@ Aabb step_triangle_box(const MotionMesh& mesh, const glm::uvec3& t, int step) {
     return triangle_box(p[t.x], p[t.y], p[t.z]);
 }
 
+// A point as (x, y, z, 0), read without touching the bytes past it.
+inline __m128 load_point(const glm::vec3& p) {
+    const __m128 xy = _mm_loadl_pi(_mm_setzero_ps(), reinterpret_cast<const __m64*>(&p.x));
+    return _mm_movelh_ps(xy, _mm_load_ss(&p.z));
+}
+
+// Grows lo, hi by triangle_box(a, b, c) in SSE lanes, bit for bit the scalar box (as in
+// mesh_trace_tree.cpp: _mm_min_ps(p, m) is glm::min(m, p), so every lane makes the same choice).
+inline void grow_by_triangle(__m128 a, __m128 b, __m128 c, __m128& lo, __m128& hi) {
+    const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+    const __m128 zero = _mm_setzero_ps();
+    const __m128 tlo = _mm_min_ps(c, _mm_min_ps(b, _mm_min_ps(a, inf)));
+    const __m128 thi = _mm_max_ps(c, _mm_max_ps(b, _mm_max_ps(a, _mm_sub_ps(zero, inf))));
+    lo = _mm_min_ps(_mm_add_ps(tlo, zero), lo);  // + 0: Aabb::canonical
+    hi = _mm_max_ps(_mm_add_ps(thi, zero), hi);
+}
+
+// How many triangles ahead of the one gathered their vertices are asked for, per step.
+constexpr size_t kPrefetchTriangles = 16;
+
 // A leaf's triangles at `step` into its packets (`out`, a packet's steps `steps` apart); returns
 // their box at that step, the union of their canonical boxes as a build over that step makes it.
+// The reverse sweep meets leaves in decreasing order of their triangles: the vertices of the
+// triangles just before this leaf's are asked for meanwhile.
 Aabb gather_leaf_step(const MotionMesh& mesh, std::span<const uint32_t> prims,
-                      const glm::uvec3* tris, int step, TrianglePacket* out) {
+                      const glm::uvec3* tris, size_t at, int step, TrianglePacket* out) {
     const std::vector<glm::vec3>& p = mesh.positions[size_t(step)];
     const size_t steps = size_t(mesh.steps());
-    Aabb box;
+    for (size_t j = at >= kPrefetchTriangles ? at - kPrefetchTriangles : 0; j < at; ++j)
+        for (int k = 0; k < 3; ++k) prefetch_lines(&p[tris[j][k]]);
+    __m128 lo = _mm_set1_ps(std::numeric_limits<float>::infinity());
+    __m128 hi = _mm_set1_ps(-std::numeric_limits<float>::infinity());
     for (size_t i = 0; i < prims.size(); ++i) {
-        const glm::uvec3 t = tris[i];
-        out[(i / kPacketLanes) * steps].set(int(i % kPacketLanes), prims[i], p[t.x], p[t.y],
-                                            p[t.z]);
-        box.grow(triangle_box(p[t.x], p[t.y], p[t.z]));
+        const glm::uvec3 t = tris[at + i];
+        const glm::vec3 &p0 = p[t.x], &p1 = p[t.y], &p2 = p[t.z];
+        out[(i / kPacketLanes) * steps].set(int(i % kPacketLanes), prims[i], p0, p1, p2);
+        grow_by_triangle(load_point(p0), load_point(p1), load_point(p2), lo, hi);
     }
-    return box;
+    alignas(16) float l[4], h[4];
+    _mm_store_ps(l, lo);
+    _mm_store_ps(h, hi);
+    return {{l[0], l[1], l[2]}, {h[0], h[1], h[2]}};
+}
+
+// The packets, every step's, of the first leaf below `leaf`, which the reverse sweep visits next:
+// asked for, to be written, while this leaf is gathered (writing them is otherwise a miss per
+// line). The scans from each leaf to the next cover every node once.
+[[gnu::always_inline]] inline void prefetch_next_leaf_packets(const Bvh& bvh,
+                                                              const MotionTraceTree& tree,
+                                                              size_t leaf) {
+    for (size_t j = leaf; j-- > 0;) {
+        if (!bvh.nodes[j].is_leaf()) continue;
+        const uint32_t s = tree.wide.slot_of[j];
+        const WideNode& w = tree.wide.nodes[s / kWidth];
+        const char* p = reinterpret_cast<const char*>(tree.packet_at(w.first[s % kWidth], 0));
+        const size_t bytes =
+            packets_for(w.count[s % kWidth]) * size_t(tree.steps) * sizeof(TrianglePacket);
+        for (size_t line = 0; line < bytes; line += 64) __builtin_prefetch(p + line, 1, 3);
+        return;
+    }
 }
 
 void set_step_slot(StepSlots& s, int k, const Aabb& box) {
@@ -132,9 +182,11 @@ void refit_motion_tree(Bvh& bvh, MotionTraceTree& tree, const MotionMesh& mesh) 
             const size_t at = size_t(prims.data() - all_prims);
             TrianglePacket* out =
                 &tree.packets[size_t(wide.nodes[s / kWidth].first[s % kWidth]) * size_t(steps)];
+            prefetch_next_leaf_packets(bvh, tree, leaf);
             Aabb box;
             for (int step = 0; step < steps; ++step) {
-                const Aabb b = gather_leaf_step(mesh, prims, &tree.leaf_tris[at], step, out + step);
+                const Aabb b =
+                    gather_leaf_step(mesh, prims, tree.leaf_tris.data(), at, step, out + step);
                 node_steps[leaf * size_t(steps) + size_t(step)] = b;
                 box.grow(b);
             }

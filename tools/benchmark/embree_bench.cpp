@@ -35,6 +35,7 @@
 #include <vector>
 
 #include "base/stopwatch.h"
+#include "blur_bench.h"
 #include "bvh/mesh_bvh.h"
 #include "bvh/metrics.h"
 #include "memory.h"
@@ -1772,6 +1773,9 @@ void add_embree_flags(CLI::App& app, EmbreeArgs& a) {
     app.add_option("--memory-policy", a.memory_policy,
                    "the policy of the memory table's MaintainedTree row (see --policies)")
         ->capture_default_str();
+    app.add_flag("--blur", a.blur,
+                 "motion blur: the workloads over a half-frame shutter, 2 time steps, against "
+                 "Embree's motion blur");
     app.add_option("--memory-child", a.memory_child)
         ->check(CLI::IsMember(memory_engines()))
         ->group("");
@@ -1842,6 +1846,7 @@ int run_embree_bench(const EmbreeArgs& a) {
                                                       size_t(a.threads));
     if (!a.memory_child.empty()) return run_memory_child(a, embree_isa);
     const std::vector<std::string> names = parse_workloads(a.workload);
+    if (a.blur) return run_blur_bench(a, embree_isa, names);
     const std::vector<std::string> meshes = parse_memory_meshes(a.memory_mesh);
     parse_every(a.every);
     parse_policy_list(a.policies);

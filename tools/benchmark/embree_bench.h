@@ -38,6 +38,7 @@ struct EmbreeArgs {
     std::string memory_mesh;   // triangle counts of procedural tori measured for memory alone
     std::string memory_policy = "auto";  // the MaintainedTree's in the memory table
     std::string memory_child;            // set in a child: the one engine it measures
+    bool blur = false;  // the motion-blur comparison (blur_bench.h) instead of the deforming one
 };
 
 void add_embree_flags(CLI::App& app, EmbreeArgs& a);

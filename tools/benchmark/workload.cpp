@@ -67,7 +67,7 @@ void finish(Workload& w) {
 void make_w1(Workload& w) {
     const float xmin = w.rest_box.min.x, xext = w.rest_box.extent().x;
     const float amp = 0.1f * w.diag;
-    w.deform = [xmin, xext, amp](TriangleMesh& m, int f, int frames) {
+    w.deform = [xmin, xext, amp](TriangleMesh& m, float f, int frames) {
         const float phase = 2.f * kPi * float(f) / float(frames);
         tbb::parallel_for(size_t(0), m.rest.size(), [&](size_t i) {
             glm::vec3 p = m.rest[i];
@@ -92,7 +92,7 @@ void make_explode(Workload& w) {
         (*speeds)[t] = 0.5f + hash01(t);
     }
     const float reach = 0.05f * w.diag;
-    w.deform = [normals, speeds, reach](TriangleMesh& m, int f, int frames) {
+    w.deform = [normals, speeds, reach](TriangleMesh& m, float f, int frames) {
         const float s = frames > 1 ? float(f) / float(frames - 1) : 0.f;
         tbb::parallel_for(size_t(0), m.indices.size(), [&](size_t t) {
             const glm::vec3 d = (*normals)[t] * (reach * s * (*speeds)[t]);
@@ -107,7 +107,7 @@ void make_explode(Workload& w) {
 void make_twist(Workload& w) {
     const glm::vec3 c = w.rest_box.center();
     const float yext = w.rest_box.extent().y;
-    w.deform = [c, yext](TriangleMesh& m, int f, int frames) {
+    w.deform = [c, yext](TriangleMesh& m, float f, int frames) {
         const float s = frames > 1 ? float(f) / float(frames - 1) : 0.f;
         tbb::parallel_for(size_t(0), m.rest.size(), [&](size_t i) {
             const glm::vec3 p = m.rest[i];
@@ -204,7 +204,7 @@ Workload make_torus_workload(uint64_t triangles) {
     w.name = "torus-" + std::to_string(w.mesh.triangle_count());
     w.description = "procedural torus (the scaling benchmark's); a wave along x lifts y";
     finish(w);
-    w.deform = [](TriangleMesh& m, int f, int frames) {
+    w.deform = [](TriangleMesh& m, float f, int frames) {
         apply_wave(m, 2.f * kPi * float(f) / float(std::max(frames, 1)));
     };
     return w;

@@ -16,10 +16,12 @@ struct Workload {
     TriangleMesh mesh;        // current has one extra, unused vertex (see make_workload)
     Aabb rest_box;            // bounds of the rest pose
     float diag = 0;           // rest_box's diagonal
-    // Writes mesh.current[0, vertex_count()) for frame f of `frames` from the rest pose.
-    std::function<void(TriangleMesh& mesh, int f, int frames)> deform;
+    // Writes mesh.current[0, vertex_count()) for frame f of `frames` from the rest pose; f may lie
+    // between frames (the blur workload's shutter).
+    std::function<void(TriangleMesh& mesh, float f, int frames)> deform;
 
-    void pose(int f, int frames) { deform(mesh, f, frames); }
+    void pose(int f, int frames) { deform(mesh, float(f), frames); }
+    void pose_at(float f, int frames) { deform(mesh, f, frames); }
 };
 
 const std::vector<std::string>& workload_names();
