@@ -222,7 +222,56 @@ class EmbreeBlur {
         }
     }
 
+    // rtcIntersect8 and rtcOccluded8 over a call's rays, lanes past n invalid.
+    void closest8(const Ray* rays, const float* times, int n, float* t, glm::vec3* ng,
+                  uint32_t* prim) const {
+        alignas(32) RTCRayHit8 rh;
+        alignas(32) int valid[8];
+        fill8(rh.ray, rays, times, n, valid);
+        for (int i = 0; i < 8; ++i) {
+            rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+        }
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        rtcIntersect8(valid, scene_, &context, &rh);
+        for (int i = 0; i < n; ++i) {
+            const bool hit = rh.hit.geomID[i] != RTC_INVALID_GEOMETRY_ID;
+            prim[i] = hit ? rh.hit.primID[i] : kNoHit;
+            t[i] = hit ? rh.ray.tfar[i] : kInf;
+            ng[i] = {rh.hit.Ng_x[i], rh.hit.Ng_y[i], rh.hit.Ng_z[i]};
+        }
+    }
+    void occlude8(const Ray* rays, const float* times, int n, bool* blocked) const {
+        alignas(32) RTCRay8 r;
+        alignas(32) int valid[8];
+        fill8(r, rays, times, n, valid);
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        rtcOccluded8(valid, scene_, &context, &r);
+        for (int i = 0; i < n; ++i) blocked[i] = r.tfar[i] == -kInf;
+    }
+
   private:
+    static void fill8(RTCRay8& r, const Ray* rays, const float* times, int n, int* valid) {
+        for (int i = 0; i < 8; ++i) {
+            const Ray& q = rays[i < n ? i : 0];
+            valid[i] = i < n ? -1 : 0;
+            r.org_x[i] = q.origin.x;
+            r.org_y[i] = q.origin.y;
+            r.org_z[i] = q.origin.z;
+            r.tnear[i] = q.tmin;
+            r.dir_x[i] = q.dir.x;
+            r.dir_y[i] = q.dir.y;
+            r.dir_z[i] = q.dir.z;
+            r.time[i] = times[i < n ? i : 0];
+            r.tfar[i] = q.tmax;
+            r.mask[i] = ~0u;
+            r.id[i] = 0;
+            r.flags[i] = 0;
+        }
+    }
     void release() {
         if (scene_) rtcReleaseScene(scene_);
         scene_ = nullptr;
@@ -257,7 +306,7 @@ double agreement(const Pixels& a, const Pixels& b) {
 }
 
 void print_row(const char* label, double dr, double em, const char* target) {
-    std::printf("  %-34s %10.2f %10.2f %8.2fx  %s\n", label, dr, em, em > 0 ? dr / em : 0.0,
+    std::printf("  %-38s %10.2f %10.2f %8.2fx  %s\n", label, dr, em, em > 0 ? dr / em : 0.0,
                 target);
 }
 
@@ -322,6 +371,13 @@ void run_blur_workload(const EmbreeArgs& a, RTCDevice device, const std::string&
     auto em_occlude = [&](const Ray* r, const float* t, int n, bool* blocked) {
         em.occlude(r, t, n, blocked);
     };
+    auto em8_closest = [&](const Ray* r, const float* t, int n, float* ht, glm::vec3* ng,
+                           uint32_t* prim) { em.closest8(r, t, n, ht, ng, prim); };
+    auto em8_occlude = [&](const Ray* r, const float* t, int n, bool* blocked) {
+        em.occlude8(r, t, n, blocked);
+    };
+    Figures em8;
+    Pixels em8_px(a.resolution);
     auto record = [&](Figures& f, const PassMs& p) {
         f.primary.push_back(p.primary);
         f.shadow.push_back(p.shadow);
@@ -345,27 +401,34 @@ void run_blur_workload(const EmbreeArgs& a, RTCDevice device, const std::string&
             record(dr, frame_pass(v, dr_px, dr_closest, dr_occlude));
             record(sh, frame_pass(v, sh_px, sharp_closest, sharp_occlude));
             record(emf, frame_pass(v, em_px, em_closest, em_occlude));
+            record(em8, frame_pass(v, em8_px, em8_closest, em8_occlude));
         }
     }
     const double drp = mrays(rays, median(dr.primary)), emp = mrays(rays, median(emf.primary));
     const double drs = mrays(double(dr.shadow_rays), median(dr.shadow));
     const double ems = mrays(double(emf.shadow_rays), median(emf.shadow));
-    std::printf("  %-34s %10s %10s %9s  %s\n", "(median of runs)", "deformray", "Embree", "ratio",
+    std::printf("  %-38s %10s %10s %9s  %s\n", "(median of runs)", "deformray", "Embree", "ratio",
                 "target");
-    print_row("primary Mrays/s, blurred", drp, emp, ">= 1.0x");
-    print_row("shadow Mrays/s, blurred", drs, ems, ">= 1.0x");
+    print_row("primary Mrays/s, blurred", drp, emp, ">= 1.0x (Embree: single rays)");
+    print_row("shadow Mrays/s, blurred", drs, ems, ">= 1.0x (Embree: single rays)");
+    const double em8p = mrays(rays, median(em8.primary));
+    const double em8s = mrays(double(em8.shadow_rays), median(em8.shadow));
+    print_row("primary Mrays/s, Embree packets of 8", drp, em8p, "");
+    print_row("shadow Mrays/s, Embree packets of 8", drs, em8s, "");
     print_row("build ms, 2 steps", median(dr.build), median(emf.build), "");
-    std::printf("  %-34s %10.2f %10.2f %8.2fx  %s\n", "refit ms: 2 steps | 1 step",
+    std::printf("  %-38s %10.2f %10.2f %8.2fx  %s\n", "refit ms: 2 steps | 1 step",
                 median(dr.refit), median(sh.refit), median(dr.refit) / median(sh.refit),
                 "<= 2.2x (2-step / 1-step)");
     const double shp = mrays(rays, median(sh.primary));
     const double shs = mrays(double(sh.shadow_rays), median(sh.shadow));
-    std::printf("  %-34s %10.2f %10.2f %8.2fx  %s\n", "sharp primary Mrays/s | blurred", shp, drp,
+    std::printf("  %-38s %10.2f %10.2f %8.2fx  %s\n", "sharp primary Mrays/s | blurred", shp, drp,
                 drp / shp, "(deformray: blurred / sharp)");
-    std::printf("  %-34s %10.2f %10.2f %8.2fx\n", "sharp shadow Mrays/s | blurred", shs, drs,
+    std::printf("  %-38s %10.2f %10.2f %8.2fx\n", "sharp shadow Mrays/s | blurred", shs, drs,
                 drs / shs);
-    std::printf("  hit/miss and shadow agreement, deformray vs Embree (blurred): %.3f%%\n",
-                100.0 * agreement(dr_px, em_px));
+    std::printf(
+        "  hit/miss and shadow agreement, deformray vs Embree (blurred): %.3f%%; Embree's "
+        "packets vs its single rays: %.3f%%\n",
+        100.0 * agreement(dr_px, em_px), 100.0 * agreement(em8_px, em_px));
     std::fflush(stdout);
 }
 
