@@ -458,3 +458,16 @@ TEST_CASE("A box whose interpolation rounds past its triangle is widened to hold
     CHECK(d.bad == 0);
     CHECK(d.hits > d.rays / 4);
 }
+
+TEST_CASE("A motion mesh without triangles builds an empty tree that nothing hits", "[motion]") {
+    MotionMesh m;
+    m.positions.assign(3, {glm::vec3(0), glm::vec3(1, 0, 0)});
+    Bvh bvh;
+    MotionTraceTree tree = built(bvh, m);
+    CHECK(tree.empty());
+    refit_motion_tree(bvh, tree, m);
+    TraceCounters c;
+    Ray r;
+    CHECK(!trace_closest_at(tree, r, 0.5f, c).found());
+    CHECK(!trace_any_at(tree, r, 0.5f, c));
+}
