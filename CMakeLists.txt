@@ -26,7 +26,8 @@ find_package(PkgConfig QUIET)
 if(NOT PkgConfig_FOUND)
   message(FATAL_ERROR "pkg-config not found: install the Debian package pkg-config")
 endif()
-# OpenImageIO's own CMake config in Debian 12 requires OpenCV headers; its pkg-config works.
+# OpenImageIO's own CMake config in Debian 12 requires OpenCV headers; its pkg-config works. Only
+# the image module links it (below).
 pkg_check_modules(OIIO QUIET IMPORTED_TARGET OpenImageIO)
 if(NOT OIIO_FOUND)
   message(FATAL_ERROR "OpenImageIO not found: install the Debian package libopenimageio-dev")
@@ -129,7 +130,7 @@ add_library(deformray_core
 target_include_directories(deformray_core PUBLIC src)
 target_compile_options(deformray_core PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray_core PUBLIC deformray_anim deformray_geom deformray_trace TBB::tbb OpenMeshCore
-  PkgConfig::OIIO PkgConfig::TOMLPP PkgConfig::ASSIMP ZLIB::ZLIB)
+  PkgConfig::TOMLPP PkgConfig::ASSIMP ZLIB::ZLIB)
 
 # Deformers know geometry only (glm), not trees or scenes.
 add_library(deformray_anim
@@ -165,6 +166,36 @@ add_executable(deformray
 )
 target_compile_options(deformray PRIVATE ${DR_WARNINGS})
 target_link_libraries(deformray PRIVATE deformray_loop CLI11::CLI11)
+
+# Image I/O (io/image_module.h): only the image module links OpenImageIO, whose Debian package
+# maps a great many shared libraries into a process at start-up. By default the module is a
+# shared object of its own, deformray_image_io.so beside the binary (../lib/deformray/ once
+# installed), loaded by io/image_module_load.cpp the first time an image is read or written, so
+# commands that touch no image start without it. DEFORMRAY_LINK_IMAGE_IO links it in instead (a static or
+# single-file build).
+option(DEFORMRAY_LINK_IMAGE_IO "link image I/O (OpenImageIO) in, not load it when needed" OFF)
+target_sources(deformray_core PRIVATE src/io/image_module_load.cpp)
+if(DEFORMRAY_LINK_IMAGE_IO)
+  target_sources(deformray_core PRIVATE src/io/image_module.cpp)
+  target_compile_definitions(deformray_core PUBLIC DEFORMRAY_LINK_IMAGE_IO)
+  target_link_libraries(deformray_core PUBLIC PkgConfig::OIIO)
+else()
+  add_library(deformray_image_io MODULE src/io/image_module.cpp)
+  set_target_properties(deformray_image_io PROPERTIES PREFIX "" CXX_VISIBILITY_PRESET hidden
+    VISIBILITY_INLINES_HIDDEN ON LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  target_include_directories(deformray_image_io PRIVATE src)
+  target_compile_options(deformray_image_io PRIVATE ${DR_WARNINGS})
+  target_link_libraries(deformray_image_io PRIVATE PkgConfig::OIIO)
+  # The module resolves nothing from the binary that loads it. (Sanitized builds leave the
+  # sanitizer runtime's symbols to the binary, as clang links it into executables only.)
+  if(NOT DEFORMRAY_SANITIZE AND NOT DEFORMRAY_FUZZ)
+    target_link_options(deformray_image_io PRIVATE -Wl,--no-undefined)
+  endif()
+  target_link_libraries(deformray_core PUBLIC ${CMAKE_DL_LIBS})
+  add_dependencies(deformray deformray_image_io)
+  install(TARGETS deformray_image_io LIBRARY DESTINATION lib/deformray)
+endif()
+install(TARGETS deformray RUNTIME DESTINATION bin)
 
 option(DEFORMRAY_BENCHMARK "build tools/benchmark (links Embree)" ON)
 if(DEFORMRAY_BENCHMARK)

@@ -35,17 +35,24 @@ add_executable(deformray_tests
   test_image_io.cpp
   test_vertex_weld.cpp
   test_temporal.cpp
+  test_startup.cpp
 )
 target_compile_options(deformray_tests PRIVATE ${DR_WARNINGS})
 # The kernels' probes are compiled as the kernels are, with each instruction set's flags.
 set_source_files_properties(kernel_probes_avx2.cpp PROPERTIES COMPILE_OPTIONS "${DR_AVX2_FLAGS}")
 set_source_files_properties(kernel_probes_avx512.cpp PROPERTIES COMPILE_OPTIONS
   "${DR_AVX512_FLAGS}")
-target_link_libraries(deformray_tests PRIVATE deformray_loop Catch2::Catch2)
+# The tests read frames back with OpenImageIO themselves (render_support.h).
+target_link_libraries(deformray_tests PRIVATE deformray_loop Catch2::Catch2 PkgConfig::OIIO)
 target_compile_definitions(deformray_tests PRIVATE
   DEFORMRAY_BIN="$<TARGET_FILE:deformray>"
   DEFORMRAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(deformray_tests deformray)
+# The test binary is not beside the image module: test_startup.cpp points the loader at it.
+if(TARGET deformray_image_io)
+  target_compile_definitions(deformray_tests PRIVATE
+    DEFORMRAY_IMAGE_MODULE="$<TARGET_FILE:deformray_image_io>")
+endif()
 catch_discover_tests(deformray_tests)
 
 # Each kernel translation unit defines one symbol with external linkage, its table: any other

@@ -10,6 +10,7 @@
 #include "app/commands.h"
 #include "geom/mesh.h"
 #include "io/file_checks.h"
+#include "io/image_module_load.h"
 #include "trace/simd_isa.h"
 
 int main(int argc, char** argv) {
@@ -71,6 +72,9 @@ int main(int argc, char** argv) {
     } catch (const dr::OutputError& e) {
         std::fprintf(stderr, "deformray: %s\n", dr::terminal_safe(e.what()).c_str());
         return 4;
+    } catch (const dr::ModuleError& e) {
+        std::fprintf(stderr, "deformray: %s\n", dr::terminal_safe(e.what()).c_str());
+        return 1;
     } catch (const std::exception& e) {
         std::fprintf(stderr, "deformray: internal error: %s\n",
                      dr::terminal_safe(e.what()).c_str());

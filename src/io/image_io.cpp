@@ -1,8 +1,5 @@
 #include "io/image_io.h"
 
-#include <OpenImageIO/filesystem.h>
-#include <OpenImageIO/imageio.h>
-#include <fcntl.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -16,6 +13,7 @@
 
 #include "geom/mesh.h"
 #include "io/file_checks.h"
+#include "io/image_module_load.h"
 
 namespace dr {
 
@@ -27,28 +25,10 @@ uint32_t big_endian_u32(const unsigned char* b) {
     return uint32_t(b[0]) << 24 | uint32_t(b[1]) << 16 | uint32_t(b[2]) << 8 | uint32_t(b[3]);
 }
 
-bool keeps_float(const std::string& path) {
-    const std::string ext = lower_extension(path);
-    return ext == ".exr" || ext == ".hdr";
-}
-
-uint8_t to_srgb8(float linear) {
-    const float c = std::clamp(linear, 0.f, 1.f);
-    const float s = c <= 0.0031308f ? 12.92f * c : 1.055f * std::pow(c, 1.f / 2.4f) - 0.055f;
-    return uint8_t(std::lround(s * 255.f));
-}
-
 // The temporary file of `target` written by process `pid`: hidden, and with the extension kept
 // last, because OpenImageIO chooses the format from it.
 std::string temp_prefix(const fs::path& target) {
     return "." + target.stem().string() + ".partial-";
-}
-
-// OpenImageIO's messages may span lines; the user gets one.
-std::string one_line(std::string text) {
-    std::replace(text.begin(), text.end(), '\n', ' ');
-    while (!text.empty() && text.back() == ' ') text.pop_back();
-    return text;
 }
 
 fs::path temp_beside(const fs::path& target) {
@@ -60,66 +40,26 @@ bool is_pid(const std::string& text) {
     return !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
 }
 
-// Encodes `img` with OpenImageIO into `proxy`, or into `file` when proxy is null.
-void encode(const Image& img, const std::string& file, OIIO::Filesystem::IOProxy* proxy,
-            const std::string& shown) {
-    auto out = OIIO::ImageOutput::create(file);
-    if (!out) throw InputError(shown + ": OpenImageIO cannot write this format");
-    if (proxy) out->set_ioproxy(proxy);
-    const bool as_float = keeps_float(file);
-    OIIO::ImageSpec spec(img.width, img.height, 3,
-                         as_float ? OIIO::TypeDesc::FLOAT : OIIO::TypeDesc::UINT8);
-    if (!as_float) spec.attribute("oiio:ColorSpace", "sRGB");
-    if (!out->open(file, spec))
-        throw OutputError(shown + ": cannot write: " + one_line(out->geterror()));
-    bool ok;
-    if (as_float) {
-        ok = out->write_image(OIIO::TypeDesc::FLOAT, img.rgb.data());
-    } else {
-        std::vector<uint8_t> bytes(img.rgb.size());
-        std::transform(img.rgb.begin(), img.rgb.end(), bytes.begin(), to_srgb8);
-        ok = out->write_image(OIIO::TypeDesc::UINT8, bytes.data());
-    }
-    const bool closed = out->close();
-    if (!ok || !closed) throw OutputError(shown + ": write failed: " + one_line(out->geterror()));
-}
-
-// Writes `bytes` to a new `file`, seeing every error (ENOSPC, EFBIG, EIO) of write and close
-// before the file could be renamed into place. (No fsync: an interrupted or failed run is what
-// this guards against, not a power cut, and a sync per frame would cost more than small frames.)
-void write_bytes(const std::vector<unsigned char>& bytes, const std::string& file,
-                 const std::string& shown) {
-    const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd < 0) throw OutputError(shown + ": cannot write: " + std::strerror(errno));
-    size_t done = 0;
-    int error = 0;
-    while (done < bytes.size() && error == 0) {
-        const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-        if (n > 0)
-            done += size_t(n);
-        else if (n == 0)
-            error = ENOSPC;
-        else if (errno != EINTR)
-            error = errno;
-    }
-    if (::close(fd) != 0 && error == 0) error = errno;
-    if (error) throw OutputError(shown + ": write failed: " + std::strerror(error));
-}
-
-// The frame in `temp`, complete. OpenImageIO's own file writers report success when the disk
-// fills up (measured: under a 1 kB file size limit its PNG and EXR writers leave a 1 kB file and
-// return true), so the image is encoded in memory and written with checked system calls; a
-// format whose writer cannot encode to memory is read back whole instead.
+// The frame in `temp`, complete: the module encodes it (in memory where the format allows, then
+// with checked system calls), and a frame its writer could not check is read back whole.
 void write_complete_file(const Image& img, const std::string& temp, const std::string& shown) {
-    const auto writer = OIIO::ImageOutput::create(temp);
-    if (writer && writer->supports("ioproxy")) {
-        OIIO::Filesystem::IOVecOutput memory;
-        encode(img, temp, &memory, shown);
-        write_bytes(memory.buffer(), temp, shown);
-    } else {
-        encode(img, temp, nullptr, shown);
-        if (!image_complete(temp, img.width, img.height))
-            throw OutputError(shown + ": the written frame does not read back whole (disk full?)");
+    DrImageMessage message{};
+    const int status = image_module().write_file(img.rgb.data(), img.width, img.height,
+                                                 temp.c_str(), shown.c_str(), &message);
+    switch (status) {
+        case DR_IMAGE_OK:
+            return;
+        case DR_IMAGE_UNCHECKED:
+            if (!image_complete(temp, img.width, img.height))
+                throw OutputError(shown +
+                                  ": the written frame does not read back whole (disk full?)");
+            return;
+        case DR_IMAGE_INPUT_ERROR:
+            throw InputError(message.text);
+        case DR_IMAGE_OUTPUT_ERROR:
+            throw OutputError(message.text);
+        default:
+            throw std::runtime_error(message.text);
     }
 }
 
@@ -301,8 +241,9 @@ bool png_chunks_complete(const std::string& path, uint32_t width, uint32_t heigh
 }  // namespace
 
 void check_image_format(const std::string& path) {
-    auto out = OIIO::ImageOutput::create(path);
-    if (!out)
+    const int writable = image_module().can_write(path.c_str());
+    if (writable < 0) throw std::runtime_error(path + ": the image module failed");
+    if (writable == 0)
         throw InputError(path + ": OpenImageIO cannot write '" + lower_extension(path) +
                          "' files (use .png, .exr, .bmp, .jpg or .tif)");
 }
@@ -346,25 +287,9 @@ bool image_complete(const std::string& path, int width, int height) {
     if (lower_extension(path) == ".png" &&
         !png_chunks_complete(path, uint32_t(width), uint32_t(height)))
         return false;
-    // A frame that does not decode is an answer here, not an error, so OpenImageIO's error
-    // messages are taken and dropped. They must be taken: OpenImageIO keeps each one in a
-    // thread-local table until retrieved, even after the ImageInput is gone, so a `verify` of
-    // many bad frames would otherwise pile them up.
-    auto in = OIIO::ImageInput::open(path);
-    if (!in) {
-        (void)OIIO::geterror();
-        return false;
-    }
-    const OIIO::ImageSpec& spec = in->spec();
-    bool ok = spec.width == width && spec.height == height;
-    if (ok) {
-        // A header alone proves nothing (a copy cut short keeps it): decode every pixel.
-        std::vector<float> pixels(size_t(spec.width) * spec.height * spec.nchannels);
-        ok = in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data());
-    }
-    in->close();
-    (void)in->geterror();
-    return ok;
+    const int whole = image_module().decodes_whole(path.c_str(), width, height);
+    if (whole < 0) throw std::runtime_error(path + ": the image module failed decoding it");
+    return whole == 1;
 }
 
 }  // namespace dr

@@ -6,6 +6,10 @@
 
 namespace dr {
 
+// Images are read and written by OpenImageIO inside the image module (io/image_module.h), loaded
+// by the first call of write_image, image_complete or check_image_format; each throws ModuleError
+// (io/image_module_load.h) when it cannot be loaded.
+
 // Writes through OpenImageIO, which picks the format from the extension (.png .exr .bmp .jpg
 // .tif ...). EXR and HDR keep linear floats; other formats get 8-bit sRGB. The image goes to a
 // temporary file beside `path` and is renamed into place, so `path` is never half-written.
