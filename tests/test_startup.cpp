@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 
+#include "io/image_io.h"
 #include "io/image_module_load.h"
 #include "render_support.h"
 
@@ -55,9 +56,35 @@ bool mentions(const std::string& log, const std::string& what) {
 
 }  // namespace
 
+TEST_CASE(
+    "image_size reads back the size write_image wrote; a file that is no image is an "
+    "InputError naming it",
+    "[startup][image]") {
+    drtest::TempDir d;
+    for (const char* ext : {".png", ".exr", ".bmp"}) {
+        INFO(ext);
+        dr::Image image;
+        image.width = 7;
+        image.height = 3;
+        image.rgb.assign(size_t(7 * 3 * 3), 0.25f);
+        const std::string path = d.file(std::string("f") + ext);
+        dr::write_image(image, path);
+        const dr::ImageSize size = dr::image_size(path);
+        CHECK(size.width == drtest::read_pixels(path).width);
+        CHECK(size.height == drtest::read_pixels(path).height);
+        CHECK(size.width == 7);
+    }
+    const std::string text = d.write("t.png", "not an image\n");
+    CHECK_THROWS_AS(dr::image_size(text), dr::InputError);
+    CHECK_THROWS_WITH(dr::image_size(text), Catch::StartsWith(text + ": cannot read the frame: "));
+}
+
 #ifndef DEFORMRAY_LINK_IMAGE_IO
 
-TEST_CASE("--help, raycast, rays, info and bake never load the image module", "[startup]") {
+TEST_CASE(
+    "commands that touch no image (--help, raycast, rays, info, bake) never load the image "
+    "module",
+    "[startup]") {
     drtest::TempDir d;
     const std::string mesh = d.write("t.off", kOneTriangle);
     const std::string rays = d.write("r.rays", kOneRay);

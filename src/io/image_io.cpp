@@ -292,4 +292,14 @@ bool image_complete(const std::string& path, int width, int height) {
     return whole == 1;
 }
 
+ImageSize image_size(const std::string& path) {
+    DrImageMessage message{};
+    ImageSize size;
+    const int status = image_module().read_size(path.c_str(), &size.width, &size.height, &message);
+    if (status == DR_IMAGE_INPUT_ERROR)
+        throw InputError(path + ": cannot read the frame: " + message.text);
+    if (status != DR_IMAGE_OK) throw std::runtime_error(path + ": " + message.text);
+    return size;
+}
+
 }  // namespace dr

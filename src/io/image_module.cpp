@@ -183,8 +183,27 @@ int decodes_whole(const char* path, int width, int height) {
     }
 }
 
-const DrImageModule kTable = {DR_IMAGE_MODULE_ABI, sizeof(DrImageModule), can_write, write_file,
-                              decodes_whole};
+int read_size(const char* path, int* width, int* height, DrImageMessage* message) {
+    try {
+        auto in = OIIO::ImageInput::open(path);
+        if (!in) {
+            const std::string why = OIIO::geterror();
+            put(message, why.substr(0, why.find('\n')));
+            return DR_IMAGE_INPUT_ERROR;
+        }
+        *width = in->spec().width;
+        *height = in->spec().height;
+        in->close();
+        (void)in->geterror();
+        return DR_IMAGE_OK;
+    } catch (const std::exception& e) {
+        put(message, e.what());
+        return DR_IMAGE_INTERNAL_ERROR;
+    }
+}
+
+const DrImageModule kTable = {DR_IMAGE_MODULE_ABI, sizeof(DrImageModule), can_write,
+                              write_file,          decodes_whole,         read_size};
 
 }  // namespace
 

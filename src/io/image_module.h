@@ -41,6 +41,8 @@ typedef struct DrImageModule {
     // 1 when `path` decodes completely as an image of this size, else 0; -1 on a failure
     // (memory).
     int (*decodes_whole)(const char* path, int width, int height);
+    // The size in `path`'s header, or DR_IMAGE_INPUT_ERROR and the reader's first line.
+    int (*read_size)(const char* path, int* width, int* height, DrImageMessage* message);
 } DrImageModule;
 
 typedef const DrImageModule* (*DrImageModuleEntry)(void);
