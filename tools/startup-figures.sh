@@ -4,11 +4,11 @@
 # -DDEFORMRAY_LINK_IMAGE_IO=ON) and one that loads the image module when first needed (AFTER);
 # the shared libraries each maps; the start-up of an empty program linked against each heavy
 # dependency alone; and a render of the default sequence by both, compared byte for byte.
-#   tools/startup-figures.sh BEFORE AFTER [RUNS]
+#   tools/startup-figures.sh BEFORE AFTER [RUNS [RENDERS]]
 #   e.g. tools/startup-figures.sh /tmp/build-linked/deformray build/deformray
 set -euo pipefail
 cd "$(dirname "$0")/.."
-before="$(realpath "$1")" after="$(realpath "$2")" runs="${3:-10}"
+before="$(realpath "$1")" after="$(realpath "$2")" runs="${3:-10}" renders="${4:-3}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 mesh=assets/meshes/cow.off
@@ -75,7 +75,7 @@ render() {
   end="$(date +%s.%N)"
   echo "$end - $start" | bc
 }
-for i in 1 2 3; do
+for i in $(seq "$renders"); do
   echo "run $i: before $(render "$before" "$work/before-$i") s, after $(render "$after" "$work/after-$i") s"
 done
 frames="$(ls "$work/before-1" | wc -l)" differ=0
