@@ -90,7 +90,7 @@ int run_movie(const MovieArgs& a) {
     // Frames rendered at a --resolution of their own need not be told it again: the first frame
     // sets the size every frame must have.
     if (a.settings.resolution.empty() && path_exists(pattern.path(range.first))) {
-        const FrameSize size = frame_size(pattern.path(range.first));
+        const ImageSize size = image_size(pattern.path(range.first));
         s.width = size.width;
         s.height = size.height;
     }

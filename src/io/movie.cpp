@@ -1,6 +1,5 @@
 #include "io/movie.h"
 
-#include <OpenImageIO/imageio.h>
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -235,7 +234,7 @@ const std::vector<std::string> kBt709 = {"-colorspace", "bt709",      "-color_pr
                                          "bt709",       "-color_trc", "bt709"};
 const std::string kToYuv = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p";
 
-std::vector<std::string> codec_args(MovieFormat format, int crf, FrameSize size) {
+std::vector<std::string> codec_args(MovieFormat format, int crf, ImageSize size) {
     std::vector<std::string> a;
     if (format == MovieFormat::mp4) {
         // H.264 in 4:2:0 needs even sizes: pad by one pixel and repeat the last column or row
@@ -310,17 +309,6 @@ int default_crf(MovieFormat format) {
     return -1;
 }
 
-FrameSize frame_size(const std::string& path) {
-    auto in = OIIO::ImageInput::open(path);
-    if (!in) {
-        const std::string why = OIIO::geterror();
-        throw InputError(path + ": cannot read the frame: " + why.substr(0, why.find('\n')));
-    }
-    const FrameSize size{in->spec().width, in->spec().height};
-    in->close();
-    return size;
-}
-
 std::string find_ffmpeg() {
     if (const char* env = std::getenv("DEFORMRAY_FFMPEG"); env && *env) {
         if (!is_executable_file(env))
@@ -358,7 +346,7 @@ MovieResult encode_movie(const MovieSpec& spec, const std::string& ffmpeg,
                          const std::function<bool()>& stop_requested) {
     const MovieFormat format = movie_format(spec.path);
     const int crf = spec.crf >= 0 ? spec.crf : default_crf(format);
-    const FrameSize size = frame_size(FramePattern(spec.frames_pattern).path(spec.first));
+    const ImageSize size = image_size(FramePattern(spec.frames_pattern).path(spec.first));
     const bool even = format == MovieFormat::mp4;
     MovieResult result{false, size.width, size.height, size.width + (even && size.width % 2),
                        size.height + (even && size.height % 2)};
