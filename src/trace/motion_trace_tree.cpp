@@ -14,6 +14,7 @@
 #include "base/prefetch.h"
 #include "bvh/refit.h"
 #include "geom/mesh.h"
+#include "trace/sse_box.h"
 
 namespace dr {
 
@@ -24,22 +25,8 @@ Aabb step_triangle_box(const MotionMesh& mesh, const glm::uvec3& t, int step) {
     return triangle_box(p[t.x], p[t.y], p[t.z]);
 }
 
-// A point as (x, y, z, 0), read without touching the bytes past it.
-inline __m128 load_point(const glm::vec3& p) {
-    const __m128 xy = _mm_loadl_pi(_mm_setzero_ps(), reinterpret_cast<const __m64*>(&p.x));
-    return _mm_movelh_ps(xy, _mm_load_ss(&p.z));
-}
-
-// Grows lo, hi by triangle_box(a, b, c) in SSE lanes, bit for bit the scalar box (as in
-// mesh_trace_tree.cpp: _mm_min_ps(p, m) is glm::min(m, p), so every lane makes the same choice).
-inline void grow_by_triangle(__m128 a, __m128 b, __m128 c, __m128& lo, __m128& hi) {
-    const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
-    const __m128 zero = _mm_setzero_ps();
-    const __m128 tlo = _mm_min_ps(c, _mm_min_ps(b, _mm_min_ps(a, inf)));
-    const __m128 thi = _mm_max_ps(c, _mm_max_ps(b, _mm_max_ps(a, _mm_sub_ps(zero, inf))));
-    lo = _mm_min_ps(_mm_add_ps(tlo, zero), lo);  // + 0: Aabb::canonical
-    hi = _mm_max_ps(_mm_add_ps(thi, zero), hi);
-}
+using sse_box::grow_by_triangle;
+using sse_box::load_point;
 
 // How many triangles ahead of the one gathered their vertices are asked for, per step.
 constexpr size_t kPrefetchTriangles = 16;
