@@ -25,7 +25,7 @@ done
 if [[ -z "$dir" && -d ../shared/bart ]]; then dir=../shared/bart; fi
 if [[ -z "$dir" || ! -f "$dir/kitchen/kitchen.aff" || ! -f "$dir/robots/Robot.aff" ]]; then
   echo "bench bart: give the directory holding kitchen/kitchen.aff and robots/Robot.aff" \
-       "(BART's scenes; see the README)" >&2
+       "(BART's scenes; see docs/guide.md)" >&2
   exit 2
 fi
 if ! [[ "$frames" =~ ^[1-9][0-9]*$ ]]; then echo "bench bart: --frames needs a count" >&2; exit 2; fi
